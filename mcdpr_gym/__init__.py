@@ -1,0 +1,1 @@
+"""mcdpr-gym: simulator, planners and environments for mobile cable-driven parallel robots."""

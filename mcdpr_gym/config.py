@@ -1,0 +1,325 @@
+"""Typed, frozen configuration of the robot, the constraints, the planner and the scene.
+
+Every number carries its unit in a trailing comment. Values the paper (Xu, Kim, Park 2022) gives
+are marked ``# Table 1`` or ``# paper``; every other value is our choice, explained in
+``docs/model.md``. Bad values raise a ``ValueError`` naming the field and the allowed range.
+
+Use :func:`get_preset` (``"paper"``) rather than building configs by hand; override single
+values with :meth:`Preset.with_params`, whose keys are those of the plan file's ``params`` block.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field, fields, replace
+from typing import Any
+
+import numpy as np
+
+GRAVITY = 9.81  # [m/s²]
+N_BASES = 4
+N_CABLES = 8
+
+
+def _finite(owner: str, name: str, value: float) -> float:
+    try:
+        value = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{owner}.{name} = {value!r}: expected a number") from None
+    if not math.isfinite(value):
+        raise ValueError(f"{owner}.{name} = {value!r}: expected a finite number")
+    return value
+
+
+def _check_range(owner: str, name: str, value: float, lo: float = -math.inf,
+                 hi: float = math.inf, lo_open: bool = False, hi_open: bool = False) -> None:
+    value = _finite(owner, name, value)
+    bad_lo = value <= lo if lo_open else value < lo
+    bad_hi = value >= hi if hi_open else value > hi
+    if bad_lo or bad_hi:
+        left = "(" if lo_open else "["
+        right = ")" if hi_open else "]"
+        raise ValueError(f"{owner}.{name} = {value!r}: expected a value in {left}{lo}, {hi}{right}")
+
+
+def _check_array(owner: str, name: str, value: Any, shape: tuple[int, ...]) -> np.ndarray:
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{owner}.{name}: expected numbers of shape {shape}") from None
+    if arr.shape != shape:
+        raise ValueError(f"{owner}.{name}: expected shape {shape}, got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{owner}.{name}: expected finite numbers, got {arr.tolist()}")
+    return arr
+
+
+def cube_corner_anchors(size: float) -> tuple[tuple[float, float, float], ...]:
+    """Default anchor offsets ``b_ij`` [m] on a cube of side ``size`` [m], cable order ``2j + i``.
+
+    Base ``j`` sits in the quadrant of angle ``225° + 90° j`` around the formation (the order used
+    by :mod:`mcdpr_gym.scenario`): base 0 at (−, −), 1 at (+, −), 2 at (+, +), 3 at (−, +). Its
+    lower cable (i = 0) goes to the lower corner on its side, its upper cable (i = 1) to the upper
+    corner on its side. ``size = 0`` gives a point end-effector (all offsets zero).
+    """
+    half = size / 2.0
+    signs = ((-1, -1), (1, -1), (1, 1), (-1, 1))
+    return tuple(
+        (sx * half, sy * half, sz * half) for sx, sy in signs for sz in (-1, 1)
+    )
+
+
+@dataclass(frozen=True)
+class RobotConfig:
+    """Geometry, masses and tension limits of the MCDPR (four bases, eight cables).
+
+    Base frame: origin on the lifting column's axis at ground level, x forward along the heading,
+    z up. Contacts are ordered caster, left driven wheel, right driven wheel (counter-clockwise
+    seen from above), as the paper's ``C_1j, C_2j, C_3j``.
+    """
+
+    base_radius: float = 0.2  # r_m [m], Table 1
+    exit_heights: tuple[float, float] = (0.3, 1.5)  # h_1 < h_2 of A_1j, A_2j [m]
+    base_mass: float = 30.0  # [kg]
+    com_offset: tuple[float, float, float] = (0.0, 0.0, 0.36)  # g_j in the base frame [m]
+    wheel_contacts: tuple[tuple[float, float], ...] = (
+        (0.15, 0.0), (-0.08, 0.16), (-0.08, -0.16))  # C_1..3 in the base frame [m]
+    ee_size: float = 0.1  # side s_e of the end-effector cube [m]
+    ee_mass: float = 0.4  # m_e [kg], paper
+    ee_anchors: tuple[tuple[float, float, float], ...] | None = None  # b_ij [m]; None = cube corners
+    t_min: float = 5.0  # minimum cable tension [N]
+    t_max: float = 60.0  # maximum cable tension [N]
+    gravity: float = GRAVITY  # [m/s²]
+
+    def __post_init__(self) -> None:
+        owner = "RobotConfig"
+        _check_range(owner, "base_radius", self.base_radius, 0.0, lo_open=True)
+        h = _check_array(owner, "exit_heights", self.exit_heights, (2,))
+        _check_range(owner, "exit_heights[0]", h[0], 0.0, lo_open=True)
+        if not h[0] < h[1]:
+            raise ValueError(
+                f"{owner}.exit_heights = {list(self.exit_heights)}: expected 0 < h1 < h2")
+        _check_range(owner, "base_mass", self.base_mass, 0.0, lo_open=True)
+        com = _check_array(owner, "com_offset", self.com_offset, (3,))
+        _check_range(owner, "com_offset[2]", com[2], 0.0)
+        contacts = _check_array(owner, "wheel_contacts", self.wheel_contacts, (3, 2))
+        if _signed_area(contacts) <= 0.0:
+            raise ValueError(f"{owner}.wheel_contacts = {contacts.tolist()}: expected three "
+                             "contacts in counter-clockwise order (caster, left, right)")
+        if not _inside_triangle(com[:2], contacts):
+            raise ValueError(f"{owner}.com_offset = {com.tolist()}: expected the centre of mass "
+                             "to lie strictly inside the support triangle of wheel_contacts")
+        _check_range(owner, "ee_size", self.ee_size, 0.0)
+        _check_range(owner, "ee_mass", self.ee_mass, 0.0, lo_open=True)
+        if self.ee_anchors is not None:
+            _check_array(owner, "ee_anchors", self.ee_anchors, (N_CABLES, 3))
+        _check_range(owner, "t_min", self.t_min, 0.0)
+        _check_range(owner, "t_max", self.t_max, 0.0, lo_open=True)
+        if not self.t_min < self.t_max:
+            raise ValueError(f"{owner}.t_min = {self.t_min!r}, t_max = {self.t_max!r}: "
+                             "expected 0 <= t_min < t_max")
+        _check_range(owner, "gravity", self.gravity, 0.0, lo_open=True)
+
+    # -- derived arrays (fresh copies, safe to modify) ----------------------------------
+    @property
+    def anchors(self) -> np.ndarray:
+        """Anchor offsets ``b_ij`` [m], shape (8, 3), cable order ``2j + i``."""
+        src = self.ee_anchors if self.ee_anchors is not None else cube_corner_anchors(self.ee_size)
+        return np.array(src, dtype=float)
+
+    @property
+    def heights(self) -> np.ndarray:
+        """Exit-point heights [m] per cable, shape (8,): ``h_1, h_2, h_1, h_2, …``."""
+        return np.tile(np.asarray(self.exit_heights, dtype=float), N_BASES)
+
+    @property
+    def contacts(self) -> np.ndarray:
+        """Wheel contact points in the base frame [m], shape (3, 2)."""
+        return np.array(self.wheel_contacts, dtype=float)
+
+    @property
+    def ee_weight(self) -> np.ndarray:
+        """Gravity wrench on the end-effector ``m_e g`` [N], shape (3,)."""
+        return np.array([0.0, 0.0, -self.ee_mass * self.gravity])
+
+    @property
+    def base_weight(self) -> float:
+        """Weight of one base [N]."""
+        return self.base_mass * self.gravity
+
+
+@dataclass(frozen=True)
+class ConstraintConfig:
+    """Limits of the constraints eq. 2–6 (Table 1). All lengths in metres."""
+
+    L_m: float = 0.38  # safety distance between two bases (eq. 2) [m], Table 1
+    beta_max_deg: float = 90.0  # maximum turning angle between path segments (eq. 4) [deg], Table 1
+    L_c: float = 0.05  # clearance of cables and end-effector to obstacles (eq. 5) [m], Table 1
+    l_min: float = 0.5  # minimum cable length (eq. 6) [m], Table 1
+    l_max: float = 4.0  # maximum cable length (eq. 6) [m], Table 1
+
+    def __post_init__(self) -> None:
+        owner = "ConstraintConfig"
+        _check_range(owner, "L_m", self.L_m, 0.0)
+        _check_range(owner, "beta_max_deg", self.beta_max_deg, 0.0, 180.0, lo_open=True)
+        _check_range(owner, "L_c", self.L_c, 0.0)
+        _check_range(owner, "l_min", self.l_min, 0.0)
+        _check_range(owner, "l_max", self.l_max, 0.0, lo_open=True)
+        if not self.l_min < self.l_max:
+            raise ValueError(f"{owner}.l_min = {self.l_min!r}, l_max = {self.l_max!r}: "
+                             "expected 0 <= l_min < l_max")
+
+    @property
+    def beta_max(self) -> float:
+        """Maximum turning angle [rad]."""
+        return math.radians(self.beta_max_deg)
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """Parameters of the collaborative planner (Table 1 and the paper's text)."""
+
+    eta: float = 0.2  # RRT step per base [m], paper
+    r_c: float = 0.5  # RRT* neighbourhood radius [m], Table 1
+    r_gc: float = 0.3  # goal-circle radius, also the goal tolerance [m], Table 1
+    dt: float = 0.2  # time per path segment ΔT [s], paper
+    goal_bias: float = 0.5  # goal probability of the fixed goal-bias variant [-], paper
+    grid_step: float = 0.1  # end-effector grid spacing (Algorithm 4) [m]
+
+    def __post_init__(self) -> None:
+        owner = "PlannerConfig"
+        for name in ("eta", "r_c", "r_gc", "dt", "grid_step"):
+            _check_range(owner, name, getattr(self, name), 0.0, lo_open=True)
+        _check_range(owner, "goal_bias", self.goal_bias, 0.0, 1.0)
+
+
+@dataclass(frozen=True)
+class SceneConfig:
+    """How paper-style scenarios are generated (our choice; the paper gives no arena or radii)."""
+
+    arena: tuple[float, float, float, float] = (0.0, 0.0, 10.0, 8.0)  # xmin, ymin, xmax, ymax [m]
+    n_obstacles: int = 10  # including the target obstacle, paper
+    obstacle_radius: float = 0.25  # r_o [m]
+    obstacle_height: float = 0.4  # h_o [m], paper
+    start_side: float = 1.4  # side of the square start formation [m]
+    goal_side: float = 1.6  # side of the square goal formation around the target obstacle [m]
+    obstacle_gap: float = 0.5  # minimum free gap between two obstacles [m]
+    ee_start_height: float = 0.8  # end-effector start height [m]
+    ee_goal_clearance: float = 0.1  # end-effector goal: cube bottom this far above the target [m]
+
+    def __post_init__(self) -> None:
+        owner = "SceneConfig"
+        a = _check_array(owner, "arena", self.arena, (4,))
+        if not (a[0] < a[2] and a[1] < a[3]):
+            raise ValueError(f"{owner}.arena = {a.tolist()}: expected xmin < xmax and ymin < ymax")
+        if not isinstance(self.n_obstacles, int) or isinstance(self.n_obstacles, bool) \
+                or not 1 <= self.n_obstacles <= 100:
+            raise ValueError(f"{owner}.n_obstacles = {self.n_obstacles!r}: "
+                             "expected an integer in [1, 100]")
+        for name in ("obstacle_radius", "obstacle_height", "start_side", "goal_side",
+                     "ee_start_height"):
+            _check_range(owner, name, getattr(self, name), 0.0, lo_open=True)
+        _check_range(owner, "obstacle_gap", self.obstacle_gap, 0.0)
+        _check_range(owner, "ee_goal_clearance", self.ee_goal_clearance, 0.0)
+
+
+# Plan-file parameter names (SPEC §5) -> (config attribute, field name).
+PARAM_FIELDS: dict[str, tuple[str, str]] = {
+    "L_m": ("constraints", "L_m"),
+    "r_m": ("robot", "base_radius"),
+    "beta_max_deg": ("constraints", "beta_max_deg"),
+    "L_c": ("constraints", "L_c"),
+    "l_min": ("constraints", "l_min"),
+    "l_max": ("constraints", "l_max"),
+    "t_min": ("robot", "t_min"),
+    "t_max": ("robot", "t_max"),
+    "exit_heights": ("robot", "exit_heights"),
+    "ee_size": ("robot", "ee_size"),
+    "ee_mass": ("robot", "ee_mass"),
+    "ee_anchors": ("robot", "ee_anchors"),
+    "base_mass": ("robot", "base_mass"),
+    "com_offset": ("robot", "com_offset"),
+    "wheel_contacts": ("robot", "wheel_contacts"),
+    "gravity": ("robot", "gravity"),
+    "eta": ("planner", "eta"),
+    "r_c": ("planner", "r_c"),
+    "r_gc": ("planner", "r_gc"),
+    "dt": ("planner", "dt"),
+    "goal_bias": ("planner", "goal_bias"),
+    "grid_step": ("planner", "grid_step"),
+}
+
+
+def _as_tuple(value: Any) -> Any:
+    if isinstance(value, (list, tuple, np.ndarray)):
+        return tuple(_as_tuple(v) for v in value)
+    return value
+
+
+@dataclass(frozen=True)
+class Preset:
+    """A named, complete set of configurations."""
+
+    name: str
+    robot: RobotConfig = field(default_factory=RobotConfig)
+    constraints: ConstraintConfig = field(default_factory=ConstraintConfig)
+    planner: PlannerConfig = field(default_factory=PlannerConfig)
+    scene: SceneConfig = field(default_factory=SceneConfig)
+
+    def to_params(self) -> dict[str, Any]:
+        """The plan file's ``params`` block (JSON-ready; ``ee_anchors`` resolved)."""
+        out: dict[str, Any] = {}
+        for key, (part, name) in PARAM_FIELDS.items():
+            value = getattr(getattr(self, part), name)
+            if key == "ee_anchors":
+                value = self.robot.anchors.tolist()
+            elif isinstance(value, tuple):
+                value = [list(v) if isinstance(v, tuple) else v for v in value]
+            out[key] = value
+        return out
+
+    def with_params(self, params: dict[str, Any]) -> Preset:
+        """A copy with plan-file ``params`` overridden; unknown keys raise ``ValueError``."""
+        updates: dict[str, dict[str, Any]] = {"robot": {}, "constraints": {}, "planner": {}}
+        for key, value in params.items():
+            if key not in PARAM_FIELDS:
+                raise ValueError(f"params.{key}: unknown parameter; expected one of "
+                                 f"{', '.join(PARAM_FIELDS)}")
+            part, name = PARAM_FIELDS[key]
+            updates[part][name] = _as_tuple(value)
+        return replace(
+            self,
+            robot=replace(self.robot, **updates["robot"]),
+            constraints=replace(self.constraints, **updates["constraints"]),
+            planner=replace(self.planner, **updates["planner"]),
+        )
+
+    def describe(self) -> dict[str, dict[str, Any]]:
+        """All fields of all parts, for printing."""
+        return {f.name: asdict(getattr(self, f.name)) for f in fields(self) if f.name != "name"}
+
+
+def _signed_area(poly: np.ndarray) -> float:
+    x, y = poly[:, 0], poly[:, 1]
+    return 0.5 * float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
+
+
+def _inside_triangle(p: np.ndarray, tri: np.ndarray) -> bool:
+    for k in range(3):
+        e = tri[(k + 1) % 3] - tri[k]
+        r = p - tri[k]
+        if e[0] * r[1] - e[1] * r[0] <= 0.0:
+            return False
+    return True
+
+
+PRESETS: dict[str, Preset] = {"paper": Preset(name="paper")}
+
+
+def get_preset(name: str = "paper") -> Preset:
+    """The preset called ``name``; ``ValueError`` listing the known names otherwise."""
+    try:
+        return PRESETS[name]
+    except KeyError:
+        raise ValueError(f"preset {name!r}: unknown; expected one of {', '.join(PRESETS)}") \
+            from None
