@@ -1,0 +1,160 @@
+"""The ``mcdpr`` command line.
+
+Each layer contributes its sub-commands through an ``add_commands(subparsers)`` function in its
+own ``cli`` module (``mcdpr_gym.cli``, then ``planners.cli`` and ``agents.cli`` when installed);
+this module only discovers them by name, so the model never imports the planners.
+
+Errors in user input (``ValueError``) exit with code 2 and one line on stderr, no traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+COMMAND_MODULES = ("mcdpr_gym.cli", "planners.cli", "agents.cli")
+
+PARAM_UNITS = {
+    "L_m": "m", "r_m": "m", "beta_max_deg": "deg", "L_c": "m", "l_min": "m", "l_max": "m",
+    "t_min": "N", "t_max": "N", "exit_heights": "m", "ee_size": "m", "ee_mass": "kg",
+    "ee_anchors": "m", "base_mass": "kg", "com_offset": "m", "wheel_contacts": "m",
+    "gravity": "m/s²", "eta": "m", "r_c": "m", "r_gc": "m", "dt": "s", "goal_bias": "-",
+    "grid_step": "m",
+}
+
+
+class UserError(ValueError):
+    """A problem with what the user typed or gave (exit code 2)."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # one line, exit 2 (argparse prints usage too)
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def _fmt(value: Any) -> str:
+    if isinstance(value, float):
+        return f"{value:g}"
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_fmt(v) for v in value) + "]"
+    return str(value)
+
+
+def cmd_info(args: argparse.Namespace) -> int:
+    """Print the robot, one scenario of the preset and γ and the margins at its start."""
+    from mcdpr_gym.config import get_preset
+    from mcdpr_gym.model.constraints import CONSTRAINTS, state_margins
+    from mcdpr_gym.model.indices import cable_state, performance
+    from mcdpr_gym.model.statics import tension_distribution
+    from mcdpr_gym.scenario import scenario_from_seed
+
+    preset = get_preset(args.preset)
+    print(f"mcdpr-gym preset '{preset.name}': 4 differential-drive bases, 8 cables, "
+          "translational end-effector")
+    print("\nparameters (docs/model.md explains each):")
+    for key, value in preset.to_params().items():
+        if key == "ee_anchors":
+            value = f"cube corners, ±{preset.robot.ee_size / 2:g}"
+        print(f"  {key:<14} {_fmt(value):<34} [{PARAM_UNITS[key]}]")
+    scn = scenario_from_seed(args.seed, preset)
+    print(f"\nscenario (seed {args.seed}): arena {_fmt(scn.arena.tolist())} m, "
+          f"{len(scn.obstacles)} obstacles, target obstacle {scn.target_obstacle}")
+    for q, ob in enumerate(scn.obstacles):
+        tag = "  <- target" if q == scn.target_obstacle else ""
+        print(f"  obstacle {q}: x {ob[0]:6.3f}  y {ob[1]:6.3f}  r {ob[2]:g}  h {ob[3]:g}{tag}")
+    for j in range(4):
+        (x, y, th), (gx, gy) = scn.bases_start[j], scn.bases_goal[j]
+        print(f"  base {j}: start ({x:6.3f}, {y:6.3f}, θ {np.degrees(th):7.2f}°) "
+              f"-> goal ({gx:6.3f}, {gy:6.3f})")
+    print(f"  end-effector: start {_fmt(np.round(scn.ee_start, 3).tolist())} -> goal "
+          f"{_fmt(np.round(scn.ee_goal, 3).tolist()) if scn.ee_goal is not None else 'free'}")
+    gk, gs, g = performance(scn.bases_start, scn.ee_start, preset.robot)
+    cs = cable_state(scn.bases_start, scn.ee_start, preset.robot)
+    td = tension_distribution(cs.u, cs.c0, cs.C, preset.robot)
+    print(f"\nat the start state: γ_k = {gk:.3f}, γ_s = {gs:.3f}, γ = γ_k + γ_s = {g:.3f}")
+    print(f"  tensions [N] ({td.method}): {_fmt(np.round(td.tensions, 2).tolist())}")
+    print(f"  cable lengths [m]: {_fmt(np.round(cs.length, 3).tolist())}")
+    margins = state_margins(scn.bases_start, scn.ee_start, preset.robot, preset.constraints,
+                            scn.obstacles, scn.arena)
+    print("  smallest margin per constraint (positive = satisfied):")
+    for name, m in margins.items():
+        info = CONSTRAINTS[name]
+        print(f"    eq. {info.eq:<2} {name:<16} {float(np.min(m)):8.3f} {info.unit:<3} "
+              f"{info.text}")
+    return 0
+
+
+def cmd_scenario(args: argparse.Namespace) -> int:
+    """Write a generated scenario, or check a scenario file."""
+    from mcdpr_gym.scenario import load_scenario, save_scenario, scenario_from_seed
+
+    if args.check:
+        scn = load_scenario(args.check)
+        print(f"{args.check}: valid scenario ({len(scn.obstacles)} obstacles)")
+        return 0
+    if not args.out:
+        raise UserError("scenario: give --out FILE to write a scenario, or --check FILE")
+    scn = scenario_from_seed(args.seed, args.preset)
+    save_scenario(args.out, scn)
+    print(f"wrote {args.out} (preset {args.preset}, seed {args.seed})")
+    return 0
+
+
+def add_commands(sub: Any) -> None:
+    """The model layer's commands: ``info`` and ``scenario``."""
+    p = sub.add_parser("info", help="print the robot, a scenario and γ at its start",
+                       description=cmd_info.__doc__)
+    p.add_argument("--preset", default="paper", help="parameter preset (default: paper)")
+    p.add_argument("--seed", type=int, default=0, help="scenario seed (default: 0)")
+    p.set_defaults(func=cmd_info)
+    p = sub.add_parser("scenario", help="write a generated scenario or check a scenario file",
+                       description="Write the paper-style scenario of a seed as mcdpr-scenario/1 "
+                       "JSON, or check a scenario file (exit 2 with the first problem).")
+    p.add_argument("--seed", type=int, default=0, help="scenario seed (default: 0)")
+    p.add_argument("--preset", default="paper", help="parameter preset (default: paper)")
+    p.add_argument("--out", help="output file (JSON)")
+    p.add_argument("--check", metavar="FILE", help="validate this scenario file instead")
+    p.set_defaults(func=cmd_scenario)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The full parser, with the commands of every installed layer."""
+    parser = _Parser(prog="mcdpr", description="Planning and simulation for mobile cable-driven "
+                     "parallel robots (Xu, Kim, Park 2022). Run 'mcdpr COMMAND --help'.")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    for name in COMMAND_MODULES:
+        try:
+            module = importlib.import_module(name)
+        except ModuleNotFoundError as exc:
+            if exc.name == name:
+                continue
+            raise
+        if hasattr(module, "add_commands"):
+            module.add_commands(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``mcdpr`` console script."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    try:
+        return int(args.func(args))
+    except ValueError as exc:  # bad user input: one line, no traceback
+        print(f"mcdpr {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"mcdpr {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

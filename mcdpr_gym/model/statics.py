@@ -1,0 +1,184 @@
+"""Statics of the cable system: wrench feasibility with tipping (eq. 7) and tension distribution.
+
+Equilibrium of the end-effector (translation only): ``W t = f`` with ``W = Jᵀ`` (columns
+``u_ij``, 3×8) and ``f = −m_e g`` (the cables carry the weight). Tensions are bounded,
+``t_min ≤ t_ij ≤ t_max``, and no base may tip: ``m_Cn(t) = c0 + C·t < 0`` for every base and edge
+(see :mod:`mcdpr_gym.model.tipping`). The tipping constraints only involve each base's own two
+tensions, so the feasible tensions form the product of the four feasible tension polygons.
+
+Two tools:
+
+* :func:`wrench_feasibility` — the coupled static-and-tipping LP (SPEC §2 row 7) solved with
+  scipy's HiGHS. It returns a *signed margin* ``s*`` [N]: the largest ``s`` such that some
+  equilibrium tensions satisfy ``t_min + s ≤ t ≤ t_max − s`` and ``m_Cn(t) ≤ −s · 1 m``. The state
+  is feasible iff ``s* > 0``; a negative value says how far it is from feasible.
+* :func:`closed_form_tensions` — Pott's improved closed-form tension distribution, batched; fast,
+  but it knows nothing of tipping, so :func:`tension_distribution` checks tipping and falls back to
+  the LP's maximum-margin tensions when the closed form fails.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import linprog
+
+from mcdpr_gym.config import RobotConfig
+from mcdpr_gym.model.tipping import ftp_polygon, tipping_moments
+
+LEVER_REF = 1.0  # [m] converts tipping moments [N·m] into the margin's newtons
+MARGIN_FLOOR = -1.0e4  # [N] lower bound of the LP margin variable (keeps the LP bounded)
+
+
+@dataclass(frozen=True)
+class LPResult:
+    """Outcome of the feasibility LP for one state."""
+
+    feasible: bool  # margin > 0
+    margin: float  # s* [N]; -inf when no tensions at all give equilibrium (J rank-deficient)
+    tensions: np.ndarray  # maximum-margin tensions (8,) [N]; NaN when margin is -inf
+
+
+def wrench_feasibility(u: np.ndarray, c0: np.ndarray, C: np.ndarray,
+                       robot: RobotConfig) -> LPResult:
+    """Solve the coupled static-and-tipping LP for one state.
+
+    Args:
+        u: unit cable vectors (8, 3); c0: (4, 3) [N·m]; C: (4, 3, 2) [m] (tipping coefficients).
+    """
+    W = np.asarray(u, dtype=float).T  # (3, 8)
+    f = -robot.ee_weight
+    # variables x = [t_0 … t_7, s]; maximise s
+    cost = np.zeros(9)
+    cost[8] = -1.0
+    eye = np.eye(8)
+    rows = [np.hstack([-eye, np.ones((8, 1))]), np.hstack([eye, np.ones((8, 1))])]
+    rhs = [np.full(8, -robot.t_min), np.full(8, robot.t_max)]
+    tip = np.zeros((12, 9))
+    for j in range(4):
+        tip[3 * j: 3 * j + 3, 2 * j: 2 * j + 2] = C[j]
+    tip[:, 8] = LEVER_REF
+    rows.append(tip)
+    rhs.append(-np.asarray(c0, dtype=float).reshape(12))
+    A_eq = np.hstack([W, np.zeros((3, 1))])
+    half = 0.5 * (robot.t_max - robot.t_min)
+    bounds = [(None, None)] * 8 + [(MARGIN_FLOOR, half)]
+    res = linprog(cost, A_ub=np.vstack(rows), b_ub=np.concatenate(rhs), A_eq=A_eq, b_eq=f,
+                  bounds=bounds, method="highs")
+    if res.status != 0:
+        return LPResult(False, -np.inf, np.full(8, np.nan))
+    margin = float(res.x[8])
+    return LPResult(margin > 0.0, margin, np.asarray(res.x[:8]))
+
+
+def wrench_margin(u: np.ndarray, c0: np.ndarray, C: np.ndarray, robot: RobotConfig
+                  ) -> np.ndarray:
+    """LP margins ``s*`` [N] for a batch: ``u (..., 8, 3)`` → ``(...)`` (one LP per state)."""
+    lead = u.shape[:-2]
+    u2 = u.reshape((-1, 8, 3))
+    c02 = np.broadcast_to(c0, lead + (4, 3)).reshape((-1, 4, 3))
+    C2 = np.broadcast_to(C, lead + (4, 3, 2)).reshape((-1, 4, 3, 2))
+    out = np.array([wrench_feasibility(u2[k], c02[k], C2[k], robot).margin
+                    for k in range(u2.shape[0])])
+    return out.reshape(lead)
+
+
+def closed_form_tensions(u: np.ndarray, robot: RobotConfig, t_ref: np.ndarray | None = None
+                         ) -> tuple[np.ndarray, np.ndarray]:
+    """Pott's improved closed-form tension distribution, batched over ``u (..., 8, 3)``.
+
+    Starting from a reference ``t_m`` (default: the mid tension; ``t_ref (..., 8)`` [N] otherwise), ``t = t_m + W⁺(f − W t_m)``; while a tension leaves
+    ``[t_min, t_max]``, the worst one is clamped to its bound and the rest recomputed
+    (Pott, "An improved force distribution algorithm for over-constrained cable-driven
+    parallel robots", 2013). Tipping is not considered.
+
+    Returns:
+        tensions ``(..., 8)`` [N] and ``ok (...)``: True where every tension is within bounds and
+        equilibrium holds.
+    """
+    W = np.swapaxes(np.asarray(u, dtype=float), -1, -2)  # (..., 3, 8)
+    lead = W.shape[:-2]
+    f = np.broadcast_to(-robot.ee_weight, lead + (3,))
+    t_m = np.broadcast_to(0.5 * (robot.t_min + robot.t_max) if t_ref is None else t_ref,
+                          lead + (8,))
+    active = np.ones(lead + (8,), dtype=bool)
+    fixed = np.zeros(lead + (8,))
+    t = t_m.copy()
+    ok = np.zeros(lead, dtype=bool)
+    for _ in range(6):  # at most m − n + 1 rounds
+        Wa = W * active[..., None, :]
+        rhs = f - np.einsum("...ij,...j->...i", W, np.where(active, t_m, fixed))
+        A = np.einsum("...ij,...kj->...ik", Wa, Wa)
+        solvable = np.abs(np.linalg.det(A)) > 1e-12
+        A = np.where(solvable[..., None, None], A, np.eye(3))
+        y = np.linalg.solve(A, rhs[..., None])[..., 0]
+        t_new = np.where(active, t_m + np.einsum("...ij,...i->...j", Wa, y), fixed)
+        t = np.where(ok[..., None], t, t_new)
+        low = robot.t_min - t
+        high = t - robot.t_max
+        viol = np.where(active, np.maximum(low, high), -np.inf)
+        worst = np.argmax(viol, axis=-1)
+        worst_v = np.take_along_axis(viol, worst[..., None], -1)[..., 0]
+        done = solvable & (worst_v <= 1e-9)
+        ok = ok | done
+        pending = ~ok & solvable
+        if not pending.any():
+            break
+        sel = np.zeros_like(active)
+        np.put_along_axis(sel, worst[..., None], True, -1)
+        sel &= pending[..., None]
+        clamp = np.clip(t, robot.t_min, robot.t_max)
+        fixed = np.where(sel, clamp, fixed)
+        active = active & ~sel
+    residual = np.linalg.norm(np.einsum("...ij,...j->...i", W, t) - f, axis=-1)
+    ok = ok & (residual < 1e-6 * max(1.0, float(np.max(np.abs(f)))))
+    return t, ok
+
+
+def ftp_centres(c0: np.ndarray, C: np.ndarray, robot: RobotConfig) -> np.ndarray:
+    """Vertex centroid of each base's feasible tension polygon, as tensions ``(..., 8)`` [N].
+
+    Used as the closed form's reference so that its answer stays clear of tipping; bases whose
+    polygon is empty get the mid tension.
+    """
+    V, k = ftp_polygon(c0, C, robot.t_min, robot.t_max)  # (..., 4, 7, 2)
+    mask = (np.arange(V.shape[-2]) < k[..., None])[..., None]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        centre = np.sum(V * mask, axis=-2) / k[..., None]
+    centre = np.where(k[..., None] > 0, centre, 0.5 * (robot.t_min + robot.t_max))
+    return centre.reshape(centre.shape[:-2] + (8,))
+
+
+@dataclass(frozen=True)
+class TensionResult:
+    """Tensions for a batch of states, and how they were obtained."""
+
+    tensions: np.ndarray  # (..., 8) [N]
+    feasible: np.ndarray  # (...) bool: equilibrium, bounds and no tipping
+    method: np.ndarray  # (...) str: "closed-form", "lp" or "infeasible"
+
+
+def tension_distribution(u: np.ndarray, c0: np.ndarray, C: np.ndarray,
+                         robot: RobotConfig) -> TensionResult:
+    """Actual cable tensions: closed form first, the LP where it fails or a base would tip.
+
+    Infeasible states get the LP's least-violating tensions, clipped to the bounds
+    (``feasible = False``, ``method = "infeasible"``), so a simulator always has a tension to apply.
+    """
+    lead = u.shape[:-2]
+    u2 = np.asarray(u, dtype=float).reshape((-1, 8, 3))
+    c02 = np.broadcast_to(c0, lead + (4, 3)).reshape((-1, 4, 3))
+    C2 = np.broadcast_to(C, lead + (4, 3, 2)).reshape((-1, 4, 3, 2))
+    t, ok = closed_form_tensions(u2, robot, ftp_centres(c02, C2, robot))
+    ok = ok & np.all(tipping_moments(c02, C2, t) < 0.0, axis=(-1, -2))
+    method = np.where(ok, "closed-form", "lp").astype(object)
+    feasible = ok.copy()
+    for k in np.flatnonzero(~ok):
+        res = wrench_feasibility(u2[k], c02[k], C2[k], robot)
+        if np.all(np.isfinite(res.tensions)):
+            t[k] = np.clip(res.tensions, robot.t_min, robot.t_max)
+        feasible[k] = res.feasible
+        method[k] = "lp" if res.feasible else "infeasible"
+    return TensionResult(tensions=t.reshape(lead + (8,)), feasible=feasible.reshape(lead),
+                         method=method.reshape(lead))
