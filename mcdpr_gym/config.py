@@ -86,7 +86,7 @@ class RobotConfig:
         (0.15, 0.0), (-0.08, 0.16), (-0.08, -0.16))  # C_1..3 in the base frame [m]
     ee_size: float = 0.1  # side s_e of the end-effector cube [m]
     ee_mass: float = 0.4  # m_e [kg], paper
-    ee_anchors: tuple[tuple[float, float, float], ...] | None = None  # b_ij [m]; None = cube corners
+    ee_anchors: tuple[tuple[float, float, float], ...] | None = None  # b_ij [m]; None: corners
     t_min: float = 5.0  # minimum cable tension [N]
     t_max: float = 60.0  # maximum cable tension [N]
     gravity: float = GRAVITY  # [m/s²]

@@ -17,7 +17,7 @@ import numpy as np
 
 from mcdpr_gym.config import PARAM_FIELDS, Preset, get_preset
 from mcdpr_gym.io import read_json, write_json_atomic
-from mcdpr_gym.model.constraints import CONSTRAINTS, BASE_PAIRS, state_margins
+from mcdpr_gym.model.constraints import BASE_PAIRS, CONSTRAINTS, state_margins
 
 SCHEMA = "mcdpr-scenario/1"
 FORMATION_SIGNS = np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]])
@@ -140,7 +140,7 @@ def _place_obstacles(rng: np.random.Generator, preset: Preset, start_c: np.ndarr
                      ) -> list[np.ndarray] | None:
     """Rejection-sample the non-target obstacles between start and target (None on failure)."""
     sc = preset.scene
-    xmin, ymin, xmax, ymax = sc.arena
+    _, ymin, _, ymax = sc.arena
     r = sc.obstacle_radius
     x_lo = start_c[0] + 0.5 * sc.start_side + 0.8
     x_hi = target_c[0] - 0.5 * sc.goal_side - 0.8

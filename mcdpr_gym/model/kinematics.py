@@ -39,13 +39,21 @@ def sym3_eigvals(A: np.ndarray) -> np.ndarray:
     return np.stack([e_min, e_mid, e_max], axis=-1)
 
 
+def gram(J: np.ndarray) -> np.ndarray:
+    """``JᵀJ`` for ``J (..., m, 3)``, shape ``(..., 3, 3)`` (six sums of products, no einsum)."""
+    x, y, z = J[..., 0], J[..., 1], J[..., 2]
+    xx, yy, zz = (x * x).sum(-1), (y * y).sum(-1), (z * z).sum(-1)
+    xy, xz, yz = (x * y).sum(-1), (x * z).sum(-1), (y * z).sum(-1)
+    return np.stack([np.stack([xx, xy, xz], -1), np.stack([xy, yy, yz], -1),
+                     np.stack([xz, yz, zz], -1)], -2)
+
+
 def gamma_k(J: np.ndarray) -> np.ndarray:
     """Kinematic index ``γ_k = 1/κ = sqrt(λ_min / λ_max)`` of ``JᵀJ`` (eq. 10–11), in [0, 1].
 
     ``J`` is ``(..., 8, 3)``; the result is ``(...)``. A rank-deficient Jacobian gives 0.
     """
-    JtJ = np.einsum("...ki,...kj->...ij", J, J)
-    lam = sym3_eigvals(JtJ)
+    lam = sym3_eigvals(gram(J))
     lam_min = np.clip(lam[..., 0], 0.0, None)
     lam_max = lam[..., 2]
     with np.errstate(invalid="ignore", divide="ignore"):

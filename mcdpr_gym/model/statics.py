@@ -88,7 +88,8 @@ def closed_form_tensions(u: np.ndarray, robot: RobotConfig, t_ref: np.ndarray | 
                          ) -> tuple[np.ndarray, np.ndarray]:
     """Pott's improved closed-form tension distribution, batched over ``u (..., 8, 3)``.
 
-    Starting from a reference ``t_m`` (default: the mid tension; ``t_ref (..., 8)`` [N] otherwise), ``t = t_m + W⁺(f − W t_m)``; while a tension leaves
+    Starting from a reference ``t_m`` (default: the mid tension; ``t_ref (..., 8)`` [N]
+    otherwise), ``t = t_m + W⁺(f − W t_m)``; while a tension leaves
     ``[t_min, t_max]``, the worst one is clamped to its bound and the rest recomputed
     (Pott, "An improved force distribution algorithm for over-constrained cable-driven
     parallel robots", 2013). Tipping is not considered.
