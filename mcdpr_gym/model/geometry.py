@@ -38,7 +38,9 @@ def lengths_and_units(l: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
     A zero-length cable (anchor exactly at its exit point) gets a zero unit vector.
     """
-    length = np.linalg.norm(l, axis=-1)
+    length = np.sqrt(np.einsum("...k,...k->...", l, l))
+    if np.all(length > 0.0):
+        return length, l / length[..., None]
     with np.errstate(invalid="ignore", divide="ignore"):
         u = np.where(length[..., None] > 0.0, l / length[..., None], 0.0)
     return length, u

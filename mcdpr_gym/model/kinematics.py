@@ -40,12 +40,8 @@ def sym3_eigvals(A: np.ndarray) -> np.ndarray:
 
 
 def gram(J: np.ndarray) -> np.ndarray:
-    """``JᵀJ`` for ``J (..., m, 3)``, shape ``(..., 3, 3)`` (six sums of products, no einsum)."""
-    x, y, z = J[..., 0], J[..., 1], J[..., 2]
-    xx, yy, zz = (x * x).sum(-1), (y * y).sum(-1), (z * z).sum(-1)
-    xy, xz, yz = (x * y).sum(-1), (x * z).sum(-1), (y * z).sum(-1)
-    return np.stack([np.stack([xx, xy, xz], -1), np.stack([xy, yy, yz], -1),
-                     np.stack([xz, yz, zz], -1)], -2)
+    """``JᵀJ`` for ``J (..., m, 3)``, shape ``(..., 3, 3)``."""
+    return np.matmul(np.swapaxes(J, -1, -2), J)
 
 
 def gamma_k(J: np.ndarray) -> np.ndarray:
