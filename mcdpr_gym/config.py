@@ -80,7 +80,7 @@ class RobotConfig:
 
     base_radius: float = 0.2  # r_m [m], Table 1
     exit_heights: tuple[float, float] = (0.3, 1.5)  # h_1 < h_2 of A_1j, A_2j [m]
-    base_mass: float = 30.0  # [kg]
+    base_mass: float = 40.0  # [kg]
     com_offset: tuple[float, float, float] = (0.0, 0.0, 0.36)  # g_j in the base frame [m]
     wheel_contacts: tuple[tuple[float, float], ...] = (
         (0.15, 0.0), (-0.08, 0.16), (-0.08, -0.16))  # C_1..3 in the base frame [m]

@@ -41,7 +41,8 @@ def _brute_force_feasible(cs, robot):
 
 def test_lp_agrees_with_brute_force(robot):
     rng = np.random.default_rng(11)
-    bases, P = random_states(rng, 120)
+    bases, P = random_states(rng, 160)
+    P[::2, 2] = rng.uniform(0.2, 1.7, 80)  # half of them anywhere from low to above the exits
     checked = feasible = 0
     for b, p in zip(bases, P, strict=True):
         cs = cable_state(b, p, robot)

@@ -1,0 +1,49 @@
+"""docs/model.md's tables must say what the code does."""
+
+from __future__ import annotations
+
+import json
+import re
+from dataclasses import asdict
+from pathlib import Path
+
+from mcdpr_gym.config import get_preset
+from mcdpr_gym.model.statics import LEVER_REF
+
+DOC = Path(__file__).resolve().parents[1] / "docs" / "model.md"
+
+
+def _table_rows(text: str, header: str) -> dict[str, str]:
+    section = text.split(header, 1)[1].split("\n## ", 1)[0]
+    rows = {}
+    for line in section.splitlines():
+        m = re.match(r"^\| ([a-zA-Z_]+) \| (.+?) \| (.+?) \|", line)
+        if m and m.group(1) != "key":
+            rows[m.group(1)] = m.group(2)
+    return rows
+
+
+def _same(doc_value: str, code_value) -> bool:
+    if doc_value == "cube corners":
+        return True
+    return json.loads(doc_value) == json.loads(json.dumps(code_value))
+
+
+def test_parameter_table_matches_the_paper_preset():
+    rows = _table_rows(DOC.read_text(), "## Parameters of the `paper` preset")
+    params = get_preset("paper").to_params()
+    assert set(rows) == set(params)
+    for key, value in params.items():
+        assert _same(rows[key], value), (key, rows[key], value)
+
+
+def test_scene_table_matches_the_scene_config():
+    rows = _table_rows(DOC.read_text(), "## Scene of the `paper` preset")
+    scene = asdict(get_preset("paper").scene)
+    assert set(rows) == set(scene)
+    for key, value in scene.items():
+        assert _same(rows[key], value), (key, rows[key], value)
+
+
+def test_lever_reference_is_documented():
+    assert f"m_Cn ≤ −s · {LEVER_REF:g} m" in DOC.read_text()
