@@ -25,9 +25,10 @@ import numpy as np
 from scipy.optimize import linprog
 
 from mcdpr_gym.config import RobotConfig
-from mcdpr_gym.model.tipping import ftp_polygon, tipping_moments
+from mcdpr_gym.model.tipping import ftp_area, ftp_polygon, tipping_moments
 
 LEVER_REF = 1.0  # [m] converts tipping moments [N·m] into the margin's newtons
+BASE_PAIRS_IDX = ((0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3))
 MARGIN_FLOOR = -1.0e4  # [N] lower bound of the LP margin variable (keeps the LP bounded)
 
 
@@ -183,3 +184,68 @@ def tension_distribution(u: np.ndarray, c0: np.ndarray, C: np.ndarray,
         method[k] = "lp" if res.feasible else "infeasible"
     return TensionResult(tensions=t.reshape(lead + (8,)), feasible=feasible.reshape(lead),
                          method=method.reshape(lead))
+
+
+def wrench_capacity_margin(u: np.ndarray, c0: np.ndarray, C: np.ndarray, robot: RobotConfig,
+                           chunk: int = 256) -> np.ndarray:
+    """Batched, exact eq. 7 test: signed distance [N] of the weight to the available wrench set.
+
+    The tensions that keep every base upright form the product of the four feasible tension
+    polygons ``F_j``, so the wrenches the cables can hold form the Minkowski sum
+    ``Z = Σ_j W_j F_j`` of four planar polygons in R³ (``W_j``: the base's two unit vectors).
+    A facet of ``Z`` is either a whole summand (normal ``u_0j × u_1j``) or the sum of two edges of
+    different summands (normal ``W_j e × W_k e'``), so ``f = −m_e g`` lies in ``Z`` iff
+    ``cᵀ f < h_Z(c) = Σ_j max_{v ∈ F_j} (W_jᵀ c)ᵀ v`` for those few hundred normals ``c``.
+
+    Returns ``min_c (h_Z(c) − cᵀ f)`` over unit normals of both signs, shape ``(...)``: the
+    distance from ``f`` to the boundary of ``Z`` when positive (the wrench capacity margin, the
+    criterion of Rasheed et al.'s Iterative Algorithm); negative or ``-inf`` when infeasible.
+    Positive exactly where :func:`wrench_feasibility` finds ``s* > 0`` (the interior of the
+    product polytope maps onto the interior of ``Z`` when ``W`` has rank 3), at a fraction of its
+    cost: all states in a few vectorised products instead of one LP each.
+    """
+    lead = u.shape[:-2]
+    u2 = np.reshape(np.asarray(u, dtype=float), (-1, 8, 3))
+    c02 = np.reshape(np.broadcast_to(c0, lead + (4, 3)), (-1, 4, 3))
+    C2 = np.reshape(np.broadcast_to(C, lead + (4, 3, 2)), (-1, 4, 3, 2))
+    out = np.empty(u2.shape[0])
+    for k in range(0, u2.shape[0], chunk):
+        sl = slice(k, k + chunk)
+        out[sl] = _capacity_chunk(u2[sl], c02[sl], C2[sl], robot)
+    return out.reshape(lead)
+
+
+def _capacity_chunk(u: np.ndarray, c0: np.ndarray, C: np.ndarray, robot: RobotConfig
+                    ) -> np.ndarray:
+    V, k = ftp_polygon(c0, C, robot.t_min, robot.t_max)  # (S, 4, 7, 2), (S, 4)
+    K = max(int(k.max()), 1)
+    V = V[..., :K, :]
+    S = V.shape[0]
+    idx = np.arange(K)
+    # pad unused vertex slots with vertex 0: duplicates change no support value
+    pad = idx >= k[..., None]
+    V = np.where(pad[..., None], V[..., :1, :], V)
+    nxt = np.where(idx + 1 < k[..., None], idx + 1, 0)
+    E2 = np.take_along_axis(V, nxt[..., None], axis=-2) - V  # padded slots give zero edges
+    Wj = np.swapaxes(u.reshape(S, 4, 2, 3), -1, -2)  # (S, 4, 3, 2)
+    E3 = np.matmul(E2, np.swapaxes(Wj, -1, -2))  # (S, 4, K, 3)
+    normals = [np.cross(u[:, 0::2], u[:, 1::2])]  # (S, 4, 3): the summands' planes
+    for j, m in BASE_PAIRS_IDX:
+        normals.append(np.cross(E3[:, j, :, None, :], E3[:, m, None, :, :]).reshape(S, K * K, 3))
+    cand = np.concatenate(normals, axis=1)  # (S, Nc, 3)
+    norm = np.linalg.norm(cand, axis=-1)
+    good = norm > 1e-12
+    # replace degenerate normals by the first good one of the same state (a harmless duplicate)
+    first = np.argmax(good, axis=-1)
+    fill = np.take_along_axis(cand, first[:, None, None], axis=1)
+    cand = np.where(good[..., None], cand / np.where(good, norm, 1.0)[..., None], fill /
+                    np.maximum(np.take_along_axis(norm, first[:, None], axis=1), 1e-300)[..., None])
+    proj = np.matmul(cand[:, None, :, :], Wj)  # (S, 4, Nc, 2)
+    dots = np.matmul(proj, np.swapaxes(V, -1, -2))  # (S, 4, Nc, K)
+    h_plus = np.sum(np.max(dots, axis=-1), axis=1)  # (S, Nc)
+    h_minus = -np.sum(np.min(dots, axis=-1), axis=1)
+    cf = cand @ (-robot.ee_weight)
+    margin = np.min(np.minimum(h_plus - cf, h_minus + cf), axis=-1)
+    area_ok = np.all(ftp_area(c0, C, robot.t_min, robot.t_max) > 0.0, axis=-1)
+    lam_min = np.linalg.eigvalsh(np.matmul(np.swapaxes(u, -1, -2), u))[:, 0]
+    return np.where(area_ok & (lam_min > 1e-9) & good.any(axis=-1), margin, -np.inf)

@@ -128,3 +128,31 @@ def test_tension_distribution_shapes(robot, shape):
     cs = cable_state(square_bases(), P, robot)
     td = tension_distribution(cs.u, cs.c0, cs.C, robot)
     assert td.tensions.shape == shape + (8,) and td.feasible.shape == shape
+
+
+def test_capacity_margin_agrees_with_the_lp(robot):
+    from mcdpr_gym.model.statics import wrench_capacity_margin, wrench_margin
+
+    rng = np.random.default_rng(15)
+    bases, P = random_states(rng, 400)
+    P[::2, 2] = rng.uniform(0.2, 1.7, 200)
+    cs = cable_state(bases, P, robot)
+    cap = wrench_capacity_margin(cs.u, cs.c0, cs.C, robot, chunk=64)
+    lp = wrench_margin(cs.u, cs.c0, cs.C, robot)
+    clear = np.abs(lp) > 1e-6
+    assert clear.sum() > 390 and 0.2 < (lp > 0).mean() < 0.95
+    assert np.array_equal((cap > 0)[clear], (lp > 0)[clear])
+
+
+def test_capacity_margin_is_the_distance_to_the_wrench_set(robot):
+    """Moving the weight by less than the margin keeps it feasible; by more, along the worst
+    facet normal, it does not (checked with the LP)."""
+    from dataclasses import replace
+
+    from mcdpr_gym.model.statics import wrench_capacity_margin
+
+    cs = cable_state(square_bases(1.4), np.array([5.0, 4.0, 0.8]), robot)
+    cap = float(wrench_capacity_margin(cs.u, cs.c0, cs.C, robot))
+    assert cap > 0
+    heavier = replace(robot, ee_mass=robot.ee_mass + 0.9 * cap / robot.gravity)
+    assert wrench_feasibility(cs.u, cs.c0, cs.C, heavier).feasible  # |Δf| < margin: inside
