@@ -18,7 +18,7 @@ speeds [rad/s].
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.interpolate import BSpline, make_interp_spline
@@ -29,7 +29,6 @@ DEGREE = 5  # quintic splines
 WHEEL_RADIUS = 0.05  # radius of the driven wheels [m]; our choice (the paper gives none)
 DEFAULT_TRACK = 0.32  # distance between the driven-wheel contacts of the paper preset [m]
 REST_TOL = 1e-12  # two consecutive waypoints closer than this (max-norm) [m] are "identical"
-_REST_BC = ([(1, 0.0), (2, 0.0)], [(1, 0.0), (2, 0.0)])  # v = a = 0 at both ends
 
 
 @dataclass(frozen=True, eq=False)
@@ -38,13 +37,18 @@ class PathSpline:
 
     ``spline`` is a degree-5 :class:`scipy.interpolate.BSpline` with values of shape (d,), or
     ``None`` for a constant path (then ``start`` is the point). Knots of multiplicity 6 join
-    independent rest-to-rest pieces.
+    independent rest-to-rest pieces. On the rest intervals ``holds`` (H, 2) [s] the path is
+    exactly ``hold_points`` (H, d) [m] (no round-off of the spline), and at ``t <= t0`` /
+    ``t >= t1`` exactly ``start`` / ``end``.
     """
 
     t0: float  # start time [s]
     t1: float  # end time [s]
     spline: BSpline | None
     start: np.ndarray  # (d,) position at t0 [m]
+    end: np.ndarray  # (d,) position at t1 [m]
+    holds: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))  # (H, 2) [s]
+    hold_points: np.ndarray | None = None  # (H, d) [m]; None: no holds
 
     @property
     def dim(self) -> int:
@@ -62,13 +66,21 @@ class PathSpline:
         t = np.asarray(t, dtype=float)
         shape = t.shape + (self.dim,)
         if self.spline is None:
-            if nu > 0:
-                return np.zeros(shape)
-            return np.broadcast_to(self.start, shape).copy()
-        tc = np.clip(t, self.t0, self.t1)
-        out = np.asarray(self.spline(tc.ravel(), nu)).reshape(shape)
-        if nu > 0:
-            out[(t < self.t0) | (t > self.t1)] = 0.0
+            out = np.zeros(shape)
+        else:
+            tc = np.clip(t, self.t0, self.t1)
+            out = np.asarray(self.spline(tc.ravel(), nu)).reshape(shape)
+        points = [self.start, self.end]
+        masks = [t <= self.t0, t >= self.t1]
+        if self.hold_points is not None and self.hold_points.shape[0]:
+            idx = np.searchsorted(self.holds[:, 0], t, side="right") - 1
+            inside = (idx >= 0) & (t <= self.holds[np.maximum(idx, 0), 1])
+            points.append(self.hold_points[np.maximum(idx, 0)][inside])
+            masks.append(inside)
+        if self.spline is None:
+            points, masks = [self.start], [np.ones(t.shape, dtype=bool)]
+        for p, mask in zip(points, masks, strict=True):
+            out[mask] = p if nu == 0 else 0.0
         return out
 
 
@@ -129,7 +141,9 @@ def _rest_to_rest_piece(t: np.ndarray, points: np.ndarray) -> BSpline:
         knots = np.r_[np.full(DEGREE + 1, t[0]), np.full(DEGREE + 1, t[1])]
         coef = np.repeat(points, 3, axis=0)
         return BSpline(knots, coef, DEGREE)
-    return make_interp_spline(t, points, k=DEGREE, bc_type=_REST_BC, axis=0)
+    zero = np.zeros(points.shape[1:])
+    rest = [(1, zero), (2, zero)]  # v = a = 0
+    return make_interp_spline(t, points, k=DEGREE, bc_type=(rest, rest), axis=0)
 
 
 def _concat(pieces: list[BSpline]) -> BSpline:
@@ -150,9 +164,9 @@ def fit_path(t: np.ndarray, xy: np.ndarray) -> PathSpline:
     """
     t, xy = _check_path(t, xy)
     if t.shape[0] == 1:
-        return PathSpline(float(t[0]), float(t[0]), None, xy[0].copy())
+        return PathSpline(float(t[0]), float(t[0]), None, xy[0].copy(), xy[0].copy())
     spline = _rest_to_rest_piece(t, xy)
-    return PathSpline(float(t[0]), float(t[-1]), spline, xy[0].copy())
+    return PathSpline(float(t[0]), float(t[-1]), spline, xy[0].copy(), xy[-1].copy())
 
 
 def split_at_rests(points: np.ndarray, tol: float = REST_TOL) -> list[tuple[int, int, bool]]:
@@ -184,14 +198,18 @@ def fit_rest_path(t: np.ndarray, points: np.ndarray, tol: float = REST_TOL) -> P
     t, points = _check_path(t, points)
     parts = split_at_rests(points, tol)
     if not parts:
-        return PathSpline(float(t[0]), float(t[0]), None, points[0].copy())
-    pieces = []
+        return PathSpline(float(t[0]), float(t[0]), None, points[0].copy(), points[0].copy())
+    pieces, holds, hold_points = [], [], []
     for a, b, moving in parts:
         if moving:
             pieces.append(_rest_to_rest_piece(t[a:b + 1], points[a:b + 1]))
         else:
             pieces.append(_hold_piece(float(t[a]), float(t[b]), points[a]))
-    return PathSpline(float(t[0]), float(t[-1]), _concat(pieces), points[0].copy())
+            holds.append((t[a], t[b]))
+            hold_points.append(points[a])
+    return PathSpline(float(t[0]), float(t[-1]), _concat(pieces), points[0].copy(),
+                      points[-1].copy(), np.array(holds).reshape(-1, 2),
+                      np.array(hold_points).reshape(-1, points.shape[1]))
 
 
 def fit_base_path(t: np.ndarray, xy: np.ndarray, tol: float = REST_TOL) -> PathSpline:

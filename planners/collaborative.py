@@ -1,0 +1,209 @@
+"""The collaborative planner end to end: bases (RRT), end-effector (grid search), smoothing.
+
+:func:`plan_scenario` is what ``mcdpr plan`` runs. The stages are the paper's: the adaptive
+goal-biased RRT of :mod:`planners.rrt` finds the bases' path; Algorithm 4 (or its DP variant)
+places the end-effector at every waypoint; quintic splines (:mod:`planners.smoothing`) turn the
+waypoints into a trajectory at ``ΔT`` per segment. The sampled trajectory is then checked against
+every constraint; where a spline breaks one, the segment gets an extra knot and the spline is
+fitted again. A plan is ``success`` only if its dense trajectory passes.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from mcdpr_gym.config import Preset
+from mcdpr_gym.model.constraints import CONSTRAINTS, arena_margin, base_separation_margin
+from mcdpr_gym.model.indices import cable_state, performance
+from mcdpr_gym.model.statics import tension_distribution
+from mcdpr_gym.plan import Plan
+from mcdpr_gym.scenario import Scenario, validate_scenario
+from planners.ee_search import Cells, dp_path, search
+from planners.rrt import BaseRRT
+from planners.samplers import AdaptiveSampler, GoalBiasSampler, Sampler
+from planners.smoothing import Trajectory, insert_midpoints, sample_trajectory, track_width
+from planners.validity import Checker
+
+DENSE_PER_SEGMENT = 4  # samples of the dense re-check per ΔT
+REPAIR_ROUNDS = 4
+
+SamplerFactory = Callable[[Preset], Sampler]
+
+PLANNERS: dict[str, SamplerFactory] = {
+    "adaptive-rrt": lambda preset: AdaptiveSampler(),
+    "goal-bias-rrt": lambda preset: GoalBiasSampler(p=preset.planner.goal_bias),
+}
+
+
+@dataclass
+class PlanOptions:
+    """Choices of the pipeline beyond the paper's parameters."""
+
+    ee_mode: str = "dp"  # "dp" (whole path at once) or "greedy" (Algorithm 4 per waypoint)
+    ee_candidates: int = 6  # cells kept per waypoint for the DP
+    ee_max_step: float = 0.3  # bound on the end-effector step between waypoints (DP) [m]
+
+    def __post_init__(self) -> None:
+        if self.ee_mode not in ("dp", "greedy"):
+            raise ValueError(f"ee_mode = {self.ee_mode!r}: expected 'dp' or 'greedy'")
+
+
+def _fail(plan: Plan, message: str) -> Plan:
+    plan.success, plan.message = False, message
+    return plan
+
+
+def ee_path(checker: Checker, bases: np.ndarray, options: PlanOptions) -> tuple[
+        np.ndarray | None, str]:
+    """End-effector waypoints ``(Q, 3)`` for base waypoints ``(Q, 4, 3)``, or None and why."""
+    scn, step = checker.scenario, checker.preset.planner.grid_step
+    Q = len(bases)
+    k = options.ee_candidates if options.ee_mode == "dp" else 1
+    cands: list[Cells] = []
+    for q in range(Q):
+        if q == 0 or (q == Q - 1 and scn.ee_goal is not None):
+            P = np.asarray(scn.ee_start if q == 0 else scn.ee_goal, dtype=float)[None]
+            cands.append(Cells(P, performance(bases[q], P, checker.preset.robot)[2]))
+            continue
+        cells = search(checker, bases[q], step, k=k)
+        if len(cells.P) == 0:
+            return None, f"no feasible end-effector cell at waypoint {q} (eq. 5–7)"
+        cands.append(cells)
+    if options.ee_mode == "dp":
+        for bound in (options.ee_max_step, 2 * options.ee_max_step, np.inf):
+            idx = dp_path(cands, scn.ee_start, scn.ee_goal, bound)
+            if idx is not None:
+                return np.array([c.P[i] for c, i in zip(cands, idx, strict=True)]), ""
+    return np.array([c.P[0] for c in cands]), ""
+
+
+def dense_violations(checker: Checker, traj: Trajectory) -> tuple[np.ndarray, str]:
+    """Samples of the trajectory that break a constraint, and a message naming the first one."""
+    preset, scn = checker.preset, checker.scenario
+    B, P = traj.bases, traj.ee
+    bad = np.zeros(len(B), dtype=bool)
+    names = np.full(len(B), "", dtype=object)
+    xy = B[..., :2]
+    d_obs = np.linalg.norm(xy[:, :, None, :] - scn.obstacles[None, None, :, :2], axis=-1)
+    checks = {
+        "base_separation": base_separation_margin(xy, preset.constraints.L_m).min(-1) <= 0,
+        "base_obstacle": np.any(d_obs <= preset.robot.base_radius + scn.obstacles[:, 2], (1, 2)),
+        "arena": arena_margin(xy, scn.arena, preset.robot.base_radius).min(-1) < 0,
+    }
+    ee = np.full(len(B), np.inf)
+    for k in range(0, len(B), 512):  # eq. 5–7, bases batched with their end-effector
+        ee[k: k + 512] = checker.ee_margins(B[k: k + 512], P[k: k + 512])
+    checks["cable_obstacle / cable_length / wrench"] = ee <= 0
+    for name, flags in checks.items():
+        names[flags & ~bad] = name
+        bad |= flags
+    if not bad.any():
+        return bad, ""
+    first = int(np.flatnonzero(bad)[0])
+    eqs = ", ".join(f"eq. {CONSTRAINTS[n].eq}" for n in str(names[first]).split(" / "))
+    return bad, f"dense trajectory breaks {names[first]} ({eqs}) at t = {traj.t[first]:.2f} s"
+
+
+def smooth_and_check(checker: Checker, t: np.ndarray, bases_xy: np.ndarray, ee: np.ndarray,
+                     theta0: np.ndarray) -> tuple[Trajectory, np.ndarray, np.ndarray, int, str]:
+    """Splines, dense re-check and repair by extra knots; returns the trajectory, the (possibly
+    refined) waypoints, the repair rounds used and a message ('' when the trajectory passes)."""
+    dt = checker.preset.planner.dt
+    track = track_width(checker.preset.robot)
+    msg = ""
+    for round_ in range(REPAIR_ROUNDS + 1):
+        traj = sample_trajectory(t, bases_xy, ee, theta0, dt / DENSE_PER_SEGMENT, track=track)
+        bad, msg = dense_violations(checker, traj)
+        if not bad.any():
+            return traj, bases_xy, ee, round_, ""
+        if round_ == REPAIR_ROUNDS:
+            break
+        seg = np.unique(np.clip(np.floor(traj.t[bad] / dt).astype(int), 0, len(t) - 2))
+        seg = np.unique(np.concatenate([seg, np.clip(seg - 1, 0, None),
+                                        np.clip(seg + 1, None, len(t) - 2)]))
+        _, bases_xy = insert_midpoints(t, bases_xy, seg)
+        t, ee = insert_midpoints(t, ee, seg)
+    return traj, bases_xy, ee, REPAIR_ROUNDS, msg
+
+
+def plan_scenario(scenario: Scenario, planner: str = "adaptive-rrt", seed: int = 0,
+                  time_limit: float = 10.0, preset: Preset | None = None,
+                  options: PlanOptions | None = None, sampler: Sampler | None = None) -> Plan:
+    """Plan the bases and the end-effector for ``scenario``.
+
+    Raises ``ValueError`` for bad input (unknown planner, invalid scenario: the message names the
+    base, obstacle and constraint). A search that fails in the budget returns a plan with
+    ``success = False`` and a message saying why. ``sampler`` overrides the planner's sampler
+    (the injection point for learned samplers).
+    """
+    t_start = time.perf_counter()
+    if planner not in PLANNERS:
+        raise ValueError(f"planner {planner!r}: unknown; expected one of {', '.join(PLANNERS)}")
+    if not time_limit > 0:
+        raise ValueError(f"time_limit = {time_limit!r}: expected a positive number of seconds")
+    preset = preset or scenario.resolve()
+    options = options or PlanOptions()
+    validate_scenario(scenario, preset)
+    sampler = sampler or PLANNERS[planner](preset)
+    rng = np.random.default_rng(seed)
+    checker = Checker(scenario, preset)
+    plan = Plan(planner=planner, scenario=scenario, params=preset.to_params(), seed=seed)
+    rrt = BaseRRT(checker, preset, sampler).solve(rng, time_limit)
+    tree = rrt.tree
+    plan.stats = {"sampler": sampler.name, "iterations": rrt.iterations, "nodes": tree.n}
+    plan.timing = {"rrt_s": rrt.time_s}
+
+    def finish(p: Plan) -> Plan:
+        p.stats["collision_checks"] = checker.collision_checks + checker.ee_checks
+        p.stats["base_checks"] = checker.collision_checks
+        p.stats["ee_checks"] = checker.ee_checks
+        p.timing["planning_time_s"] = time.perf_counter() - t_start
+        return p
+
+    if not rrt.success:
+        return finish(_fail(plan, rrt.message))
+    path = np.array(rrt.path)
+    bases = np.concatenate([tree.pos[path], tree.heading[path][..., None]], axis=-1)
+    t1 = time.perf_counter()
+    ee, why = ee_path(checker, bases, options)
+    plan.timing["ee_s"] = time.perf_counter() - t1
+    if ee is None:
+        return finish(_fail(plan, why))
+    t2 = time.perf_counter()
+    t_way = np.arange(len(path)) * preset.planner.dt
+    traj, bases_xy, ee, rounds, msg = smooth_and_check(
+        checker, t_way, bases[..., :2], ee, np.asarray(scenario.bases_start)[:, 2])
+    plan.timing["smoothing_s"] = time.perf_counter() - t2
+    _fill_waypoints(plan, checker, traj, bases_xy, ee)
+    plan.stats.update({"waypoints": len(ee), "repair_rounds": rounds,
+                       "dense_samples": len(traj.t), "path_length": plan.path_length,
+                       "gamma_avg": plan.gamma_avg, "duration_s": plan.duration})
+    if time.perf_counter() - t_start > time_limit:
+        return finish(_fail(plan, f"plan took longer than the time limit of {time_limit:g} s"))
+    if msg:
+        return finish(_fail(plan, msg))
+    plan.success = True
+    return finish(plan)
+
+
+def _fill_waypoints(plan: Plan, checker: Checker, traj: Trajectory, bases_xy: np.ndarray,
+                    ee: np.ndarray) -> None:
+    """Waypoints (with headings taken from the trajectory at their times) and the trajectory."""
+    robot = checker.preset.robot
+    dt = checker.preset.planner.dt
+    t_way = np.arange(len(ee)) * dt
+    idx = np.clip(np.searchsorted(traj.t, t_way - 1e-9), 0, len(traj.t) - 1)
+    theta = traj.bases[idx, :, 2]
+    bases = np.concatenate([bases_xy, theta[..., None]], axis=-1)
+    gk, gs, _ = performance(bases, ee, robot)
+    cs = cable_state(bases, ee, robot)
+    tensions = tension_distribution(cs.u, cs.c0, cs.C, robot).tensions
+    plan.waypoints = {"t": t_way, "bases": bases, "ee": ee, "gamma_k": gk, "gamma_s": gs,
+                      "tensions": tensions}
+    plan.trajectory = {"t": traj.t, "bases": traj.bases, "ee": traj.ee,
+                       "wheel_speeds": traj.wheel}
+    plan.__post_init__()

@@ -1,0 +1,237 @@
+"""Goal-biased RRT for the four bases (paper Algorithms 1 and 3), sampler-agnostic.
+
+The state is ``M = [m_1 … m_4] ∈ R⁸``. Each iteration: draw ``M_rand`` from the sampler, find
+``M_nearest`` among the vertices in range, ``Steer`` every base that has not arrived by at most
+``η`` towards its sample (arrived bases stay fixed; a base that comes within ``η/2`` of its goal
+snaps onto it), check eq. 2–4 and the arena on the new vertex and the straight move to it, and
+keep it only if some end-effector position satisfies eq. 5–7 for it (the *witness*); then choose
+the cheapest valid parent within ``r_c`` (RRT*-style, cost eq. 15). Once a base arrives, Nearest
+only considers descendants of that vertex (the paper's ``T.V[V_j …]``). The search stops when all
+four bases have arrived. See docs/planner.md for the step-by-step reconstruction.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from mcdpr_gym.config import Preset
+from planners.samplers import Sampler, SamplingContext
+from planners.validity import Checker
+
+SNAP = 0.5  # a base within SNAP·η of its goal moves onto it [-]
+
+
+def edge_cost(M0: np.ndarray, M1: np.ndarray) -> np.ndarray:
+    """Eq. 15 for one edge: summed distance [m] the four bases travel, batched over leading axes."""
+    return np.sum(np.linalg.norm(M1 - M0, axis=-1), axis=-1)
+
+
+@dataclass
+class Tree:
+    """Vertices of the search tree in preallocated, growing arrays."""
+
+    capacity: int = 1024
+    n: int = 0
+    pos: np.ndarray = field(init=False)  # (cap, 4, 2) [m]
+    direction: np.ndarray = field(init=False)  # (cap, 4, 2) last unit direction of travel
+    heading: np.ndarray = field(init=False)  # (cap, 4) [rad]
+    parent: np.ndarray = field(init=False)  # (cap,) −1 for the root
+    cost: np.ndarray = field(init=False)  # (cap,) eq. 15 from the root [m]
+    arrived: np.ndarray = field(init=False)  # (cap, 4) bool
+    goal_extended: np.ndarray = field(init=False)  # (cap, 4) bool
+    tries: np.ndarray = field(init=False)  # (cap, 4)
+    fails: np.ndarray = field(init=False)  # (cap, 4)
+    ee: np.ndarray = field(init=False)  # (cap, 3) end-effector witness [m]
+
+    def __post_init__(self) -> None:
+        c = self.capacity
+        self.pos = np.zeros((c, 4, 2))
+        self.direction = np.zeros((c, 4, 2))
+        self.heading = np.zeros((c, 4))
+        self.parent = np.full(c, -1)
+        self.cost = np.zeros(c)
+        self.arrived = np.zeros((c, 4), dtype=bool)
+        self.goal_extended = np.zeros((c, 4), dtype=bool)
+        self.tries = np.zeros((c, 4), dtype=np.int64)
+        self.fails = np.zeros((c, 4), dtype=np.int64)
+        self.ee = np.zeros((c, 3))
+
+    def _grow(self) -> None:
+        for name in ("pos", "direction", "heading", "parent", "cost", "arrived",
+                     "goal_extended", "tries", "fails", "ee"):
+            arr = getattr(self, name)
+            new = np.zeros((2 * len(arr),) + arr.shape[1:], dtype=arr.dtype)
+            new[: len(arr)] = arr
+            setattr(self, name, new)
+        self.capacity *= 2
+
+    def add(self, pos, direction, heading, parent, cost, arrived, ee) -> int:
+        """Append a vertex; returns its index."""
+        if self.n == self.capacity:
+            self._grow()
+        k = self.n
+        self.pos[k], self.direction[k], self.heading[k] = pos, direction, heading
+        self.parent[k], self.cost[k], self.arrived[k], self.ee[k] = parent, cost, arrived, ee
+        self.n += 1
+        return k
+
+    def path(self, leaf: int) -> list[int]:
+        """Vertex indices from the root to ``leaf``."""
+        out = [leaf]
+        while self.parent[out[-1]] >= 0:
+            out.append(int(self.parent[out[-1]]))
+        return out[::-1]
+
+
+@dataclass
+class RRTResult:
+    """Outcome of the base search."""
+
+    success: bool
+    message: str
+    tree: Tree
+    path: list[int]  # vertex indices root → goal (empty on failure)
+    iterations: int
+    time_s: float
+
+
+@dataclass
+class BaseRRT:
+    """Algorithm 1 with a pluggable sampler; ``witness`` finds an end-effector for a vertex."""
+
+    checker: Checker
+    preset: Preset
+    sampler: Sampler
+    max_iterations: int = 200_000
+
+    def _witness(self, bases: np.ndarray, guess: np.ndarray, final: bool) -> np.ndarray | None:
+        """An end-effector position satisfying eq. 5–7 for base poses ``(4, 3)``, or None.
+
+        Tries the parent's witness moved with the formation first, then a few points above the
+        formation's centre; for the final vertex, the scenario's ``ee_goal`` when it has one.
+        """
+        scn = self.checker.scenario
+        if final and scn.ee_goal is not None:
+            cands = np.asarray(scn.ee_goal, dtype=float)[None]
+        else:
+            c = bases[:, :2].mean(axis=0)
+            zs = np.array([0.6, 0.8, 1.0, 0.45, 1.2])
+            cands = np.vstack([guess[None], np.column_stack([np.tile(c, (len(zs), 1)), zs])])
+        first = self.checker.ee_margins(bases, cands[:1])
+        if first[0] > 0.0:
+            return cands[0]
+        if len(cands) == 1:
+            return None
+        m = self.checker.ee_margins(bases, cands[1:])
+        ok = np.flatnonzero(m > 0.0)
+        return cands[1 + ok[0]] if ok.size else None
+
+    def _steer(self, tree: Tree, near: int, M_rand: np.ndarray, goal: np.ndarray
+               ) -> tuple[np.ndarray, np.ndarray]:
+        """Algorithm 3: new positions ``(4, 2)`` and arrival flags ``(4,)``."""
+        eta = self.preset.planner.eta
+        M0 = tree.pos[near]
+        d = M_rand - M0
+        n = np.linalg.norm(d, axis=-1, keepdims=True)
+        step = np.where(n > eta, d * (eta / np.where(n > 0, n, 1.0)), d)
+        M1 = np.where(tree.arrived[near][:, None], M0, M0 + step)
+        snap = np.linalg.norm(M1 - goal, axis=-1) <= SNAP * eta
+        M1 = np.where(snap[:, None], goal, M1)
+        return M1, tree.arrived[near] | snap
+
+    def _poses(self, tree: Tree, parent: int, M1: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Directions of travel and headings at a new vertex reached from ``parent``."""
+        d = M1 - tree.pos[parent]
+        n = np.linalg.norm(d, axis=-1)
+        moving = n > 1e-12
+        direction = np.where(moving[:, None], d / np.where(moving, n, 1.0)[:, None],
+                             tree.direction[parent])
+        heading = np.where(moving, np.arctan2(d[:, 1], d[:, 0]), tree.heading[parent])
+        return direction, heading
+
+    def _edge_ok(self, tree: Tree, parent: int, M1: np.ndarray) -> np.ndarray:
+        """Per-base violation flags of the move ``parent → M1`` (eq. 2–4, arena)."""
+        M0 = tree.pos[parent]
+        bad = self.checker.move_violations(M0, M1)
+        return bad | self.checker.turn_violations(tree.direction[parent], M0, M1)
+
+    def _choose_parent(self, tree: Tree, near: int, M1: np.ndarray, arrived: np.ndarray,
+                       lo: int) -> int:
+        """RRT*-style choice of the cheapest valid parent within ``r_c`` (lines 12–20).
+
+        Candidates keep every base's step within ``η`` and may not un-arrive a base.
+        """
+        idx = np.arange(lo, tree.n)
+        steps = np.linalg.norm(tree.pos[idx] - M1, axis=-1)  # (n, 4)
+        ok = ~np.any(tree.arrived[idx] & ~arrived, axis=-1)
+        ok &= np.all(steps <= self.preset.planner.eta * (1 + 1e-9), axis=-1)
+        ok &= steps.sum(axis=-1) <= self.preset.planner.r_c
+        cand = idx[ok]
+        if cand.size <= 1:
+            return near
+        total = tree.cost[cand] + steps[ok].sum(axis=-1)
+        best_cost = tree.cost[near] + float(edge_cost(tree.pos[near], M1))
+        for k, c in zip(cand[np.argsort(total, kind="stable")], np.sort(total, kind="stable"),
+                        strict=True):
+            if c >= best_cost - 1e-12:
+                break
+            if not self._edge_ok(tree, int(k), M1).any():
+                return int(k)
+        return near
+
+    def solve(self, rng: np.random.Generator, time_limit: float) -> RRTResult:
+        """Grow the tree until all bases arrive, the time limit [s] or the iteration cap."""
+        t0 = time.perf_counter()
+        scn = self.checker.scenario
+        goal = np.asarray(scn.bases_goal, dtype=float)
+        tree = Tree()
+        start = np.asarray(scn.bases_start, dtype=float)
+        root = tree.add(start[:, :2], np.zeros((4, 2)), start[:, 2], -1, 0.0,
+                        np.linalg.norm(start[:, :2] - goal, axis=-1) < 1e-12, scn.ee_start)
+        latest, lo = root, 0
+        ctx = SamplingContext(goal=goal, lower=self.checker.lower, upper=self.checker.upper,
+                              r_gc=self.preset.planner.r_gc, parent=root, positions=tree.pos,
+                              goal_extended=tree.goal_extended, tries=tree.tries,
+                              fails=tree.fails, active_from=0)
+        it = 0
+        while it < self.max_iterations:
+            it += 1
+            if time.perf_counter() - t0 > time_limit:
+                return RRTResult(False, f"no plan within the time limit of {time_limit:g} s "
+                                 f"({it - 1} iterations, {tree.n} vertices)", tree, [], it - 1,
+                                 time.perf_counter() - t0)
+            ctx.parent, ctx.active_from = latest, lo
+            ctx.positions, ctx.goal_extended = tree.pos, tree.goal_extended
+            ctx.tries, ctx.fails = tree.tries, tree.fails
+            M_rand = self.sampler.sample(rng, ctx)
+            tree.goal_extended[latest] |= np.all(M_rand == goal, axis=-1)
+            near = lo + int(np.argmin(edge_cost(tree.pos[lo: tree.n], M_rand)))
+            M1, arrived = self._steer(tree, near, M_rand, goal)
+            moving = ~tree.arrived[near]
+            tree.tries[near] += moving
+            if np.allclose(M1, tree.pos[near]):
+                continue
+            bad = self._edge_ok(tree, near, M1)
+            if bad.any():
+                tree.fails[near] += bad & moving
+                continue
+            parent = self._choose_parent(tree, near, M1, arrived, lo)
+            direction, heading = self._poses(tree, parent, M1)
+            bases = np.column_stack([M1, heading])
+            final = bool(arrived.all())
+            ee = self._witness(bases, tree.ee[parent], final)
+            if ee is None:
+                tree.fails[near] += moving
+                continue
+            cost = tree.cost[parent] + float(edge_cost(tree.pos[parent], M1))
+            k = tree.add(M1, direction, heading, parent, cost, arrived, ee)
+            latest = k
+            if np.any(arrived & ~tree.arrived[parent]):
+                lo = k  # Nearest now searches the descendants of this vertex only
+            if final:
+                return RRTResult(True, "", tree, tree.path(k), it, time.perf_counter() - t0)
+        return RRTResult(False, f"no plan within {self.max_iterations} iterations", tree, [], it,
+                         time.perf_counter() - t0)

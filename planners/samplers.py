@@ -1,0 +1,116 @@
+"""Samplers of base configurations ``M_rand (4, 2)``: the RRT's one injection point.
+
+A sampler sees the tree through a :class:`SamplingContext` — including the per-vertex extension
+statistics that the adaptive sampler (paper Algorithm 2) needs — and draws from the random
+generator it is given (never a global one). A learned sampler plugs in the same way.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+
+@dataclass
+class SamplingContext:
+    """What a sampler may look at: the goal, the base workspace and the tree's statistics."""
+
+    goal: np.ndarray  # (4, 2) base goals [m]
+    lower: np.ndarray  # (2,) lower corner of the base workspace W_m [m]
+    upper: np.ndarray  # (2,) upper corner [m]
+    r_gc: float  # initial goal-circle radius [m] (Table 1)
+    parent: int  # index of M_parent: the latest vertex added to the tree
+    positions: np.ndarray  # (V, 4, 2) vertex positions [m]
+    goal_extended: np.ndarray  # (V, 4) bool: extension towards goal j tried from vertex
+    tries: np.ndarray  # (V, 4) extensions attempted from each vertex, per base
+    fails: np.ndarray  # (V, 4) of which failed, per base
+    active_from: int  # vertices before this index are outside Nearest's range
+
+
+class Sampler(Protocol):
+    """Draws ``M_rand``; ``name`` appears in the plan's stats."""
+
+    name: str
+
+    def sample(self, rng: np.random.Generator, ctx: SamplingContext) -> np.ndarray:
+        """A base configuration ``(4, 2)`` [m]."""
+        ...
+
+
+def uniform_bases(rng: np.random.Generator, ctx: SamplingContext) -> np.ndarray:
+    """``Uniform(W_m)`` for all four bases, ``(4, 2)`` [m]."""
+    return rng.uniform(ctx.lower, ctx.upper, size=(4, 2))
+
+
+def in_circle(rng: np.random.Generator, centre: np.ndarray, radius: float) -> np.ndarray:
+    """A point drawn uniformly in the disc of ``radius`` [m] around ``centre (2,)``."""
+    r = radius * np.sqrt(rng.uniform())
+    a = rng.uniform(0.0, 2.0 * np.pi)
+    return centre + r * np.array([np.cos(a), np.sin(a)])
+
+
+@dataclass
+class UniformSampler:
+    """Plain RRT sampling: every base uniform in the workspace."""
+
+    name: str = "uniform"
+
+    def sample(self, rng: np.random.Generator, ctx: SamplingContext) -> np.ndarray:
+        return uniform_bases(rng, ctx)
+
+
+@dataclass
+class GoalBiasSampler:
+    """The paper's "without adaptive sampling" variant: ``M_goal`` with probability ``p``."""
+
+    p: float = 0.5
+    name: str = "goal-bias"
+
+    def sample(self, rng: np.random.Generator, ctx: SamplingContext) -> np.ndarray:
+        if rng.uniform() < self.p:
+            return ctx.goal.copy()
+        return uniform_bases(rng, ctx)
+
+
+@dataclass
+class AdaptiveSampler:
+    """Adaptive goal-biased sampling (paper Algorithm 2, as reconstructed in docs/planner.md).
+
+    Per base j, from the latest vertex ``M_parent``: if the goal has not yet been tried from it
+    (``Goal_extended[j]`` false), ``m_rand_j = m_goal_j`` — a greedy step. Otherwise, with the
+    probability of the parent's failure rate for base j, ``Uniform(W_m)`` (explore when stuck);
+    else ``GoalCircle(m_goal_j, r_gc_j)`` with ``r_gc_j = max(r_gc, ‖m_goal_j − m_r_j‖)``, where
+    ``m_r_j`` is base j at the vertex with the highest failure rate for j: the circle widens to
+    reach where the tree is stuck.
+    """
+
+    name: str = "adaptive"
+
+    def sample(self, rng: np.random.Generator, ctx: SamplingContext) -> np.ndarray:
+        out = np.empty((4, 2))
+        p = ctx.parent
+        for j in range(4):
+            if not ctx.goal_extended[p, j]:
+                out[j] = ctx.goal[j]
+                continue
+            rate = ctx.fails[p, j] / max(1, ctx.tries[p, j])
+            if rng.uniform() < rate:
+                out[j] = rng.uniform(ctx.lower, ctx.upper)
+            else:
+                out[j] = in_circle(rng, ctx.goal[j], self._radius(ctx, j))
+        return np.clip(out, ctx.lower, ctx.upper)
+
+    @staticmethod
+    def _radius(ctx: SamplingContext, j: int) -> float:
+        lo = ctx.active_from
+        tries = ctx.tries[lo:, j]
+        rates = ctx.fails[lo:, j] / np.maximum(1, tries)
+        if not np.any(rates > 0.0):
+            return ctx.r_gc
+        worst = lo + int(np.argmax(rates))
+        return max(ctx.r_gc, float(np.linalg.norm(ctx.goal[j] - ctx.positions[worst, j])))
+
+
+SAMPLERS = {"uniform": UniformSampler, "goal-bias": GoalBiasSampler, "adaptive": AdaptiveSampler}

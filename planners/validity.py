@@ -1,0 +1,117 @@
+"""Validity of base states and moves (eq. 2–4, the arena) and end-effector witnesses (eq. 5–7).
+
+The checker is the planners' one view of the constraints. It wraps :mod:`mcdpr_gym.model` with
+exact swept tests for a move of the four bases along straight segments (all bases move at once,
+linearly in time), and counts every check for the statistics (``collision_checks``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from mcdpr_gym.config import Preset
+from mcdpr_gym.model.constraints import (
+    BASE_PAIRS,
+    arena_margin,
+    cable_length_margin,
+    cable_obstacle_margin,
+)
+from mcdpr_gym.model.indices import cable_state
+from mcdpr_gym.model.statics import wrench_capacity_margin
+from mcdpr_gym.scenario import Scenario
+
+_PAIR_I, _PAIR_J = np.array(BASE_PAIRS).T
+
+
+def point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distance [m] from points ``p`` to segments ``a → b`` (all ``(..., 2)``, broadcasting)."""
+    ab = b - a
+    denom = np.sum(ab * ab, axis=-1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        s = np.where(denom > 0.0, np.sum((p - a) * ab, axis=-1) / denom, 0.0)
+    s = np.clip(s, 0.0, 1.0)
+    return np.linalg.norm(a + s[..., None] * ab - p, axis=-1)
+
+
+@dataclass
+class Checker:
+    """Constraint checks for one scenario and preset, with counters."""
+
+    scenario: Scenario
+    preset: Preset
+    collision_checks: int = 0
+    ee_checks: int = 0
+    _obs: np.ndarray = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        self._obs = np.asarray(self.scenario.obstacles, dtype=float)
+        r_m = self.preset.robot.base_radius
+        self._clear = r_m + self._obs[:, 2]  # (Q,) base–obstacle limit [m]
+        self.lower = self.scenario.arena[:2] + r_m  # base workspace W_m [m]
+        self.upper = self.scenario.arena[2:] - r_m
+
+    # -- bases (eq. 2, 3, arena) --------------------------------------------------------------
+    def state_violations(self, M: np.ndarray) -> np.ndarray:
+        """Per-base flags ``(4,)``: which bases break eq. 2, eq. 3 or the arena at ``M (4, 2)``."""
+        self.collision_checks += 1
+        bad = arena_margin(M, self.scenario.arena, self.preset.robot.base_radius) < 0.0
+        d = np.linalg.norm(M[:, None, :] - self._obs[None, :, :2], axis=-1)
+        bad |= np.any(d <= self._clear, axis=-1)
+        sep = np.linalg.norm(M[_PAIR_I] - M[_PAIR_J], axis=-1) <= self.preset.constraints.L_m
+        for k in np.flatnonzero(sep):
+            bad[_PAIR_I[k]] = bad[_PAIR_J[k]] = True
+        return bad
+
+    def move_violations(self, M0: np.ndarray, M1: np.ndarray) -> np.ndarray:
+        """Per-base flags for the straight simultaneous move ``M0 → M1`` (exact swept tests).
+
+        Eq. 3: distance from each base's segment to each obstacle centre; eq. 2: the relative
+        motion of two bases is a segment too, so its distance to the origin is their closest
+        approach; the arena is convex, so the end points decide.
+        """
+        bad = self.state_violations(M1)
+        self.collision_checks += 1
+        d = point_segment_distance(self._obs[None, :, :2], M0[:, None, :], M1[:, None, :])
+        bad |= np.any(d <= self._clear, axis=-1)
+        rel0, rel1 = M0[_PAIR_I] - M0[_PAIR_J], M1[_PAIR_I] - M1[_PAIR_J]
+        close = point_segment_distance(np.zeros(2), rel0, rel1) <= self.preset.constraints.L_m
+        for k in np.flatnonzero(close):
+            bad[_PAIR_I[k]] = bad[_PAIR_J[k]] = True
+        return bad
+
+    def turn_violations(self, d_prev: np.ndarray, M0: np.ndarray, M1: np.ndarray) -> np.ndarray:
+        """Eq. 4 per base: the turn from the last direction of travel ``d_prev (4, 2)`` (unit, or
+        zero before the first motion) to the move ``M0 → M1`` is at least ``β_max``."""
+        d = M1 - M0
+        n = np.linalg.norm(d, axis=-1)
+        moving = (n > 1e-12) & (np.linalg.norm(d_prev, axis=-1) > 0.0)
+        cos = np.sum(d * d_prev, axis=-1) / np.where(n > 1e-12, n, 1.0)
+        return moving & (cos <= np.cos(self.preset.constraints.beta_max))
+
+    # -- end-effector (eq. 5–7) ---------------------------------------------------------------
+    def ee_margins(self, bases: np.ndarray, P: np.ndarray, wrench: bool = True) -> np.ndarray:
+        """Smallest margin of eq. 5 and 6 [m] (and eq. 7 [N] when ``wrench``) per end-effector
+        position ``P (N, 3)`` for base poses ``bases (4, 3)`` (or ``(N, 4, 3)``); > 0 = feasible.
+
+        Eq. 5 uses the certified cutoff (exact whenever below ``L_c``): enough to decide.
+        Eq. 7 is only evaluated where eq. 5 and 6 hold (``-inf`` elsewhere).
+        """
+        P = np.atleast_2d(P)
+        self.ee_checks += len(P)
+        lim, robot = self.preset.constraints, self.preset.robot
+        cs = cable_state(bases, P, robot)
+        m5 = cable_obstacle_margin(cs, P, robot, self._obs, lim.L_c, cutoff=0.0)
+        m5 = m5.min(axis=(-1, -2)) if m5.size else np.full(len(P), np.inf)
+        m6 = cable_length_margin(cs.length, lim.l_min, lim.l_max).min(axis=-1)
+        geo = np.minimum(m5, m6 + 1e-12)  # eq. 6 accepts 0
+        if not wrench:
+            return geo
+        out = np.full(len(P), -np.inf)
+        ok = np.flatnonzero(geo > 0.0)
+        if ok.size:
+            cap = wrench_capacity_margin(cs.u[ok], cs.c0[ok] if cs.c0.ndim == 3 else cs.c0[ok],
+                                         cs.C[ok], robot)
+            out[ok] = np.minimum(geo[ok], cap)
+        return out
