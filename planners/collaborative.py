@@ -22,9 +22,10 @@ from mcdpr_gym.model.indices import cable_state, performance
 from mcdpr_gym.model.statics import tension_distribution
 from mcdpr_gym.plan import Plan
 from mcdpr_gym.scenario import Scenario, validate_scenario
-from planners.ee_search import Cells, dp_path, search
+from planners.ee_search import Cells, dp_path, near_point, search
 from planners.rrt import BaseRRT
 from planners.samplers import AdaptiveSampler, GoalBiasSampler, Sampler
+from planners.shortcut import shortcut_path
 from planners.smoothing import Trajectory, insert_midpoints, sample_trajectory, track_width
 from planners.validity import Checker
 
@@ -45,7 +46,8 @@ class PlanOptions:
 
     ee_mode: str = "dp"  # "dp" (whole path at once) or "greedy" (Algorithm 4 per waypoint)
     ee_candidates: int = 6  # cells kept per waypoint for the DP
-    ee_max_step: float = 0.3  # bound on the end-effector step between waypoints (DP) [m]
+    ee_max_step: float = 0.2  # bound on the end-effector step between waypoints (DP) [m]
+    shortcut: bool = True  # shortcut the RRT path before smoothing (planners.shortcut)
 
     def __post_init__(self) -> None:
         if self.ee_mode not in ("dp", "greedy"):
@@ -57,19 +59,32 @@ def _fail(plan: Plan, message: str) -> Plan:
     return plan
 
 
-def ee_path(checker: Checker, bases: np.ndarray, options: PlanOptions) -> tuple[
-        np.ndarray | None, str]:
-    """End-effector waypoints ``(Q, 3)`` for base waypoints ``(Q, 4, 3)``, or None and why."""
+def ee_path(checker: Checker, bases: np.ndarray, options: PlanOptions,
+            witness: np.ndarray | None = None, around: np.ndarray | None = None,
+            deadline: float = np.inf) -> tuple[np.ndarray | None, str]:
+    """End-effector waypoints ``(Q, 3)`` for base waypoints ``(Q, 4, 3)``, or None and why.
+
+    ``witness (Q, 3)``: the RRT's feasible end-effector per vertex, added to each search.
+    ``around (Q, S, 4, 3)``: base poses of the smoothed trajectory around each waypoint; a cell
+    must be feasible for all of them (the end-effector passes through while the bases turn).
+    ``deadline``: a ``time.perf_counter()`` value after which the search gives up.
+    """
     scn, step = checker.scenario, checker.preset.planner.grid_step
     Q = len(bases)
     k = options.ee_candidates if options.ee_mode == "dp" else 1
     cands: list[Cells] = []
     for q in range(Q):
+        if time.perf_counter() > deadline:
+            return None, "end-effector search ran out of the time limit"
         if q == 0 or (q == Q - 1 and scn.ee_goal is not None):
             P = np.asarray(scn.ee_start if q == 0 else scn.ee_goal, dtype=float)[None]
             cands.append(Cells(P, performance(bases[q], P, checker.preset.robot)[2]))
             continue
-        cells = search(checker, bases[q], step, k=k)
+        extra = None if witness is None else witness[q]
+        cells = search(checker, bases[q], step, k=k, extra=extra,
+                       around=None if around is None else around[q])
+        if len(cells.P) == 0 and around is not None:  # feasible at the waypoint itself, then
+            cells = search(checker, bases[q], step, k=k, extra=extra)
         if len(cells.P) == 0:
             return None, f"no feasible end-effector cell at waypoint {q} (eq. 5–7)"
         cands.append(cells)
@@ -127,7 +142,34 @@ def smooth_and_check(checker: Checker, t: np.ndarray, bases_xy: np.ndarray, ee: 
                                         np.clip(seg + 1, None, len(t) - 2)]))
         _, bases_xy = insert_midpoints(t, bases_xy, seg)
         t, ee = insert_midpoints(t, ee, seg)
+        ee = _replace_inserted_ee(checker, bases_xy, ee, seg)
     return traj, bases_xy, ee, REPAIR_ROUNDS, msg
+
+
+def spline_headings(t_way: np.ndarray, bases_xy: np.ndarray, theta0: np.ndarray) -> np.ndarray:
+    """Headings ``(Q, 4, 1)`` [rad] the smoothed bases will have at the waypoint times.
+
+    The bases' splines do not depend on the end-effector, so its search can use the headings of
+    the trajectory that will actually be driven rather than the polyline's edge directions.
+    """
+    dummy = np.zeros((len(t_way), 3))
+    traj = sample_trajectory(t_way, bases_xy, dummy, theta0, t_way[1] - t_way[0]
+                             if len(t_way) > 1 else 1.0)
+    idx = np.clip(np.searchsorted(traj.t, t_way - 1e-9), 0, len(traj.t) - 1)
+    return traj.bases[idx, :, 2][..., None]
+
+
+def _replace_inserted_ee(checker: Checker, bases_xy: np.ndarray, ee: np.ndarray,
+                         seg: np.ndarray) -> np.ndarray:
+    """Local re-planning of the end-effector at knots just inserted after segments ``seg``."""
+    ee = ee.copy()
+    for rank, s in enumerate(np.unique(seg)):
+        q = int(s) + 1 + rank  # index of the inserted knot
+        d = bases_xy[q + 1] - bases_xy[q - 1]
+        theta = np.arctan2(d[:, 1], d[:, 0])
+        bases = np.column_stack([bases_xy[q], theta])
+        ee[q] = near_point(checker, bases, ee[q], checker.preset.planner.grid_step)
+    return ee
 
 
 def plan_scenario(scenario: Scenario, planner: str = "adaptive-rrt", seed: int = 0,
@@ -152,10 +194,9 @@ def plan_scenario(scenario: Scenario, planner: str = "adaptive-rrt", seed: int =
     rng = np.random.default_rng(seed)
     checker = Checker(scenario, preset)
     plan = Plan(planner=planner, scenario=scenario, params=preset.to_params(), seed=seed)
-    rrt = BaseRRT(checker, preset, sampler).solve(rng, time_limit)
-    tree = rrt.tree
-    plan.stats = {"sampler": sampler.name, "iterations": rrt.iterations, "nodes": tree.n}
-    plan.timing = {"rrt_s": rrt.time_s}
+    rrt_planner = BaseRRT(checker, preset, sampler)
+    plan.stats = {"sampler": sampler.name, "attempts": 0, "iterations": 0, "nodes": 0}
+    plan.timing = {}
 
     def finish(p: Plan) -> Plan:
         p.stats["collision_checks"] = checker.collision_checks + checker.ee_checks
@@ -164,30 +205,66 @@ def plan_scenario(scenario: Scenario, planner: str = "adaptive-rrt", seed: int =
         p.timing["planning_time_s"] = time.perf_counter() - t_start
         return p
 
+    while True:  # a new tree when post-processing fails, while the time limit allows
+        remaining = time_limit - (time.perf_counter() - t_start)
+        if remaining <= 0:
+            break
+        plan.stats["attempts"] += 1
+        _attempt(plan, checker, rrt_planner, rng, remaining, options, t_start, time_limit)
+        if plan.success or plan.stats.get("stage") == "rrt":
+            break
+    return finish(plan)
+
+
+def _attempt(plan: Plan, checker: Checker, rrt_planner: BaseRRT, rng: np.random.Generator,
+             budget: float, options: PlanOptions, t_start: float, time_limit: float) -> None:
+    """One search: RRT, shortcut, end-effector, smoothing and dense check; fills ``plan``."""
+    preset, scenario = checker.preset, checker.scenario
+    rrt = rrt_planner.solve(rng, budget)
+    tree = rrt.tree
+    plan.stats["iterations"] += rrt.iterations
+    plan.stats["nodes"] += tree.n
+    plan.timing["rrt_s"] = plan.timing.get("rrt_s", 0.0) + rrt.time_s
     if not rrt.success:
-        return finish(_fail(plan, rrt.message))
+        plan.stats["stage"] = "rrt"
+        _fail(plan, rrt.message)
+        return
     path = np.array(rrt.path)
-    bases = np.concatenate([tree.pos[path], tree.heading[path][..., None]], axis=-1)
+    theta0 = np.asarray(scenario.bases_start)[:, 2]
+    pos, witness = tree.pos[path], tree.ee[path]
+    if options.shortcut:
+        pos, witness = shortcut_path(rrt_planner, pos, witness, theta0)
+    t_way = np.arange(len(pos)) * preset.planner.dt
+    pre = sample_trajectory(t_way, pos, np.zeros((len(pos), 3)), theta0,
+                            preset.planner.dt / 2)
+    bases = np.concatenate([pos, pre.bases[::2, :, 2:]], axis=-1)
+    around = np.stack([pre.bases[np.clip(np.arange(len(pos)) * 2 + k, 0, len(pre.t) - 1)]
+                       for k in (-1, 0, 1)], axis=1)  # (Q, 3, 4, 3): t_q − ΔT/2, t_q, t_q + ΔT/2
     t1 = time.perf_counter()
-    ee, why = ee_path(checker, bases, options)
-    plan.timing["ee_s"] = time.perf_counter() - t1
+    ee, why = ee_path(checker, bases, options, witness=witness, around=around,
+                      deadline=t_start + time_limit)
+    plan.timing["ee_s"] = plan.timing.get("ee_s", 0.0) + time.perf_counter() - t1
     if ee is None:
-        return finish(_fail(plan, why))
+        plan.stats["stage"] = "end-effector"
+        _fail(plan, why if time.perf_counter() < t_start + time_limit else
+              f"no plan within the time limit of {time_limit:g} s ({why})")
+        return
     t2 = time.perf_counter()
-    t_way = np.arange(len(path)) * preset.planner.dt
-    traj, bases_xy, ee, rounds, msg = smooth_and_check(
-        checker, t_way, bases[..., :2], ee, np.asarray(scenario.bases_start)[:, 2])
-    plan.timing["smoothing_s"] = time.perf_counter() - t2
+    traj, bases_xy, ee, rounds, msg = smooth_and_check(checker, t_way, pos, ee, theta0)
+    plan.timing["smoothing_s"] = plan.timing.get("smoothing_s", 0.0) + time.perf_counter() - t2
     _fill_waypoints(plan, checker, traj, bases_xy, ee)
     plan.stats.update({"waypoints": len(ee), "repair_rounds": rounds,
                        "dense_samples": len(traj.t), "path_length": plan.path_length,
                        "gamma_avg": plan.gamma_avg, "duration_s": plan.duration})
     if time.perf_counter() - t_start > time_limit:
-        return finish(_fail(plan, f"plan took longer than the time limit of {time_limit:g} s"))
-    if msg:
-        return finish(_fail(plan, msg))
-    plan.success = True
-    return finish(plan)
+        plan.stats["stage"] = "rrt"  # no time for another attempt
+        _fail(plan, f"plan took longer than the time limit of {time_limit:g} s")
+    elif msg:
+        plan.stats["stage"] = "smoothing"
+        _fail(plan, msg)
+    else:
+        plan.stats["stage"] = "done"
+        plan.success, plan.message = True, ""
 
 
 def _fill_waypoints(plan: Plan, checker: Checker, traj: Trajectory, bases_xy: np.ndarray,

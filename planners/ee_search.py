@@ -3,8 +3,8 @@
 For a base configuration, the end-effector may sit in any cell of a grid over the region between
 the bases (their bounding box, from just above the ground to the upper exit height) that
 satisfies eq. 5–7; Algorithm 4 takes the cell of maximal γ = γ_k + γ_s. We search coarse to fine:
-a grid of ``2·grid_step``, then two local refinements at ``grid_step`` and ``grid_step/2`` around
-the best feasible cell (``scripts/check_ee_search.py`` compares it with the full fine grid).
+a grid of ``2·grid_step``, then a local refinement at ``grid_step`` around the best feasible
+cell (``scripts/check_ee_search.py`` compares it with the full fine grid).
 
 :func:`dp_path` chooses the whole path at once: among the best feasible cells of every waypoint,
 the sequence that maximises Σγ with every end-effector step at most ``max_step``, so that the
@@ -20,7 +20,7 @@ import numpy as np
 from mcdpr_gym.model.indices import performance
 from planners.validity import Checker
 
-LAZY_BATCH = 48  # cells checked for eq. 5–7 at a time, in γ order
+LAZY_BATCH = 12  # cells checked for eq. 5–7 at a time, in γ order
 
 
 @dataclass(frozen=True)
@@ -40,8 +40,13 @@ def grid(bases: np.ndarray, step: float, z_lo: float, z_hi: float) -> np.ndarray
     return np.stack(mesh, axis=-1).reshape(-1, 3)
 
 
-def best_feasible(checker: Checker, bases: np.ndarray, P: np.ndarray, k: int = 1) -> Cells:
-    """The ``k`` feasible cells (eq. 5–7) of highest γ among ``P (N, 3)``, checked lazily."""
+def best_feasible(checker: Checker, bases: np.ndarray, P: np.ndarray, k: int = 1,
+                  around: np.ndarray | None = None) -> Cells:
+    """The ``k`` feasible cells (eq. 5–7) of highest γ among ``P (N, 3)``, checked lazily.
+
+    γ is taken at ``bases (4, 3)``; with ``around (S, 4, 3)``, a cell must be feasible for every
+    one of those base poses too.
+    """
     if len(P) == 0:
         return Cells(np.zeros((0, 3)), np.zeros(0))
     _, _, g = performance(bases, P, checker.preset.robot)
@@ -52,7 +57,13 @@ def best_feasible(checker: Checker, bases: np.ndarray, P: np.ndarray, k: int = 1
         idx = idx[g[idx] > 0.0]
         if idx.size == 0:
             break
-        ok = idx[checker.ee_margins(bases, P[idx]) > 0.0]
+        m = checker.ee_margins(bases, P[idx], slack=checker.slack)
+        for pose in () if around is None else around:
+            live = m > 0.0
+            if live.any():
+                m[live] = np.minimum(m[live], checker.ee_margins(pose, P[idx][live],
+                                                                 slack=checker.slack))
+        ok = idx[m > 0.0]
         found.extend(ok.tolist())
         if len(found) >= k:
             break
@@ -66,30 +77,51 @@ def z_range(checker: Checker) -> tuple[float, float]:
     return 0.5 * robot.ee_size + 0.05, robot.exit_heights[1]
 
 
-def search(checker: Checker, bases: np.ndarray, step: float, k: int = 1) -> Cells:
-    """Algorithm 4, coarse to fine: best feasible cells for base poses ``(4, 3)``."""
+def search(checker: Checker, bases: np.ndarray, step: float, k: int = 1,
+           extra: np.ndarray | None = None, around: np.ndarray | None = None) -> Cells:
+    """Algorithm 4, coarse to fine: best feasible cells for base poses ``(4, 3)``.
+
+    ``extra (E, 3)`` are candidates added to the coarse grid (the RRT's witness, known feasible).
+    """
     z_lo, z_hi = z_range(checker)
-    coarse = best_feasible(checker, bases, grid(bases, 2 * step, z_lo, z_hi), k=k)
+    cells = grid(bases, 2 * step, z_lo, z_hi)
+    if extra is not None:
+        cells = np.vstack([cells, np.atleast_2d(extra)])
+    coarse = best_feasible(checker, bases, cells, k=k, around=around)
     if len(coarse.P) == 0:
         return coarse
-    refined = [_refine(checker, bases, p, step) for p in coarse.P]
+    refined = [_refine(checker, bases, p, step, around) for p in coarse.P[:1]]
+    refined += [(p, g) for p, g in zip(coarse.P[1:], coarse.gamma[1:], strict=True)]
     P = np.array([r[0] for r in refined])
     g = np.array([r[1] for r in refined])
+    if extra is not None and k > 1:  # keep the extra candidates in the list if feasible
+        keep = best_feasible(checker, bases, np.atleast_2d(extra), k=len(np.atleast_2d(extra)),
+                             around=around)
+        P, g = np.vstack([P, keep.P]), np.concatenate([g, keep.gamma])
     order = np.argsort(-g, kind="stable")
     return Cells(P[order], g[order])
 
 
-def _refine(checker: Checker, bases: np.ndarray, p: np.ndarray, step: float
-            ) -> tuple[np.ndarray, float]:
-    """Local 3×3×3 refinements at ``step`` and ``step/2`` around a feasible cell."""
+def _refine(checker: Checker, bases: np.ndarray, p: np.ndarray, step: float,
+            around: np.ndarray | None = None) -> tuple[np.ndarray, float]:
+    """Local 3×3×3 refinement at ``step`` around a feasible cell found at ``2·step``."""
     best_p = p
     best_g = float(performance(bases, p, checker.preset.robot)[2])
     offsets = np.stack(np.meshgrid(*[[-1.0, 0.0, 1.0]] * 3, indexing="ij"), -1).reshape(-1, 3)
-    for h in (step, step / 2):
-        cells = best_feasible(checker, bases, best_p + h * offsets, k=1)
+    for h in (step,):
+        cells = best_feasible(checker, bases, best_p + h * offsets, k=1, around=around)
         if len(cells.P) and cells.gamma[0] > best_g:
             best_p, best_g = cells.P[0], float(cells.gamma[0])
     return best_p, best_g
+
+
+def near_point(checker: Checker, bases: np.ndarray, p: np.ndarray, step: float) -> np.ndarray:
+    """The feasible cell of highest γ within ``step`` [m] of ``p`` (a 5×5×5 local grid), or ``p``
+    itself when none is: the end-effector for a knot inserted by the repair."""
+    offsets = np.stack(np.meshgrid(*[np.linspace(-step, step, 5)] * 3, indexing="ij"),
+                       -1).reshape(-1, 3)
+    cells = best_feasible(checker, bases, p + offsets, k=1)
+    return cells.P[0] if len(cells.P) else p
 
 
 def dp_path(cands: list[Cells], start: np.ndarray, goal: np.ndarray | None, max_step: float

@@ -24,6 +24,16 @@ from planners.validity import Checker
 SNAP = 0.5  # a base within SNAP·η of its goal moves onto it [-]
 
 
+def _witness_grid(bases: np.ndarray) -> np.ndarray:
+    """36 end-effector candidates over the formation: a 3 × 3 horizontal grid × 4 heights [m]."""
+    lo, hi = bases[:, :2].min(axis=0), bases[:, :2].max(axis=0)
+    xs = np.linspace(lo[0], hi[0], 5)[1:-1]
+    ys = np.linspace(lo[1], hi[1], 5)[1:-1]
+    zs = np.array([0.7, 1.0, 0.5, 1.3])
+    mesh = np.meshgrid(zs, xs, ys, indexing="ij")
+    return np.stack([mesh[1], mesh[2], mesh[0]], axis=-1).reshape(-1, 3)
+
+
 def edge_cost(M0: np.ndarray, M1: np.ndarray) -> np.ndarray:
     """Eq. 15 for one edge: summed distance [m] the four bases travel, batched over leading axes."""
     return np.sum(np.linalg.norm(M1 - M0, axis=-1), axis=-1)
@@ -120,14 +130,20 @@ class BaseRRT:
             c = bases[:, :2].mean(axis=0)
             zs = np.array([0.6, 0.8, 1.0, 0.45, 1.2])
             cands = np.vstack([guess[None], np.column_stack([np.tile(c, (len(zs), 1)), zs])])
-        first = self.checker.ee_margins(bases, cands[:1])
+        slack = self.checker.slack if not final else (0.0, 0.0, 0.0)
+        first = self.checker.ee_margins(bases, cands[:1], slack=slack)
         if first[0] > 0.0:
             return cands[0]
         if len(cands) == 1:
             return None
-        m = self.checker.ee_margins(bases, cands[1:])
+        m = self.checker.ee_margins(bases, cands[1:], slack=slack)
         ok = np.flatnonzero(m > 0.0)
-        return cands[1 + ok[0]] if ok.size else None
+        if ok.size:
+            return cands[1 + ok[0]]
+        wide = _witness_grid(bases)  # a coarse grid when the obvious places fail
+        m = self.checker.ee_margins(bases, wide, slack=slack)
+        ok = np.flatnonzero(m > 0.0)
+        return wide[ok[0]] if ok.size else None
 
     def _steer(self, tree: Tree, near: int, M_rand: np.ndarray, goal: np.ndarray
                ) -> tuple[np.ndarray, np.ndarray]:
@@ -191,7 +207,7 @@ class BaseRRT:
         start = np.asarray(scn.bases_start, dtype=float)
         root = tree.add(start[:, :2], np.zeros((4, 2)), start[:, 2], -1, 0.0,
                         np.linalg.norm(start[:, :2] - goal, axis=-1) < 1e-12, scn.ee_start)
-        latest, lo = root, 0
+        frontier, lo = root, 0
         ctx = SamplingContext(goal=goal, lower=self.checker.lower, upper=self.checker.upper,
                               r_gc=self.preset.planner.r_gc, parent=root, positions=tree.pos,
                               goal_extended=tree.goal_extended, tries=tree.tries,
@@ -203,12 +219,13 @@ class BaseRRT:
                 return RRTResult(False, f"no plan within the time limit of {time_limit:g} s "
                                  f"({it - 1} iterations, {tree.n} vertices)", tree, [], it - 1,
                                  time.perf_counter() - t0)
-            ctx.parent, ctx.active_from = latest, lo
+            ctx.parent, ctx.active_from = frontier, lo
             ctx.positions, ctx.goal_extended = tree.pos, tree.goal_extended
             ctx.tries, ctx.fails = tree.tries, tree.fails
             M_rand = self.sampler.sample(rng, ctx)
-            tree.goal_extended[latest] |= np.all(M_rand == goal, axis=-1)
+            tree.goal_extended[frontier] |= np.all(M_rand == goal, axis=-1)
             near = lo + int(np.argmin(edge_cost(tree.pos[lo: tree.n], M_rand)))
+            frontier = near
             M1, arrived = self._steer(tree, near, M_rand, goal)
             moving = ~tree.arrived[near]
             tree.tries[near] += moving
@@ -228,7 +245,7 @@ class BaseRRT:
                 continue
             cost = tree.cost[parent] + float(edge_cost(tree.pos[parent], M1))
             k = tree.add(M1, direction, heading, parent, cost, arrived, ee)
-            latest = k
+            frontier = k
             if np.any(arrived & ~tree.arrived[parent]):
                 lo = k  # Nearest now searches the descendants of this vertex only
             if final:

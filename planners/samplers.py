@@ -21,7 +21,7 @@ class SamplingContext:
     lower: np.ndarray  # (2,) lower corner of the base workspace W_m [m]
     upper: np.ndarray  # (2,) upper corner [m]
     r_gc: float  # initial goal-circle radius [m] (Table 1)
-    parent: int  # index of M_parent: the latest vertex added to the tree
+    parent: int  # index of M_parent: the frontier (last vertex added or last extended from)
     positions: np.ndarray  # (V, 4, 2) vertex positions [m]
     goal_extended: np.ndarray  # (V, 4) bool: extension towards goal j tried from vertex
     tries: np.ndarray  # (V, 4) extensions attempted from each vertex, per base
@@ -78,7 +78,7 @@ class GoalBiasSampler:
 class AdaptiveSampler:
     """Adaptive goal-biased sampling (paper Algorithm 2, as reconstructed in docs/planner.md).
 
-    Per base j, from the latest vertex ``M_parent``: if the goal has not yet been tried from it
+    Per base j, from the frontier vertex ``M_parent``: if the goal has not yet been tried from it
     (``Goal_extended[j]`` false), ``m_rand_j = m_goal_j`` — a greedy step. Otherwise, with the
     probability of the parent's failure rate for base j, ``Uniform(W_m)`` (explore when stuck);
     else ``GoalCircle(m_goal_j, r_gc_j)`` with ``r_gc_j = max(r_gc, ‖m_goal_j − m_r_j‖)``, where

@@ -35,12 +35,21 @@ def point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.nd
     return np.linalg.norm(a + s[..., None] * ab - p, axis=-1)
 
 
+ROBUST_SLACK = (0.03, 0.03, 3.0)  # eq. 5 [m], eq. 6 [m], eq. 7 [N] kept at planned waypoints
+
+
 @dataclass
 class Checker:
-    """Constraint checks for one scenario and preset, with counters."""
+    """Constraint checks for one scenario and preset, with counters.
+
+    ``slack`` is what the planner keeps in hand at the waypoints it chooses (eq. 5 [m], eq. 6
+    [m], eq. 7 [N]), so that the smoothed trajectory between them stays feasible; the dense
+    re-check itself uses no slack.
+    """
 
     scenario: Scenario
     preset: Preset
+    slack: tuple[float, float, float] = ROBUST_SLACK
     collision_checks: int = 0
     ee_checks: int = 0
     _obs: np.ndarray = field(init=False, repr=False)
@@ -91,27 +100,28 @@ class Checker:
         return moving & (cos <= np.cos(self.preset.constraints.beta_max))
 
     # -- end-effector (eq. 5–7) ---------------------------------------------------------------
-    def ee_margins(self, bases: np.ndarray, P: np.ndarray, wrench: bool = True) -> np.ndarray:
+    def ee_margins(self, bases: np.ndarray, P: np.ndarray, wrench: bool = True,
+                   slack: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> np.ndarray:
         """Smallest margin of eq. 5 and 6 [m] (and eq. 7 [N] when ``wrench``) per end-effector
-        position ``P (N, 3)`` for base poses ``bases (4, 3)`` (or ``(N, 4, 3)``); > 0 = feasible.
+        position ``P (N, 3)`` for base poses ``bases (4, 3)`` (or ``(N, 4, 3)``), each less its
+        ``slack`` (eq. 5 [m], eq. 6 [m], eq. 7 [N]); > 0 = feasible with that much to spare.
 
-        Eq. 5 uses the certified cutoff (exact whenever below ``L_c``): enough to decide.
+        Eq. 5 uses the certified cutoff (exact whenever below ``L_c + slack``): enough to decide.
         Eq. 7 is only evaluated where eq. 5 and 6 hold (``-inf`` elsewhere).
         """
         P = np.atleast_2d(P)
         self.ee_checks += len(P)
         lim, robot = self.preset.constraints, self.preset.robot
         cs = cable_state(bases, P, robot)
-        m5 = cable_obstacle_margin(cs, P, robot, self._obs, lim.L_c, cutoff=0.0)
+        m5 = cable_obstacle_margin(cs, P, robot, self._obs, lim.L_c, cutoff=slack[0])
         m5 = m5.min(axis=(-1, -2)) if m5.size else np.full(len(P), np.inf)
         m6 = cable_length_margin(cs.length, lim.l_min, lim.l_max).min(axis=-1)
-        geo = np.minimum(m5, m6 + 1e-12)  # eq. 6 accepts 0
+        geo = np.minimum(m5 - slack[0], m6 - slack[1] + 1e-12)  # eq. 6 accepts 0
         if not wrench:
             return geo
         out = np.full(len(P), -np.inf)
         ok = np.flatnonzero(geo > 0.0)
         if ok.size:
-            cap = wrench_capacity_margin(cs.u[ok], cs.c0[ok] if cs.c0.ndim == 3 else cs.c0[ok],
-                                         cs.C[ok], robot)
-            out[ok] = np.minimum(geo[ok], cap)
+            cap = wrench_capacity_margin(cs.u[ok], cs.c0[ok], cs.C[ok], robot)
+            out[ok] = np.minimum(geo[ok], cap - slack[2])
         return out

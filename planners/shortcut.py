@@ -1,0 +1,85 @@
+"""Shortcutting of the bases' RRT path: fewer, straighter segments before smoothing.
+
+Not in the paper, which smooths the raw RRT path and admits that the spline may then break a
+constraint. A zig-zag path makes each base turn on the spot at every waypoint, and tipping
+depends on the heading, so the trajectory between two feasible waypoints can tip. Greedy
+shortcutting (from each kept vertex, jump to the farthest vertex within ``LOOKAHEAD`` whose
+straight connection, resampled at steps of at most ``η`` per base, passes eq. 2–4, the arena
+and has an end-effector witness at every new vertex) removes most of those turns and shortens
+the path (eq. 15). Arrived bases stay where they are.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from planners.rrt import BaseRRT
+
+LOOKAHEAD = 24  # vertices ahead tried per jump
+
+
+def resample(M0: np.ndarray, M1: np.ndarray, eta: float) -> np.ndarray:
+    """States ``(n, 4, 2)`` from ``M0`` (excluded) to ``M1`` (included), every base moving at most
+    ``eta`` [m] per step, all bases linearly in step."""
+    n = max(1, int(np.ceil(np.max(np.linalg.norm(M1 - M0, axis=-1)) / eta - 1e-9)))
+    s = np.arange(1, n + 1)[:, None, None] / n
+    return M0 + s * (M1 - M0)
+
+
+def _headings(d: np.ndarray, prev: np.ndarray) -> np.ndarray:
+    n = np.linalg.norm(d, axis=-1)
+    return np.where(n > 1e-12, np.arctan2(d[:, 1], d[:, 0]), prev)
+
+
+def _try_jump(rrt: BaseRRT, M0: np.ndarray, d_prev: np.ndarray, th_prev: np.ndarray,
+              ee_prev: np.ndarray, M1: np.ndarray, final: bool):
+    """The resampled states, directions, headings and witnesses of ``M0 → M1``, or None."""
+    chk = rrt.checker
+    states = resample(M0, M1, rrt.preset.planner.eta)
+    prev, d_last = M0, d_prev
+    for M in states:  # cheap checks first
+        if chk.move_violations(prev, M).any() or chk.turn_violations(d_last, prev, M).any():
+            return None
+        d = M - prev
+        n = np.linalg.norm(d, axis=-1, keepdims=True)
+        d_last = np.where(n > 1e-12, d / np.where(n > 1e-12, n, 1.0), d_last)
+        prev = M
+    d = M1 - M0
+    n = np.linalg.norm(d, axis=-1, keepdims=True)
+    direction = np.where(n > 1e-12, d / np.where(n > 1e-12, n, 1.0), d_prev)
+    heading = _headings(d, th_prev)
+    witnesses = []
+    guess = ee_prev
+    for k, M in enumerate(states):
+        last = final and k == len(states) - 1
+        ee = rrt._witness(np.column_stack([M, heading]), guess, last)
+        if ee is None:
+            return None
+        witnesses.append(ee)
+        guess = ee
+    return states, direction, heading, np.array(witnesses)
+
+
+def shortcut_path(rrt: BaseRRT, pos: np.ndarray, ee: np.ndarray, theta0: np.ndarray
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """Shortcut a feasible path ``pos (Q, 4, 2)`` with witnesses ``ee (Q, 3)``.
+
+    Returns the new positions and witnesses; the original path when no shortcut applies (its own
+    edges are always tried last, so the result is never worse than the input).
+    """
+    Q = len(pos)
+    out_pos, out_ee = [pos[0]], [ee[0]]
+    d_prev, th_prev = np.zeros((4, 2)), np.asarray(theta0, dtype=float)
+    i = 0
+    while i < Q - 1:
+        for j in range(min(Q - 1, i + LOOKAHEAD), i, -1):
+            jump = _try_jump(rrt, out_pos[-1], d_prev, th_prev, out_ee[-1], pos[j], j == Q - 1)
+            if jump is not None:
+                states, d_prev, th_prev, wit = jump
+                out_pos.extend(states)
+                out_ee.extend(wit)
+                i = j
+                break
+        else:
+            return pos, ee  # a junction turned too sharply: keep the RRT's path
+    return np.array(out_pos), np.array(out_ee)
