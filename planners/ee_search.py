@@ -57,18 +57,23 @@ def best_feasible(checker: Checker, bases: np.ndarray, P: np.ndarray, k: int = 1
         idx = idx[g[idx] > 0.0]
         if idx.size == 0:
             break
-        m = checker.ee_margins(bases, P[idx], slack=checker.slack)
-        for pose in () if around is None else around:
-            live = m > 0.0
-            if live.any():
-                m[live] = np.minimum(m[live], checker.ee_margins(pose, P[idx][live],
-                                                                 slack=checker.slack))
-        ok = idx[m > 0.0]
+        ok = idx[_margins_all_poses(checker, bases, around, P[idx]) > 0.0]
         found.extend(ok.tolist())
         if len(found) >= k:
             break
     found = found[:k]
     return Cells(P[found], g[found])
+
+
+def _margins_all_poses(checker: Checker, bases: np.ndarray, around: np.ndarray | None,
+                       P: np.ndarray) -> np.ndarray:
+    """Worst robust margin of cells ``P (n, 3)`` over ``bases`` and the ``around`` poses, in one
+    batched call (stacking the poses keeps the per-call overhead down)."""
+    poses = bases[None] if around is None else np.concatenate([bases[None], around], axis=0)
+    S, n = len(poses), len(P)
+    B = np.repeat(poses, n, axis=0)  # (S·n, 4, 3)
+    m = checker.ee_margins(B, np.tile(P, (S, 1)), slack=checker.slack)
+    return m.reshape(S, n).min(axis=0)
 
 
 def z_range(checker: Checker) -> tuple[float, float]:

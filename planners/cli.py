@@ -1,0 +1,262 @@
+"""The planner layer's commands for ``mcdpr`` (found by :mod:`mcdpr_gym.cli`): ``plan``,
+``plot`` and ``batch``.
+
+Exit codes: 0 success, 1 no plan found (``plan``; the file is still written), 2 bad input (every
+``ValueError`` becomes one line on stderr in :func:`mcdpr_gym.cli.main`). The planner, matplotlib
+and tqdm are imported inside the command functions, so ``mcdpr --help`` stays fast.
+Times in seconds, lengths in metres.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+DEFAULT_PLANNER = "adaptive-rrt"
+DEFAULT_TIME_LIMIT = 10.0  # planner budget per plan [s]
+
+
+# -- checks of user input -----------------------------------------------------------------
+
+def check_time_limit(value: float) -> float:
+    """``value`` [s] if it is a positive finite number; ``ValueError`` otherwise."""
+    if not (math.isfinite(value) and value > 0):
+        raise ValueError(f"--time-limit = {value:g}: expected a positive number of seconds")
+    return float(value)
+
+
+def check_seed(value: int, flag: str = "--seed") -> int:
+    """``value`` if it is a non-negative integer; ``ValueError`` otherwise."""
+    if value < 0:
+        raise ValueError(f"{flag} = {value}: expected a non-negative integer")
+    return int(value)
+
+
+def known_planners() -> dict[str, Any]:
+    """The planner registry of :mod:`planners.collaborative` (name → sampler factory)."""
+    from planners.collaborative import PLANNERS
+
+    return PLANNERS
+
+
+def check_planner(name: str, known: dict[str, Any]) -> str:
+    """``name`` if it is a known planner; ``ValueError`` listing the known names otherwise."""
+    if name not in known:
+        raise ValueError(f"planner {name!r}: unknown; expected one of {', '.join(known)}")
+    return name
+
+
+def planner_descriptions() -> dict[str, str]:
+    """One line per planner: the first docstring line of the sampler it builds (paper preset)."""
+    from mcdpr_gym.config import get_preset
+
+    preset = get_preset("paper")
+    out = {}
+    for name, factory in known_planners().items():
+        try:
+            doc = type(factory(preset)).__doc__ or ""
+        except Exception:  # a factory that needs more than the preset: no description
+            doc = ""
+        first = doc.strip().splitlines()[0] if doc.strip() else "(no description)"
+        out[name] = first.replace("``", "")
+    return out
+
+
+def _fmt(value: Any, fmt: str, unit: str = "") -> str:
+    """``value`` formatted (``n/a`` for None or NaN), with its unit."""
+    if value is None or (isinstance(value, float) and not math.isfinite(value)):
+        return "n/a"
+    return f"{value:{fmt}}" + (f" {unit}" if unit else "")
+
+
+# -- mcdpr plan ---------------------------------------------------------------------------
+
+def _problem(args: argparse.Namespace) -> Any:
+    """The scenario to plan: the file of ``--scenario`` (validated) or the seed's scenario."""
+    from mcdpr_gym.scenario import load_scenario, scenario_from_seed
+
+    if args.scenario is None:
+        return scenario_from_seed(args.seed, args.preset or "paper")
+    scn = load_scenario(args.scenario)
+    if args.preset is not None and args.preset != scn.preset:
+        raise ValueError(f"{args.scenario}: the scenario uses preset {scn.preset!r}, "
+                         f"not --preset {args.preset!r}")
+    return scn
+
+
+def plan_summary(plan: Any, wall_s: float, out: str) -> list[str]:
+    """The lines ``mcdpr plan`` prints: planner, outcome, time [s], tree and path figures."""
+    stats = plan.stats
+    rows = [
+        ("planner", plan.planner),
+        ("success", "true" if plan.success else "false"),
+        ("planning time", f"{wall_s:.3f} s (wall clock)"),
+        ("nodes", _fmt(stats.get("nodes"), "d")),
+        ("waypoints", str(len(plan.waypoints["t"]))),
+        ("duration", _fmt(plan.duration if len(plan.trajectory["t"]) else None, ".2f", "s")),
+        ("path length", _fmt(plan.path_length if len(plan.waypoints["t"]) else None, ".3f",
+                             "m")),
+        ("average γ", _fmt(plan.gamma_avg, ".3f")),
+        ("wrote", out),
+    ]
+    return [f"  {key:<14} {value}" for key, value in rows]
+
+
+def cmd_plan(args: argparse.Namespace) -> int:
+    """Plan one scenario and write the mcdpr-plan/1 file (exit 1 when no plan was found)."""
+    if args.list_planners:
+        for name, text in planner_descriptions().items():
+            print(f"{name:<16} {text}")
+        return 0
+    if not args.out:
+        raise ValueError("plan: give --out PLAN.json (or --list-planners)")
+    from planners.collaborative import PlanOptions, plan_scenario
+
+    check_planner(args.planner, known_planners())
+    time_limit = check_time_limit(args.time_limit)
+    seed = check_seed(args.seed)
+    scenario = _problem(args)
+    t0 = time.perf_counter()
+    plan = plan_scenario(scenario, args.planner, seed=seed, time_limit=time_limit,
+                         options=PlanOptions(ee_mode=args.ee_mode))
+    wall_s = time.perf_counter() - t0
+    plan.write(args.out, record_time=args.record_time)
+    print(f"mcdpr plan: {'plan found' if plan.success else 'no plan found'}")
+    print("\n".join(plan_summary(plan, wall_s, args.out)))
+    if not plan.success:
+        msg = " ".join((plan.message or "no plan found").split())
+        print(f"mcdpr plan: no plan found: {msg}", file=sys.stderr)
+        return 1
+    return 0
+
+
+# -- mcdpr plot ---------------------------------------------------------------------------
+
+def cmd_plot(args: argparse.Namespace) -> int:
+    """Write the figures of a plan file as PNG files into --out and print their paths."""
+    try:
+        from planners.plot import plot_plan_file
+    except ModuleNotFoundError as exc:
+        if exc.name and exc.name.split(".")[0] in ("matplotlib", "mpl_toolkits"):
+            raise ValueError("plot: matplotlib is not installed; "
+                             "pip install 'mcdpr-gym[plot]'") from None
+        raise
+    for path in plot_plan_file(args.plan, args.out, waypoint=args.waypoint):
+        print(path)
+    return 0
+
+
+# -- mcdpr batch --------------------------------------------------------------------------
+
+def parse_planner_list(text: str, known: dict[str, Any]) -> list[str]:
+    """``a,b,…`` → the names, checked: known, at least one, no repeats."""
+    names = [p.strip() for p in text.split(",") if p.strip()]
+    if not names:
+        raise ValueError("--planners: expected a comma-separated list of planner names")
+    for name in names:
+        check_planner(name, known)
+    repeated = sorted({n for n in names if names.count(n) > 1})
+    if repeated:
+        raise ValueError(f"--planners: {', '.join(repeated)} given more than once")
+    return names
+
+
+def _check_batch_args(args: argparse.Namespace) -> list[str]:
+    """The planner names of a ``batch`` call; ``ValueError`` for any bad flag."""
+    from mcdpr_gym.config import get_preset
+
+    if args.runs < 1:
+        raise ValueError(f"--runs = {args.runs}: expected an integer ≥ 1")
+    if args.jobs < 1:
+        raise ValueError(f"--jobs = {args.jobs}: expected an integer ≥ 1")
+    check_seed(args.first_seed, "--first-seed")
+    check_time_limit(args.time_limit)
+    get_preset(args.preset)
+    return parse_planner_list(args.planners, known_planners())
+
+
+def cmd_batch(args: argparse.Namespace) -> int:
+    """Run every planner on the same N seeded scenarios; write runs.csv and table.md."""
+    from planners import batch
+
+    planners = _check_batch_args(args)
+    seeds = range(args.first_seed, args.first_seed + args.runs)
+    specs = [batch.RunSpec(p, s, args.time_limit, args.preset) for p in planners for s in seeds]
+    rows = batch.run_batch(specs, jobs=args.jobs)
+    out = Path(args.out)
+    csv_path = batch.write_text_atomic(out / "runs.csv", batch.rows_to_csv(rows))
+    summaries = batch.summarize(rows, planners)
+    footer = batch.machine_line(args.runs, args.time_limit, args.first_seed, args.jobs)
+    table = batch.table_markdown(summaries, batch.pair_ratios(summaries), footer)
+    md_path = batch.write_text_atomic(out / "table.md", table)
+    print(table, end="")
+    print(f"\nwrote {csv_path} and {md_path}")
+    return 0
+
+
+# -- registration -------------------------------------------------------------------------
+
+def _add_plan(sub: Any) -> None:
+    p = sub.add_parser("plan", help="plan a scenario and write a mcdpr-plan/1 file",
+                       description="Plan the bases and the end-effector for the paper scenario "
+                       "of --seed, or a --scenario file, and write the plan file. Exit 0 on "
+                       "success, 1 when no plan was found (the file is still written), 2 on "
+                       "bad input.")
+    p.add_argument("--preset", default=None, help="parameter preset (default: paper, or the "
+                   "scenario file's)")
+    p.add_argument("--seed", type=int, default=0, help="scenario seed, and the planner's RNG "
+                   "seed (with --scenario, only the latter); default 0")
+    p.add_argument("--scenario", metavar="FILE", help="plan this mcdpr-scenario/1 file instead")
+    p.add_argument("--planner", default=DEFAULT_PLANNER,
+                   help=f"planner name (default: {DEFAULT_PLANNER}; see --list-planners)")
+    p.add_argument("--time-limit", type=float, default=DEFAULT_TIME_LIMIT, metavar="S",
+                   help=f"planning budget [s] (default: {DEFAULT_TIME_LIMIT:g})")
+    p.add_argument("--ee-mode", choices=("dp", "greedy"), default="dp",
+                   help="end-effector search: whole path at once (dp) or per waypoint (greedy)")
+    p.add_argument("--record-time", action="store_true",
+                   help="write the planning time into the file (then not byte-reproducible)")
+    p.add_argument("--list-planners", action="store_true",
+                   help="print the planner names with a one-line description and exit")
+    p.add_argument("--out", metavar="PLAN.json", help="output plan file")
+    p.set_defaults(func=cmd_plan)
+
+
+def _add_plot(sub: Any) -> None:
+    p = sub.add_parser("plot", help="write the figures of a plan file",
+                       description="Write the figures of a mcdpr-plan/1 file (top view, 3-D "
+                       "view, velocities, distances, γ map, wheel speeds, γ) as PNG files.")
+    p.add_argument("plan", metavar="PLAN.json", help="plan file")
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    p.add_argument("--waypoint", type=int, default=None, metavar="K",
+                   help="waypoint of the γ map (default: the middle one)")
+    p.set_defaults(func=cmd_plot)
+
+
+def _add_batch(sub: Any) -> None:
+    p = sub.add_parser("batch", help="the paper's batch evaluation (Table 2)",
+                       description="Run every planner on the same N seeded scenarios (seeds "
+                       "S0..S0+N-1), one single-threaded worker process per run, and write "
+                       "DIR/runs.csv and DIR/table.md.")
+    p.add_argument("--runs", type=int, required=True, metavar="N", help="scenarios per planner")
+    p.add_argument("--planners", required=True, metavar="A,B,...",
+                   help="comma-separated planner names")
+    p.add_argument("--jobs", type=int, default=1, metavar="J",
+                   help="worker processes (default: 1 = in-process, no pool)")
+    p.add_argument("--time-limit", type=float, default=DEFAULT_TIME_LIMIT, metavar="S",
+                   help=f"planning budget per run [s] (default: {DEFAULT_TIME_LIMIT:g})")
+    p.add_argument("--first-seed", type=int, default=0, metavar="S0",
+                   help="first scenario seed (default: 0)")
+    p.add_argument("--preset", default="paper", help="parameter preset (default: paper)")
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    p.set_defaults(func=cmd_batch)
+
+
+def add_commands(sub: Any) -> None:
+    """The planner layer's commands: ``plan``, ``plot`` and ``batch``."""
+    _add_plan(sub)
+    _add_plot(sub)
+    _add_batch(sub)

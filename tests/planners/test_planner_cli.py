@@ -1,0 +1,282 @@
+"""``mcdpr plan``, ``plot`` and ``batch`` run as a user would, and the batch aggregation.
+
+The planner takes seconds per plan and may find none in a short budget, so the tests use small
+time limits and check exit codes and files, never the success of a real plan.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import subprocess
+import sys
+import time
+
+import pytest
+
+from planners.batch import (
+    COLUMNS,
+    THREAD_VARS,
+    RunSpec,
+    pair_ratios,
+    parse_row,
+    rows_to_csv,
+    run_batch,
+    run_one,
+    single_threaded_children,
+    summarize,
+    table_markdown,
+)
+
+
+def mcdpr(*args, cwd=None, timeout=120):
+    return subprocess.run([sys.executable, "-m", "mcdpr_gym.cli", *args], capture_output=True,
+                          text=True, cwd=cwd, timeout=timeout)
+
+
+def one_line_error(r) -> str:
+    """The single stderr line of an exit-2 run."""
+    assert r.returncode == 2, (r.returncode, r.stdout, r.stderr)
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in r.stderr, r.stderr
+    return lines[0]
+
+
+@pytest.fixture(scope="module")
+def plan_run(tmp_path_factory):
+    """One short real plan: (completed process, path of the plan file)."""
+    out = tmp_path_factory.mktemp("plan") / "plan.json"
+    return mcdpr("plan", "--seed", "0", "--time-limit", "0.5", "--out", str(out)), out
+
+
+@pytest.fixture(scope="module")
+def scenario_doc(tmp_path_factory):
+    """The seed-1 scenario as written by ``mcdpr scenario``, as a dict."""
+    path = tmp_path_factory.mktemp("scn") / "f.json"
+    r = mcdpr("scenario", "--seed", "1", "--out", str(path))
+    assert r.returncode == 0, r.stderr
+    return json.loads(path.read_text())
+
+
+# -- mcdpr plan ---------------------------------------------------------------------------
+
+def test_help_lists_the_planner_commands():
+    r = mcdpr("--help")
+    assert r.returncode == 0
+    for name in ("plan", "plot", "batch"):
+        assert name in r.stdout
+
+
+def test_plan_writes_a_plan_file_and_exit_code_matches_success(plan_run):
+    r, out = plan_run
+    assert r.returncode in (0, 1), r.stderr
+    doc = json.loads(out.read_text())
+    assert doc["schema"] == "mcdpr-plan/1" and doc["planner"] == "adaptive-rrt"
+    assert doc["seed"] == 0
+    assert (r.returncode == 1) == (doc["success"] is False)
+    assert "planning time" in r.stdout and str(out) in r.stdout
+    if r.returncode == 1:
+        lines = r.stderr.strip().splitlines()
+        assert len(lines) == 1 and doc["message"] and "Traceback" not in r.stderr
+
+
+def test_tiny_time_limit_exits_1_quickly_with_the_reason(tmp_path):
+    out = tmp_path / "p.json"
+    t0 = time.perf_counter()
+    r = mcdpr("plan", "--seed", "2", "--time-limit", "0.05", "--planner", "goal-bias-rrt",
+              "--ee-mode", "greedy", "--record-time", "--out", str(out))
+    assert time.perf_counter() - t0 < 3.0
+    assert r.returncode == 1, (r.stdout, r.stderr)
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "time limit" in lines[0]
+    doc = json.loads(out.read_text())
+    assert doc["success"] is False and "time limit" in doc["message"]
+    assert doc["stats"]["planning_time_s"] is not None  # --record-time
+
+
+def test_list_planners():
+    r = mcdpr("plan", "--list-planners")
+    assert r.returncode == 0, r.stderr
+    lines = r.stdout.strip().splitlines()
+    names = [line.split()[0] for line in lines]
+    assert {"adaptive-rrt", "goal-bias-rrt"} <= set(names)
+    assert all(len(line.split()) > 1 for line in lines)  # each with a description
+
+
+@pytest.mark.parametrize("args,needle", [
+    (("plan", "--planner", "nope", "--out", "p.json"), "adaptive-rrt"),
+    (("plan", "--time-limit", "-1", "--out", "p.json"), "--time-limit"),
+    (("plan", "--time-limit", "0", "--out", "p.json"), "--time-limit"),
+    (("plan", "--seed", "-1", "--out", "p.json"), "--seed"),
+    (("plan", "--preset", "nope", "--out", "p.json"), "preset 'nope'"),
+    (("plan", "--scenario", "missing.json", "--out", "p.json"), "missing.json: cannot read"),
+    (("plan", "--time-limit", "1"), "--out"),
+    (("plot", "missing.json", "--out", "figs"), "missing.json: cannot read"),
+])
+def test_bad_input_exits_2_with_one_line(tmp_path, args, needle):
+    line = one_line_error(mcdpr(*args, cwd=tmp_path))
+    assert needle in line
+    assert not (tmp_path / "p.json").exists()
+
+
+def test_unknown_planner_lists_the_names(tmp_path):
+    line = one_line_error(mcdpr("plan", "--planner", "nope", "--out", "p.json", cwd=tmp_path))
+    assert "'nope'" in line and "adaptive-rrt" in line and "goal-bias-rrt" in line
+
+
+def test_scenario_with_a_broken_field_exits_2(tmp_path, scenario_doc):
+    bad = tmp_path / "broken.json"
+    bad.write_text(json.dumps({**scenario_doc, "bases_start": "oops"}))
+    line = one_line_error(mcdpr("plan", "--scenario", str(bad), "--out", "p.json",
+                                cwd=tmp_path))
+    assert "broken.json" in line and "bases_start" in line
+
+
+def test_scenario_with_a_base_on_an_obstacle_exits_2(tmp_path, scenario_doc):
+    doc = json.loads(json.dumps(scenario_doc))
+    q = 1 if doc["target_obstacle"] == 0 else 0
+    doc["obstacles"][q][:2] = doc["bases_start"][0][:2]  # obstacle q right under base 0
+    bad = tmp_path / "on_obstacle.json"
+    bad.write_text(json.dumps(doc))
+    line = one_line_error(mcdpr("plan", "--scenario", str(bad), "--out", "p.json",
+                                cwd=tmp_path))
+    assert "on_obstacle.json" in line and f"base 0 and obstacle {q}" in line
+    assert "eq. 3" in line
+
+
+# -- mcdpr plot ---------------------------------------------------------------------------
+
+def test_plot_writes_the_top_view_of_any_plan(tmp_path, plan_run):
+    _, plan = plan_run
+    out = tmp_path / "figs"
+    r = mcdpr("plot", str(plan), "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    assert (out / "top_view.png").stat().st_size > 0
+    assert str(out / "top_view.png") in r.stdout
+
+
+def test_plot_of_an_invalid_plan_exits_2(tmp_path):
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({"schema": "mcdpr-plan/1"}))
+    line = one_line_error(mcdpr("plot", str(bad), "--out", str(tmp_path / "f")))
+    assert "bad.json" in line and "missing field" in line
+
+
+# -- mcdpr batch --------------------------------------------------------------------------
+
+def test_batch_writes_runs_in_order_and_the_table(tmp_path):
+    out = tmp_path / "batch"
+    r = mcdpr("batch", "--runs", "2", "--planners", "adaptive-rrt,goal-bias-rrt",
+              "--time-limit", "1", "--jobs", "2", "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    with open(out / "runs.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert [(row["planner"], row["seed"]) for row in rows] == [
+        ("adaptive-rrt", "0"), ("adaptive-rrt", "1"), ("goal-bias-rrt", "0"),
+        ("goal-bias-rrt", "1")]
+    assert set(COLUMNS) <= set(rows[0])
+    for row in rows:
+        assert row["success"] in ("true", "false")
+        assert float(row["planning_time_s"]) > 0 and float(row["wall_time_s"]) > 0
+    table = (out / "table.md").read_text()
+    assert "| adaptive-rrt |" in table and "| goal-bias-rrt |" in table
+    assert "adaptive-rrt / goal-bias-rrt" in table and "Machine:" in table
+    assert not list(out.glob(".*.tmp"))
+
+
+@pytest.mark.parametrize("args,needle", [
+    (("--runs", "0", "--planners", "adaptive-rrt"), "--runs"),
+    (("--runs", "1", "--planners", "adaptive-rrt,nope"), "'nope'"),
+    (("--runs", "1", "--planners", "adaptive-rrt,adaptive-rrt"), "more than once"),
+    (("--runs", "1", "--planners", "adaptive-rrt", "--jobs", "0"), "--jobs"),
+    (("--runs", "1", "--planners", "adaptive-rrt", "--time-limit", "-1"), "--time-limit"),
+])
+def test_batch_bad_input_exits_2(tmp_path, args, needle):
+    line = one_line_error(mcdpr("batch", *args, "--out", str(tmp_path / "b")))
+    assert needle in line
+    assert not (tmp_path / "b").exists()
+
+
+def test_a_raising_run_is_recorded_as_failed():
+    row = run_one(RunSpec("no-such-planner", 0, 1.0))
+    assert row["success"] is False and "no-such-planner" in row["message"]
+    assert math.isnan(row["planning_time_s"])
+    rows = run_batch([RunSpec("x", 0, 1.0), RunSpec("y", 0, 1.0)], jobs=1, progress=None)
+    assert [r["planner"] for r in rows] == ["x", "y"]
+    assert all(not r["success"] and "ValueError" in r["message"] for r in rows)
+
+
+def test_workers_get_one_thread_and_the_environment_is_restored(monkeypatch):
+    monkeypatch.setenv("OMP_NUM_THREADS", "8")
+    monkeypatch.delenv("MKL_NUM_THREADS", raising=False)
+    with single_threaded_children():
+        assert all(os.environ[name] == "1" for name in THREAD_VARS)
+    assert os.environ["OMP_NUM_THREADS"] == "8" and "MKL_NUM_THREADS" not in os.environ
+
+
+# -- aggregation --------------------------------------------------------------------------
+
+def _row(planner, seed, success, t, gamma=float("nan"), length=float("nan"), nodes=10,
+         checks=100):
+    return {"planner": planner, "seed": seed, "success": success, "planning_time_s": t,
+            "wall_time_s": t, "gamma_avg": gamma, "path_length": length, "nodes": nodes,
+            "collision_checks": checks, "iterations": nodes, "waypoints": 0,
+            "duration_s": float("nan"), "message": ""}
+
+
+HAND_ROWS = [
+    _row("a", 0, True, 1.0, gamma=1.2, length=10.0, nodes=10, checks=100),
+    _row("a", 1, True, 2.0, gamma=1.4, length=14.0, nodes=20, checks=200),
+    _row("a", 2, False, 6.0, nodes=30, checks=600),
+    _row("b", 0, True, 4.0, gamma=1.0, length=12.0, nodes=40, checks=400),
+    _row("b", 1, False, 8.0, nodes=50, checks=500),
+    _row("b", 2, False, 10.0, nodes=60, checks=600),
+]
+
+
+def test_summarize_hand_made_rows():
+    a, b = summarize(HAND_ROWS, ["a", "b"])
+    assert (a.planner, a.runs, a.successes) == ("a", 3, 2)
+    assert a.time_mean == pytest.approx(3.0) and a.time_median == pytest.approx(2.0)
+    assert a.success_rate == pytest.approx(200 / 3)
+    assert a.gamma_avg == pytest.approx(1.3)  # successful runs only
+    assert a.path_length == pytest.approx(12.0)
+    assert a.nodes == pytest.approx(20.0) and a.collision_checks == pytest.approx(300.0)
+    assert b.time_mean == pytest.approx(22 / 3) and b.time_median == pytest.approx(8.0)
+    assert b.success_rate == pytest.approx(100 / 3) and b.gamma_avg == pytest.approx(1.0)
+    assert [s.planner for s in summarize(HAND_ROWS, ["b", "a"])] == ["b", "a"]
+
+
+def test_pair_ratios_and_table():
+    summaries = summarize(HAND_ROWS, ["a", "b"])
+    (r,) = pair_ratios(summaries)
+    assert (r.a, r.b) == ("a", "b")
+    assert r.time_mean == pytest.approx(3.0 / (22 / 3))
+    assert r.time_median == pytest.approx(2.0 / 8.0)
+    assert r.gamma == pytest.approx(1.3)
+    table = table_markdown(summaries, [r], "Machine: test")
+    assert "| a | 3.000 | 2.000 | 66.7 | 1.300 | 12.00 | 20.0 | 300 |" in table
+    assert "| a / b | 0.409 | 0.250 | 1.300 |" in table
+    assert table.rstrip().endswith("Machine: test")
+
+
+def test_no_successes_give_nan_and_ratios_stay_defined():
+    rows = [_row("a", 0, False, 1.0), _row("b", 0, False, 0.0)]
+    a, b = summarize(rows)
+    assert a.success_rate == 0.0 and math.isnan(a.gamma_avg) and math.isnan(a.path_length)
+    (r,) = pair_ratios([a, b])
+    assert math.isnan(r.time_mean) and math.isnan(r.gamma)  # divide by 0, NaN γ
+    assert "n/a" in table_markdown([a, b], [r])
+    assert len(pair_ratios(summarize(HAND_ROWS + [_row("c", 0, True, 1.0, gamma=1.0)]))) == 3
+
+
+def test_csv_round_trip():
+    text = rows_to_csv(HAND_ROWS)
+    back = [parse_row(raw) for raw in csv.DictReader(text.splitlines())]
+    assert [r["planner"] for r in back] == [r["planner"] for r in HAND_ROWS]
+    assert back[0]["success"] is True and back[2]["success"] is False
+    assert math.isnan(back[2]["gamma_avg"]) and back[1]["nodes"] == 20
+    a = summarize(back, ["a", "b"])[0]
+    assert a.gamma_avg == pytest.approx(1.3) and a.time_median == pytest.approx(2.0)
