@@ -124,9 +124,11 @@ def dense_violations(checker: Checker, traj: Trajectory) -> tuple[np.ndarray, st
 
 
 def smooth_and_check(checker: Checker, t: np.ndarray, bases_xy: np.ndarray, ee: np.ndarray,
-                     theta0: np.ndarray) -> tuple[Trajectory, np.ndarray, np.ndarray, int, str]:
+                     theta0: np.ndarray, deadline: float = np.inf
+                     ) -> tuple[Trajectory, np.ndarray, np.ndarray, int, str]:
     """Splines, dense re-check and repair by extra knots; returns the trajectory, the (possibly
-    refined) waypoints, the repair rounds used and a message ('' when the trajectory passes)."""
+    refined) waypoints, the repair rounds used and a message ('' when the trajectory passes).
+    No new repair round starts after ``deadline`` (a ``time.perf_counter()`` value)."""
     dt = checker.preset.planner.dt
     track = track_width(checker.preset.robot)
     msg = ""
@@ -135,7 +137,7 @@ def smooth_and_check(checker: Checker, t: np.ndarray, bases_xy: np.ndarray, ee: 
         bad, msg = dense_violations(checker, traj)
         if not bad.any():
             return traj, bases_xy, ee, round_, ""
-        if round_ == REPAIR_ROUNDS:
+        if round_ == REPAIR_ROUNDS or time.perf_counter() > deadline:
             break
         seg = np.unique(np.clip(np.floor(traj.t[bad] / dt).astype(int), 0, len(t) - 2))
         seg = np.unique(np.concatenate([seg, np.clip(seg - 1, 0, None),
@@ -250,7 +252,8 @@ def _attempt(plan: Plan, checker: Checker, rrt_planner: BaseRRT, rng: np.random.
               f"no plan within the time limit of {time_limit:g} s ({why})")
         return
     t2 = time.perf_counter()
-    traj, bases_xy, ee, rounds, msg = smooth_and_check(checker, t_way, pos, ee, theta0)
+    traj, bases_xy, ee, rounds, msg = smooth_and_check(checker, t_way, pos, ee, theta0,
+                                                       deadline=t_start + time_limit)
     plan.timing["smoothing_s"] = plan.timing.get("smoothing_s", 0.0) + time.perf_counter() - t2
     _fill_waypoints(plan, checker, traj, bases_xy, ee)
     plan.stats.update({"waypoints": len(ee), "repair_rounds": rounds,

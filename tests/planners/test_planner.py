@@ -1,0 +1,114 @@
+"""The collaborative planner end to end: success, independent re-check, determinism, limits."""
+
+from __future__ import annotations
+
+import json
+import time
+
+import numpy as np
+import pytest
+from recheck import recheck_plan
+
+from mcdpr_gym.plan import read_plan
+from mcdpr_gym.scenario import scenario_from_seed
+from planners.collaborative import PLANNERS, PlanOptions, plan_scenario
+
+EASY_SEEDS = (8, 2)  # seconds each on this machine; more seeds run in the slow suite
+
+
+@pytest.fixture(scope="module")
+def easy_plans(tmp_path_factory):
+    out = {}
+    for seed in EASY_SEEDS:
+        plan = plan_scenario(scenario_from_seed(seed), "adaptive-rrt", seed=seed, time_limit=30)
+        path = tmp_path_factory.mktemp("plans") / f"plan_{seed}.json"
+        plan.write(path)
+        out[seed] = (plan, path)
+    return out
+
+
+def test_easy_scenarios_are_solved_and_pass_the_independent_recheck(easy_plans):
+    for seed, (plan, path) in easy_plans.items():
+        assert plan.success, (seed, plan.message)
+        problems = recheck_plan(json.loads(path.read_text()))
+        assert problems == [], (seed, problems[:5])
+
+
+def test_trajectory_starts_and_ends_at_rest_at_start_and_goal(easy_plans):
+    for plan, _ in easy_plans.values():
+        tr, scn = plan.trajectory, plan.scenario
+        assert np.allclose(tr["bases"][0, :, :2], scn.bases_start[:, :2], atol=1e-9)
+        assert np.allclose(tr["bases"][-1, :, :2], scn.bases_goal, atol=1e-9)
+        assert np.allclose(tr["ee"][0], scn.ee_start) and np.allclose(tr["ee"][-1], scn.ee_goal)
+        # v = a = 0 at both ends is checked on the splines in test_smoothing.py and on the
+        # sampled trajectory by the independent re-check (recheck.py, "at rest" test)
+        assert np.allclose(tr["wheel_speeds"][[0, -1]], 0.0, atol=1e-6)
+
+
+def test_arrived_bases_stay_at_their_goal(easy_plans):
+    for plan, _ in easy_plans.values():
+        b, goal = plan.waypoints["bases"][..., :2], plan.scenario.bases_goal
+        for j in range(4):
+            at = np.flatnonzero(np.linalg.norm(b[:, j] - goal[j], axis=-1) < 1e-12)
+            assert at.size and np.all(np.diff(at) == 1) and at[-1] == len(b) - 1
+
+
+def test_plan_file_round_trip(easy_plans):
+    for plan, path in easy_plans.values():
+        back = read_plan(path)
+        assert back.success == plan.success and back.planner == "adaptive-rrt"
+        assert np.array_equal(back.trajectory["bases"], plan.trajectory["bases"])
+        assert back.stats["nodes"] == plan.stats["nodes"]
+
+
+def test_same_seed_same_file_byte_for_byte(tmp_path):
+    scn = scenario_from_seed(8)
+    a, b = tmp_path / "a.json", tmp_path / "b.json"
+    plan_scenario(scn, "adaptive-rrt", seed=3, time_limit=30).write(a)
+    plan_scenario(scn, "adaptive-rrt", seed=3, time_limit=30).write(b)
+    assert a.read_bytes() == b.read_bytes()
+    c = tmp_path / "c.json"
+    plan_scenario(scn, "adaptive-rrt", seed=4, time_limit=30).write(c)
+    assert c.read_bytes() != a.read_bytes()
+
+
+@pytest.mark.parametrize("limit", [0.3, 2.0])
+def test_time_limit_is_respected(limit):
+    scn = scenario_from_seed(5)  # a hard one: takes longer than these limits
+    t0 = time.perf_counter()
+    plan = plan_scenario(scn, "goal-bias-rrt", seed=0, time_limit=limit)
+    elapsed = time.perf_counter() - t0
+    assert elapsed <= limit * 1.1 + 0.05, elapsed
+    if not plan.success:
+        assert "time limit" in plan.message
+
+
+def test_goal_bias_variant_and_greedy_end_effector_share_the_pipeline():
+    scn = scenario_from_seed(8)
+    plan = plan_scenario(scn, "goal-bias-rrt", seed=1, time_limit=30,
+                         options=PlanOptions(ee_mode="greedy"))
+    assert plan.stats["sampler"] == "goal-bias"
+    if plan.success:
+        assert recheck_plan(plan.to_dict()) == []
+
+
+def test_bad_input_raises_value_error():
+    scn = scenario_from_seed(8)
+    with pytest.raises(ValueError, match="planner 'rrt-x': unknown; expected one of"):
+        plan_scenario(scn, "rrt-x")
+    with pytest.raises(ValueError, match="time_limit"):
+        plan_scenario(scn, time_limit=0)
+    with pytest.raises(ValueError, match="ee_mode"):
+        PlanOptions(ee_mode="best")
+    assert set(PLANNERS) == {"adaptive-rrt", "goal-bias-rrt"}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("planner", ["adaptive-rrt", "goal-bias-rrt"])
+@pytest.mark.parametrize("seed", range(20, 30))
+def test_more_scenarios_recheck(planner, seed):
+    plan = plan_scenario(scenario_from_seed(seed), planner, seed=seed, time_limit=30)
+    if plan.success:
+        assert recheck_plan(plan.to_dict()) == []
+    else:
+        assert plan.message
