@@ -22,7 +22,7 @@ from mcdpr_gym.model.indices import cable_state, performance
 from mcdpr_gym.model.statics import tension_distribution
 from mcdpr_gym.plan import Plan
 from mcdpr_gym.scenario import Scenario, validate_scenario
-from planners.ee_search import Cells, dp_path, near_point, search
+from planners.ee_search import EMPTY, Cells, dp_path, near_point, search_many
 from planners.rrt import BaseRRT
 from planners.samplers import AdaptiveSampler, GoalBiasSampler, Sampler
 from planners.shortcut import shortcut_path
@@ -72,22 +72,33 @@ def ee_path(checker: Checker, bases: np.ndarray, options: PlanOptions,
     scn, step = checker.scenario, checker.preset.planner.grid_step
     Q = len(bases)
     k = options.ee_candidates if options.ee_mode == "dp" else 1
-    cands: list[Cells] = []
-    for q in range(Q):
-        if time.perf_counter() > deadline:
+    fixed = {0: scn.ee_start}
+    if scn.ee_goal is not None:
+        fixed[Q - 1] = scn.ee_goal
+    free = np.array([q for q in range(Q) if q not in fixed], dtype=int)
+    cands: list[Cells] = [EMPTY] * Q
+    for q, p in fixed.items():
+        P = np.asarray(p, dtype=float)[None]
+        cands[q] = Cells(P, performance(bases[q], P, checker.preset.robot)[2])
+    if free.size:
+        found = search_many(checker, bases[free], step, k=k,
+                            extra=None if witness is None else witness[free],
+                            around=None if around is None else around[free], deadline=deadline)
+        if found is None:
             return None, "end-effector search ran out of the time limit"
-        if q == 0 or (q == Q - 1 and scn.ee_goal is not None):
-            P = np.asarray(scn.ee_start if q == 0 else scn.ee_goal, dtype=float)[None]
-            cands.append(Cells(P, performance(bases[q], P, checker.preset.robot)[2]))
-            continue
-        extra = None if witness is None else witness[q]
-        cells = search(checker, bases[q], step, k=k, extra=extra,
-                       around=None if around is None else around[q])
-        if len(cells.P) == 0 and around is not None:  # feasible at the waypoint itself, then
-            cells = search(checker, bases[q], step, k=k, extra=extra)
-        if len(cells.P) == 0:
-            return None, f"no feasible end-effector cell at waypoint {q} (eq. 5–7)"
-        cands.append(cells)
+        for q, cells in zip(free, found, strict=True):
+            cands[q] = cells
+    empty = np.array([q for q in free if len(cands[q].P) == 0], dtype=int)
+    if empty.size and around is not None:  # feasible at the waypoint itself, then
+        found = search_many(checker, bases[empty], step, k=k,
+                            extra=None if witness is None else witness[empty], deadline=deadline)
+        if found is None:
+            return None, "end-effector search ran out of the time limit"
+        for q, cells in zip(empty, found, strict=True):
+            cands[q] = cells
+    missing = [q for q in free if len(cands[q].P) == 0]
+    if missing:
+        return None, f"no feasible end-effector cell at waypoint {missing[0]} (eq. 5–7)"
     if options.ee_mode == "dp":
         for bound in (options.ee_max_step, 2 * options.ee_max_step, np.inf):
             idx = dp_path(cands, scn.ee_start, scn.ee_goal, bound)

@@ -13,6 +13,7 @@ end-effector does not jump between far-apart maxima.
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -20,7 +21,8 @@ import numpy as np
 from mcdpr_gym.model.indices import performance
 from planners.validity import Checker
 
-LAZY_BATCH = 12  # cells checked for eq. 5–7 at a time, in γ order
+LAZY_BATCH = 12  # cells per waypoint checked for eq. 5–7 in the first lazy round, in γ order
+MAX_BATCH = 192  # the batch doubles every round up to this many cells per waypoint
 
 
 @dataclass(frozen=True)
@@ -29,6 +31,9 @@ class Cells:
 
     P: np.ndarray  # (K, 3) [m]
     gamma: np.ndarray  # (K,)
+
+
+EMPTY = Cells(np.zeros((0, 3)), np.zeros(0))
 
 
 def grid(bases: np.ndarray, step: float, z_lo: float, z_hi: float) -> np.ndarray:
@@ -40,40 +45,82 @@ def grid(bases: np.ndarray, step: float, z_lo: float, z_hi: float) -> np.ndarray
     return np.stack(mesh, axis=-1).reshape(-1, 3)
 
 
+def _gammas(checker: Checker, bases: np.ndarray, cells: list[np.ndarray]) -> list[np.ndarray]:
+    """γ of every candidate of every waypoint, in one batched call."""
+    sizes = [len(P) for P in cells]
+    if sum(sizes) == 0:
+        return [np.zeros(0) for _ in cells]
+    B = np.repeat(bases, sizes, axis=0)
+    g = performance(B, np.concatenate(cells), checker.preset.robot)[2]
+    return np.split(g, np.cumsum(sizes)[:-1])
+
+
+def best_feasible_many(checker: Checker, bases: np.ndarray, cells: list[np.ndarray], k: int = 1,
+                       around: np.ndarray | None = None, deadline: float = np.inf
+                       ) -> list[Cells] | None:
+    """For every waypoint ``q``, the ``k`` feasible cells (eq. 5–7) of highest γ among
+    ``cells[q] (N_q, 3)``, γ taken at ``bases[q] (4, 3)``; with ``around (Q, S, 4, 3)`` a cell must
+    also be feasible for every pose ``around[q]``.
+
+    Lazy and batched over waypoints: every round checks, for each waypoint still short of ``k``
+    cells, its next untried cells in γ order (twice as many as in the previous round), all in a
+    few calls. The answer is that of checking the cells one by one in γ order. None when
+    ``deadline`` (a ``time.perf_counter()`` value) passes first.
+    """
+    Q = len(cells)
+    gam = _gammas(checker, bases, cells)
+    order = [np.argsort(-g, kind="stable") for g in gam]
+    order = [o[g[o] > 0.0] for o, g in zip(order, gam, strict=True)]
+    found: list[list[int]] = [[] for _ in range(Q)]
+    next_ = np.zeros(Q, dtype=int)
+    batch = LAZY_BATCH
+    while True:
+        active = [q for q in range(Q) if len(found[q]) < k and next_[q] < len(order[q])]
+        if not active:
+            break
+        if time.perf_counter() > deadline:
+            return None
+        rows_q, rows_i = [], []
+        for q in active:
+            idx = order[q][next_[q]: next_[q] + batch]
+            next_[q] += len(idx)
+            rows_q.append(np.full(len(idx), q))
+            rows_i.append(idx)
+        rq, ri = np.concatenate(rows_q), np.concatenate(rows_i)
+        P = np.array([cells[q][i] for q, i in zip(rq, ri, strict=True)])
+        ok = _feasible_rows(checker, bases[rq], None if around is None else around[rq], P)
+        for q, i in zip(rq[ok], ri[ok], strict=True):
+            if len(found[q]) < k:
+                found[q].append(int(i))
+        batch = min(2 * batch, MAX_BATCH)
+    return [Cells(cells[q][found[q]], gam[q][found[q]]) if found[q] else EMPTY
+            for q in range(Q)]
+
+
+def _feasible_rows(checker: Checker, bases: np.ndarray, around: np.ndarray | None,
+                   P: np.ndarray) -> np.ndarray:
+    """Flags ``(n,)``: cell ``P[r]`` keeps the robust margins at ``bases[r] (4, 3)`` and at every
+    pose ``around[r] (S, 4, 3)``. The waypoint's own pose first; only the cells that pass it are
+    checked at the others (most candidates fail at the first)."""
+    ok = checker.ee_margins(bases, P, slack=checker.slack) > 0.0
+    live = np.flatnonzero(ok)
+    if around is None or live.size == 0:
+        return ok
+    S = around.shape[1]
+    B = around[live].reshape(-1, 4, 3)
+    m = checker.ee_margins(B, np.repeat(P[live], S, axis=0), slack=checker.slack)
+    ok[live] = np.all(m.reshape(-1, S) > 0.0, axis=1)
+    return ok
+
+
 def best_feasible(checker: Checker, bases: np.ndarray, P: np.ndarray, k: int = 1,
                   around: np.ndarray | None = None) -> Cells:
-    """The ``k`` feasible cells (eq. 5–7) of highest γ among ``P (N, 3)``, checked lazily.
-
-    γ is taken at ``bases (4, 3)``; with ``around (S, 4, 3)``, a cell must be feasible for every
-    one of those base poses too.
-    """
-    if len(P) == 0:
-        return Cells(np.zeros((0, 3)), np.zeros(0))
-    _, _, g = performance(bases, P, checker.preset.robot)
-    order = np.argsort(-g, kind="stable")
-    found: list[int] = []
-    for s in range(0, len(order), LAZY_BATCH):
-        idx = order[s: s + LAZY_BATCH]
-        idx = idx[g[idx] > 0.0]
-        if idx.size == 0:
-            break
-        ok = idx[_margins_all_poses(checker, bases, around, P[idx]) > 0.0]
-        found.extend(ok.tolist())
-        if len(found) >= k:
-            break
-    found = found[:k]
-    return Cells(P[found], g[found])
-
-
-def _margins_all_poses(checker: Checker, bases: np.ndarray, around: np.ndarray | None,
-                       P: np.ndarray) -> np.ndarray:
-    """Worst robust margin of cells ``P (n, 3)`` over ``bases`` and the ``around`` poses, in one
-    batched call (stacking the poses keeps the per-call overhead down)."""
-    poses = bases[None] if around is None else np.concatenate([bases[None], around], axis=0)
-    S, n = len(poses), len(P)
-    B = np.repeat(poses, n, axis=0)  # (S·n, 4, 3)
-    m = checker.ee_margins(B, np.tile(P, (S, 1)), slack=checker.slack)
-    return m.reshape(S, n).min(axis=0)
+    """The ``k`` feasible cells of highest γ among ``P (N, 3)`` for one waypoint ``bases (4, 3)``
+    (and its ``around (S, 4, 3)`` poses)."""
+    out = best_feasible_many(checker, bases[None], [np.atleast_2d(P)], k=k,
+                             around=None if around is None else around[None])
+    assert out is not None
+    return out[0]
 
 
 def z_range(checker: Checker) -> tuple[float, float]:
@@ -82,42 +129,56 @@ def z_range(checker: Checker) -> tuple[float, float]:
     return 0.5 * robot.ee_size + 0.05, robot.exit_heights[1]
 
 
-def search(checker: Checker, bases: np.ndarray, step: float, k: int = 1,
-           extra: np.ndarray | None = None, around: np.ndarray | None = None) -> Cells:
-    """Algorithm 4, coarse to fine: best feasible cells for base poses ``(4, 3)``.
+_OFFSETS = np.stack(np.meshgrid(*[[-1.0, 0.0, 1.0]] * 3, indexing="ij"), -1).reshape(-1, 3)
 
-    ``extra (E, 3)`` are candidates added to the coarse grid (the RRT's witness, known feasible).
+
+def search_many(checker: Checker, bases: np.ndarray, step: float, k: int = 1,
+                extra: np.ndarray | None = None, around: np.ndarray | None = None,
+                deadline: float = np.inf) -> list[Cells] | None:
+    """Algorithm 4, coarse to fine, for many waypoints ``bases (Q, 4, 3)`` at once.
+
+    A grid of ``2·step`` over each waypoint's formation, then a 3×3×3 refinement at ``step``
+    around its best feasible cell. ``extra (Q, 3)`` (the RRT's witnesses, known feasible) join the
+    coarse candidates and, when ``k > 1``, are kept in the list when feasible. ``around``: as in
+    :func:`best_feasible_many`. None when ``deadline`` passes.
     """
     z_lo, z_hi = z_range(checker)
-    cells = grid(bases, 2 * step, z_lo, z_hi)
+    Q = len(bases)
+    cells = [grid(bases[q], 2 * step, z_lo, z_hi) for q in range(Q)]
     if extra is not None:
-        cells = np.vstack([cells, np.atleast_2d(extra)])
-    coarse = best_feasible(checker, bases, cells, k=k, around=around)
-    if len(coarse.P) == 0:
-        return coarse
-    refined = [_refine(checker, bases, p, step, around) for p in coarse.P[:1]]
-    refined += [(p, g) for p, g in zip(coarse.P[1:], coarse.gamma[1:], strict=True)]
-    P = np.array([r[0] for r in refined])
-    g = np.array([r[1] for r in refined])
-    if extra is not None and k > 1:  # keep the extra candidates in the list if feasible
-        keep = best_feasible(checker, bases, np.atleast_2d(extra), k=len(np.atleast_2d(extra)),
-                             around=around)
-        P, g = np.vstack([P, keep.P]), np.concatenate([g, keep.gamma])
-    order = np.argsort(-g, kind="stable")
-    return Cells(P[order], g[order])
+        cells = [np.vstack([c, extra[q][None]]) for q, c in enumerate(cells)]
+    coarse = best_feasible_many(checker, bases, cells, k=k, around=around, deadline=deadline)
+    if coarse is None:
+        return None
+    local = [c.P[0] + step * _OFFSETS if len(c.P) else np.zeros((0, 3)) for c in coarse]
+    fine = best_feasible_many(checker, bases, local, k=1, around=around, deadline=deadline)
+    if fine is None:
+        return None
+    keep = [EMPTY] * Q
+    if extra is not None and k > 1:
+        keep = best_feasible_many(checker, bases, [e[None] for e in extra], k=1, around=around,
+                                  deadline=deadline)
+        if keep is None:
+            return None
+    out = []
+    for c, f, w in zip(coarse, fine, keep, strict=True):
+        P, g = c.P, c.gamma
+        if len(f.P) and f.gamma[0] > g[0]:
+            P, g = np.vstack([f.P, P[1:]]), np.concatenate([f.gamma, g[1:]])
+        P, g = np.vstack([P, w.P]), np.concatenate([g, w.gamma])
+        order = np.argsort(-g, kind="stable")
+        out.append(Cells(P[order], g[order]))
+    return out
 
 
-def _refine(checker: Checker, bases: np.ndarray, p: np.ndarray, step: float,
-            around: np.ndarray | None = None) -> tuple[np.ndarray, float]:
-    """Local 3×3×3 refinement at ``step`` around a feasible cell found at ``2·step``."""
-    best_p = p
-    best_g = float(performance(bases, p, checker.preset.robot)[2])
-    offsets = np.stack(np.meshgrid(*[[-1.0, 0.0, 1.0]] * 3, indexing="ij"), -1).reshape(-1, 3)
-    for h in (step,):
-        cells = best_feasible(checker, bases, best_p + h * offsets, k=1, around=around)
-        if len(cells.P) and cells.gamma[0] > best_g:
-            best_p, best_g = cells.P[0], float(cells.gamma[0])
-    return best_p, best_g
+def search(checker: Checker, bases: np.ndarray, step: float, k: int = 1,
+           extra: np.ndarray | None = None, around: np.ndarray | None = None) -> Cells:
+    """:func:`search_many` for one waypoint ``bases (4, 3)``."""
+    out = search_many(checker, bases[None], step, k=k,
+                      extra=None if extra is None else np.atleast_2d(extra),
+                      around=None if around is None else around[None])
+    assert out is not None
+    return out[0]
 
 
 def near_point(checker: Checker, bases: np.ndarray, p: np.ndarray, step: float) -> np.ndarray:

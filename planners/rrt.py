@@ -131,15 +131,12 @@ class BaseRRT:
             zs = np.array([0.6, 0.8, 1.0, 0.45, 1.2])
             cands = np.vstack([guess[None], np.column_stack([np.tile(c, (len(zs), 1)), zs])])
         slack = self.checker.slack if not final else (0.0, 0.0, 0.0)
-        first = self.checker.ee_margins(bases, cands[:1], slack=slack)
-        if first[0] > 0.0:
-            return cands[0]
-        if len(cands) == 1:
-            return None
-        m = self.checker.ee_margins(bases, cands[1:], slack=slack)
+        m = self.checker.ee_margins(bases, cands, slack=slack)  # one call: overhead dominates
         ok = np.flatnonzero(m > 0.0)
         if ok.size:
-            return cands[1 + ok[0]]
+            return cands[ok[0]]
+        if len(cands) == 1:
+            return None
         wide = _witness_grid(bases)  # a coarse grid when the obvious places fail
         m = self.checker.ee_margins(bases, wide, slack=slack)
         ok = np.flatnonzero(m > 0.0)

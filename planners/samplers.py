@@ -91,26 +91,28 @@ class AdaptiveSampler:
     def sample(self, rng: np.random.Generator, ctx: SamplingContext) -> np.ndarray:
         out = np.empty((4, 2))
         p = ctx.parent
+        rate = ctx.fails[p] / np.maximum(1, ctx.tries[p])
+        radii = None
         for j in range(4):
             if not ctx.goal_extended[p, j]:
                 out[j] = ctx.goal[j]
                 continue
-            rate = ctx.fails[p, j] / max(1, ctx.tries[p, j])
-            if rng.uniform() < rate:
+            if rng.uniform() < rate[j]:
                 out[j] = rng.uniform(ctx.lower, ctx.upper)
             else:
-                out[j] = in_circle(rng, ctx.goal[j], self._radius(ctx, j))
+                radii = self._radii(ctx) if radii is None else radii
+                out[j] = in_circle(rng, ctx.goal[j], radii[j])
         return np.clip(out, ctx.lower, ctx.upper)
 
     @staticmethod
-    def _radius(ctx: SamplingContext, j: int) -> float:
+    def _radii(ctx: SamplingContext) -> np.ndarray:
+        """Goal-circle radius [m] per base: ``r_gc``, widened to reach base j at the active
+        vertex with the highest failure rate for j."""
         lo = ctx.active_from
-        tries = ctx.tries[lo:, j]
-        rates = ctx.fails[lo:, j] / np.maximum(1, tries)
-        if not np.any(rates > 0.0):
-            return ctx.r_gc
-        worst = lo + int(np.argmax(rates))
-        return max(ctx.r_gc, float(np.linalg.norm(ctx.goal[j] - ctx.positions[worst, j])))
+        rates = ctx.fails[lo:] / np.maximum(1, ctx.tries[lo:])  # (V', 4)
+        worst = lo + np.argmax(rates, axis=0)
+        reach = np.linalg.norm(ctx.goal - ctx.positions[worst, np.arange(4)], axis=-1)
+        return np.where(np.any(rates > 0.0, axis=0), np.maximum(ctx.r_gc, reach), ctx.r_gc)
 
 
 SAMPLERS = {"uniform": UniformSampler, "goal-bias": GoalBiasSampler, "adaptive": AdaptiveSampler}

@@ -28,11 +28,18 @@ _PAIR_I, _PAIR_J = np.array(BASE_PAIRS).T
 def point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Distance [m] from points ``p`` to segments ``a → b`` (all ``(..., 2)``, broadcasting)."""
     ab = b - a
-    denom = np.sum(ab * ab, axis=-1)
+    ap = p - a
+    denom = ab[..., 0] ** 2 + ab[..., 1] ** 2
     with np.errstate(invalid="ignore", divide="ignore"):
-        s = np.where(denom > 0.0, np.sum((p - a) * ab, axis=-1) / denom, 0.0)
+        s = np.where(denom > 0.0, (ap[..., 0] * ab[..., 0] + ap[..., 1] * ab[..., 1]) / denom, 0.0)
     s = np.clip(s, 0.0, 1.0)
-    return np.linalg.norm(a + s[..., None] * ab - p, axis=-1)
+    return np.hypot(ap[..., 0] - s * ab[..., 0], ap[..., 1] - s * ab[..., 1])
+
+
+def _pair_flags(pair_bad: np.ndarray) -> np.ndarray:
+    """Per-base flags ``(4,)`` from per-pair flags over ``BASE_PAIRS``: both bases of a bad pair."""
+    hit = np.concatenate([_PAIR_I[pair_bad], _PAIR_J[pair_bad]])
+    return np.bincount(hit, minlength=4) > 0
 
 
 ROBUST_SLACK = (0.03, 0.03, 3.0)  # eq. 5 [m], eq. 6 [m], eq. 7 [N] kept at planned waypoints
@@ -69,26 +76,23 @@ class Checker:
         d = np.linalg.norm(M[:, None, :] - self._obs[None, :, :2], axis=-1)
         bad |= np.any(d <= self._clear, axis=-1)
         sep = np.linalg.norm(M[_PAIR_I] - M[_PAIR_J], axis=-1) <= self.preset.constraints.L_m
-        for k in np.flatnonzero(sep):
-            bad[_PAIR_I[k]] = bad[_PAIR_J[k]] = True
-        return bad
+        return bad | _pair_flags(sep)
 
     def move_violations(self, M0: np.ndarray, M1: np.ndarray) -> np.ndarray:
         """Per-base flags for the straight simultaneous move ``M0 → M1`` (exact swept tests).
 
         Eq. 3: distance from each base's segment to each obstacle centre; eq. 2: the relative
         motion of two bases is a segment too, so its distance to the origin is their closest
-        approach; the arena is convex, so the end points decide.
+        approach; the arena is convex, so the end point decides (the start is a vertex already
+        checked). Counts as two collision checks (the end state and the sweep).
         """
-        bad = self.state_violations(M1)
-        self.collision_checks += 1
+        self.collision_checks += 2
+        bad = np.any((M1 < self.lower) | (M1 > self.upper), axis=-1)
         d = point_segment_distance(self._obs[None, :, :2], M0[:, None, :], M1[:, None, :])
         bad |= np.any(d <= self._clear, axis=-1)
         rel0, rel1 = M0[_PAIR_I] - M0[_PAIR_J], M1[_PAIR_I] - M1[_PAIR_J]
         close = point_segment_distance(np.zeros(2), rel0, rel1) <= self.preset.constraints.L_m
-        for k in np.flatnonzero(close):
-            bad[_PAIR_I[k]] = bad[_PAIR_J[k]] = True
-        return bad
+        return bad | _pair_flags(close)
 
     def turn_violations(self, d_prev: np.ndarray, M0: np.ndarray, M1: np.ndarray) -> np.ndarray:
         """Eq. 4 per base: the turn from the last direction of travel ``d_prev (4, 2)`` (unit, or

@@ -240,10 +240,10 @@ def _capacity_chunk(u: np.ndarray, c0: np.ndarray, C: np.ndarray, robot: RobotCo
     fill = np.take_along_axis(cand, first[:, None, None], axis=1)
     cand = np.where(good[..., None], cand / np.where(good, norm, 1.0)[..., None], fill /
                     np.maximum(np.take_along_axis(norm, first[:, None], axis=1), 1e-300)[..., None])
-    proj = np.matmul(cand[:, None, :, :], Wj)  # (S, 4, Nc, 2)
-    dots = np.matmul(proj, np.swapaxes(V, -1, -2))  # (S, 4, Nc, K)
-    h_plus = np.sum(np.max(dots, axis=-1), axis=1)  # (S, Nc)
-    h_minus = -np.sum(np.min(dots, axis=-1), axis=1)
+    proj = np.matmul(np.swapaxes(Wj, -1, -2), np.swapaxes(cand, -1, -2)[:, None])  # (S, 4, 2, Nc)
+    dots = np.matmul(V, proj)  # (S, 4, K, Nc): reducing over K, not the last axis, is fast
+    h_plus = np.sum(np.max(dots, axis=-2), axis=1)  # (S, Nc)
+    h_minus = -np.sum(np.min(dots, axis=-2), axis=1)
     cf = cand @ (-robot.ee_weight)
     margin = np.min(np.minimum(h_plus - cf, h_minus + cf), axis=-1)
     area_ok = np.all(ftp_area(c0, C, robot.t_min, robot.t_max) > 0.0, axis=-1)
