@@ -37,8 +37,8 @@ def check_seed(value: int, flag: str = "--seed") -> int:
 
 
 def known_planners() -> dict[str, Any]:
-    """The planner registry of :mod:`planners.collaborative` (name → sampler factory)."""
-    from planners.collaborative import PLANNERS
+    """The planner registry of :mod:`planners.registry` (name → spec)."""
+    from planners.registry import PLANNERS
 
     return PLANNERS
 
@@ -51,19 +51,8 @@ def check_planner(name: str, known: dict[str, Any]) -> str:
 
 
 def planner_descriptions() -> dict[str, str]:
-    """One line per planner: the first docstring line of the sampler it builds (paper preset)."""
-    from mcdpr_gym.config import get_preset
-
-    preset = get_preset("paper")
-    out = {}
-    for name, factory in known_planners().items():
-        try:
-            doc = type(factory(preset)).__doc__ or ""
-        except Exception:  # a factory that needs more than the preset: no description
-            doc = ""
-        first = doc.strip().splitlines()[0] if doc.strip() else "(no description)"
-        out[name] = first.replace("``", "")
-    return out
+    """One line per planner name."""
+    return {name: spec.description for name, spec in known_planners().items()}
 
 
 def _fmt(value: Any, fmt: str, unit: str = "") -> str:

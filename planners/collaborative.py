@@ -11,7 +11,6 @@ fitted again. A plan is ``success`` only if its dense trajectory passes.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -23,22 +22,15 @@ from mcdpr_gym.model.statics import tension_distribution
 from mcdpr_gym.plan import Plan
 from mcdpr_gym.scenario import Scenario, validate_scenario
 from planners.ee_search import EMPTY, Cells, dp_path, near_point, search_many
+from planners.registry import PLANNERS, make_base_planner
 from planners.rrt import BaseRRT
-from planners.samplers import AdaptiveSampler, GoalBiasSampler, Sampler
+from planners.samplers import Sampler
 from planners.shortcut import shortcut_path
 from planners.smoothing import Trajectory, insert_midpoints, sample_trajectory, track_width
 from planners.validity import Checker
 
 DENSE_PER_SEGMENT = 4  # samples of the dense re-check per ΔT
 REPAIR_ROUNDS = 4
-
-SamplerFactory = Callable[[Preset], Sampler]
-
-PLANNERS: dict[str, SamplerFactory] = {
-    "adaptive-rrt": lambda preset: AdaptiveSampler(),
-    "goal-bias-rrt": lambda preset: GoalBiasSampler(p=preset.planner.goal_bias),
-}
-
 
 @dataclass
 class PlanOptions:
@@ -196,19 +188,18 @@ def plan_scenario(scenario: Scenario, planner: str = "adaptive-rrt", seed: int =
     (the injection point for learned samplers).
     """
     t_start = time.perf_counter()
-    if planner not in PLANNERS:
+    if planner not in PLANNERS:  # checked before anything else is built
         raise ValueError(f"planner {planner!r}: unknown; expected one of {', '.join(PLANNERS)}")
     if not time_limit > 0:
         raise ValueError(f"time_limit = {time_limit!r}: expected a positive number of seconds")
     preset = preset or scenario.resolve()
     options = options or PlanOptions()
     validate_scenario(scenario, preset)
-    sampler = sampler or PLANNERS[planner](preset)
     rng = np.random.default_rng(seed)
     checker = Checker(scenario, preset)
     plan = Plan(planner=planner, scenario=scenario, params=preset.to_params(), seed=seed)
-    rrt_planner = BaseRRT(checker, preset, sampler)
-    plan.stats = {"sampler": sampler.name, "attempts": 0, "iterations": 0, "nodes": 0}
+    rrt_planner = make_base_planner(planner, checker, preset, sampler)
+    plan.stats = {"sampler": rrt_planner.sampler.name, "attempts": 0, "iterations": 0, "nodes": 0}
     plan.timing = {}
 
     def finish(p: Plan) -> Plan:
@@ -236,11 +227,12 @@ def _attempt(plan: Plan, checker: Checker, rrt_planner: BaseRRT, rng: np.random.
     rrt = rrt_planner.solve(rng, budget)
     tree = rrt.tree
     plan.stats["iterations"] += rrt.iterations
-    plan.stats["nodes"] += tree.n
+    plan.stats["nodes"] += tree.n if rrt.nodes is None else rrt.nodes
     plan.timing["rrt_s"] = plan.timing.get("rrt_s", 0.0) + rrt.time_s
     if not rrt.success:
         plan.stats["stage"] = "rrt"
-        _fail(plan, rrt.message)
+        _fail(plan, f"no plan within the time limit of {time_limit:g} s ({rrt.message})"
+              if time.perf_counter() - t_start >= 0.999 * time_limit else rrt.message)
         return
     path = np.array(rrt.path)
     theta0 = np.asarray(scenario.bases_start)[:, 2]

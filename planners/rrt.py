@@ -106,6 +106,7 @@ class RRTResult:
     path: list[int]  # vertex indices root → goal (empty on failure)
     iterations: int
     time_s: float
+    nodes: int | None = None  # vertices the search built, when not ``tree.n`` (e.g. OMPL's graph)
 
 
 @dataclass
@@ -213,8 +214,8 @@ class BaseRRT:
         while it < self.max_iterations:
             it += 1
             if time.perf_counter() - t0 > time_limit:
-                return RRTResult(False, f"no plan within the time limit of {time_limit:g} s "
-                                 f"({it - 1} iterations, {tree.n} vertices)", tree, [], it - 1,
+                return RRTResult(False, f"base search stopped by the time limit after {it - 1} "
+                                 f"iterations, {tree.n} vertices", tree, [], it - 1,
                                  time.perf_counter() - t0)
             ctx.parent, ctx.active_from = frontier, lo
             ctx.positions, ctx.goal_extended = tree.pos, tree.goal_extended

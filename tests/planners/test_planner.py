@@ -100,7 +100,9 @@ def test_bad_input_raises_value_error():
         plan_scenario(scn, time_limit=0)
     with pytest.raises(ValueError, match="ee_mode"):
         PlanOptions(ee_mode="best")
-    assert set(PLANNERS) == {"adaptive-rrt", "goal-bias-rrt"}
+    assert {"adaptive-rrt", "goal-bias-rrt", "ompl-rrtconnect"} <= set(PLANNERS)
+    with pytest.raises(ValueError, match="takes no custom sampler"):
+        plan_scenario(scn, "ompl-rrt", sampler=object())
 
 
 @pytest.mark.slow

@@ -1,0 +1,178 @@
+"""OMPL's planners for the four bases, on the same 8-D state space and constraint code.
+
+Only the base search differs from the collaborative planner: the path OMPL returns goes through
+the same shortcutting, end-effector search, smoothing and dense re-check
+(:func:`planners.collaborative.plan_scenario`).
+
+* **State space**: ``RealVectorStateSpace`` of ``M = [x_1, y_1, …, x_4, y_4]`` [m], bounded by
+  the base workspace (arena shrunk by ``r_m``).
+* **Validity checker** (called by OMPL): eq. 2, eq. 3 and the arena at the state, plus a blacklist
+  (below). Edges are checked by OMPL at a resolution of ``η/2`` of the 8-D distance.
+* **Lazy part**: eq. 4 (a property of the path, not of a state) and the existence of a feasible
+  end-effector position (eq. 5–7, which needs the heading, i.e. the direction of travel) are
+  checked on the solution path after OMPL's ``simplifySolution``: the path is resampled at most
+  ``η`` per base, every move is checked exactly (swept, as in the RRT), every turn against
+  ``β_max``, and every state must have an end-effector witness. A state that fails is
+  blacklisted (every state within ``η`` of it per base becomes invalid) and OMPL plans again in
+  the remaining time, like a lazy RRT.
+* **Termination**: at the first exact solution (or the time limit) for every planner, RRT* and
+  BIT* included, so that the same seed gives the same plan; the asymptotically optimal planners
+  thus return their first solution, simplified.
+* **Seed**: OMPL's global seed is set from the plan's generator before each solve.
+
+Needs the optional ``ompl`` package (``pip install -e ".[ompl]"``).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import itertools
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from planners.rrt import BaseRRT, RRTResult, Tree, edge_cost
+from planners.shortcut import resample
+
+OMPL_PLANNERS = {  # our name → OMPL geometric planner class
+    "ompl-rrt": "RRT",
+    "ompl-rrtconnect": "RRTConnect",
+    "ompl-rrtstar": "RRTstar",
+    "ompl-bitstar": "BITstar",
+    "ompl-kpiece": "KPIECE1",
+}
+GOAL_TOLERANCE = 1e-3  # OMPL's goal threshold in the 8-D distance [m]; the goal is then appended
+MAX_LAZY_ROUNDS = 50  # re-plans after blacklisting a state
+
+
+def ompl_modules():
+    """``(ompl.base, ompl.geometric, ompl.util)``, or ``ValueError`` naming the extra."""
+    try:
+        from ompl import base as ob
+        from ompl import geometric as og
+        from ompl import util as ou
+    except ImportError:
+        raise ValueError("OMPL planners need the optional 'ompl' package: "
+                         "pip install -e \".[ompl]\"") from None
+    return ob, og, ou
+
+
+@dataclass
+class OMPLSampler:
+    """Stands in for the sampler in the plan's stats: OMPL samples with its own samplers."""
+
+    name: str = "ompl"
+
+
+@dataclass
+class OMPLBasePlanner(BaseRRT):
+    """A base planner that runs OMPL's ``ompl_class`` (e.g. ``"RRTConnect"``) in our state space
+    with our validity checker; same ``solve(rng, time_limit)`` as :class:`BaseRRT`."""
+
+    ompl_class: str = "RRTConnect"
+    blacklist: list[np.ndarray] = field(default_factory=list)
+
+    def solve(self, rng: np.random.Generator, time_limit: float) -> RRTResult:
+        """Plan with OMPL, then validate the path lazily; re-plan after a blacklisted state."""
+        t0 = time.perf_counter()
+        ob, og, ou = ompl_modules()
+        ou.setLogLevel(ou.LOG_NONE)  # OMPL warns on every re-seed; errors come back as results
+        ou.RNG.setSeed(int(rng.integers(1, 2**31 - 1)))
+        ss = self._setup(ob, og)
+        nodes, why = 0, "no path"
+        for _ in range(MAX_LAZY_ROUNDS):
+            remaining = time_limit - (time.perf_counter() - t0)
+            if remaining <= 0:
+                break
+            ss.clear()
+            pdef = ss.getProblemDefinition()
+            ptc = ob.plannerOrTerminationCondition(ob.timedPlannerTerminationCondition(remaining),
+                                                   ob.exactSolnPlannerTerminationCondition(pdef))
+            ss.solve(ptc)
+            data = ob.PlannerData(ss.getSpaceInformation())
+            ss.getPlanner().getPlannerData(data)
+            nodes += data.numVertices()
+            if not ss.haveExactSolutionPath():
+                why = f"OMPL {self.ompl_class} found no path"
+                break
+            ss.simplifySolution()
+            path = ss.getSolutionPath()
+            states = np.array([[path.getState(k)[i] for i in range(8)]
+                               for k in range(path.getStateCount())]).reshape(-1, 4, 2)
+            tree, bad, why = self._chain(states)
+            if bad is None:
+                return RRTResult(True, "", tree, list(range(tree.n)), self.checker.collision_checks,
+                                 time.perf_counter() - t0, nodes=nodes)
+            if self._near_ends(bad):
+                break  # blacklisting would make the start or goal invalid
+            self.blacklist.append(bad)
+        return RRTResult(False, f"base search: {why}",
+                         Tree(), [], self.checker.collision_checks, time.perf_counter() - t0,
+                         nodes=nodes)
+
+    def _setup(self, ob, og):
+        """SimpleSetup with the state space, validity checker, start, goal and planner."""
+        chk, scn, eta = self.checker, self.checker.scenario, self.preset.planner.eta
+        space = ob.RealVectorStateSpace()
+        for _ in range(4):
+            space.addDimension(float(chk.lower[0]), float(chk.upper[0]))
+            space.addDimension(float(chk.lower[1]), float(chk.upper[1]))
+        ss = og.SimpleSetup(space)
+        ss.setStateValidityChecker(lambda s: self._valid(np.array([s[i] for i in range(8)])))
+        si = ss.getSpaceInformation()
+        si.setStateValidityCheckingResolution(0.5 * eta / si.getMaximumExtent())
+        start, goal = space.allocState(), space.allocState()
+        M0 = np.asarray(scn.bases_start, dtype=float)[:, :2].ravel()
+        M1 = np.asarray(scn.bases_goal, dtype=float).ravel()
+        for i in range(8):
+            start[i], goal[i] = float(M0[i]), float(M1[i])
+        ss.setStartAndGoalStates(start, goal, GOAL_TOLERANCE)
+        planner = getattr(og, self.ompl_class)(si)
+        with contextlib.suppress(AttributeError):
+            planner.setRange(2.0 * eta)  # every base ~η per step, as in our RRT
+        ss.setPlanner(planner)
+        return ss
+
+    def _near_ends(self, M: np.ndarray) -> bool:
+        """Whether ``M (4, 2)`` lies within the blacklist radius of the start or the goal."""
+        scn, eta = self.checker.scenario, self.preset.planner.eta
+        ends = (np.asarray(scn.bases_start, dtype=float)[:, :2],
+                np.asarray(scn.bases_goal, dtype=float))
+        return any(np.all(np.linalg.norm(M - e, axis=-1) < eta) for e in ends)
+
+    def _valid(self, flat: np.ndarray) -> bool:
+        """OMPL's state validity: eq. 2, eq. 3, arena, and not near a blacklisted state."""
+        M = flat.reshape(4, 2)
+        eta = self.preset.planner.eta
+        for bad in self.blacklist:
+            if np.all(np.linalg.norm(M - bad, axis=-1) < eta):
+                return False
+        return not self.checker.state_violations(M).any()
+
+    def _chain(self, states: np.ndarray) -> tuple[Tree, np.ndarray | None, str]:
+        """The OMPL path as a chain of vertices ≤ η apart per base, with exact move and turn
+        checks and witnesses; returns the tree, the first failing state (or None) and why."""
+        scn = self.checker.scenario
+        goal = np.asarray(scn.bases_goal, dtype=float)
+        start = np.asarray(scn.bases_start, dtype=float)
+        if not np.allclose(states[-1], goal, atol=0.0):
+            states = np.concatenate([states, goal[None]], axis=0)
+        tree = Tree()
+        tree.add(start[:, :2], np.zeros((4, 2)), start[:, 2], -1, 0.0,
+                 np.zeros(4, dtype=bool), scn.ee_start)
+        fine = [resample(a, b, self.preset.planner.eta) for a, b in itertools.pairwise(states)]
+        fine = np.concatenate(fine, axis=0) if fine else np.zeros((0, 4, 2))
+        for k, M1 in enumerate(fine):
+            parent = tree.n - 1
+            if self._edge_ok(tree, parent, M1).any():
+                return tree, M1, "eq. 2–4 or the arena broken on a path edge"
+            direction, heading = self._poses(tree, parent, M1)
+            final = k == len(fine) - 1
+            ee = self._witness(np.column_stack([M1, heading]), tree.ee[parent], final)
+            if ee is None:
+                return tree, M1, "no feasible end-effector position (eq. 5–7) on the path"
+            cost = tree.cost[parent] + float(edge_cost(tree.pos[parent], M1))
+            arrived = np.linalg.norm(M1 - goal, axis=-1) < 1e-12
+            tree.add(M1, direction, heading, parent, cost, arrived, ee)
+        return tree, None, ""
