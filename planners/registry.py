@@ -12,6 +12,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from mcdpr_gym.config import Preset
+from planners.baselines.iterative import IterativePlanner, IterativeSampler
 from planners.baselines.ompl_bases import OMPL_PLANNERS, OMPLBasePlanner, OMPLSampler
 from planners.rrt import BaseRRT
 from planners.samplers import AdaptiveSampler, GoalBiasSampler, Sampler
@@ -49,6 +50,11 @@ PLANNERS: dict[str, PlannerSpec] = {
         "the paper's 'without adaptive sampling' row: goal sampled with probability 0.5",
         _rrt(lambda preset: GoalBiasSampler(p=preset.planner.goal_bias))),
 }
+PLANNERS["iterative"] = PlannerSpec(
+    "Iterative Algorithm (Rasheed et al. 2019, our reading): greedy pre-defined moves "
+    "maximising the wrench capacity margin",
+    lambda checker, preset, sampler: IterativePlanner(checker, preset, IterativeSampler()),
+    accepts_sampler=False)
 PLANNERS.update({
     name: PlannerSpec(f"OMPL's {cls} for the bases (optional 'ompl' extra), shared rest",
                       _ompl(cls), accepts_sampler=False)

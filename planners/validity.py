@@ -36,10 +36,15 @@ def point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.nd
     return np.hypot(ap[..., 0] - s * ab[..., 0], ap[..., 1] - s * ab[..., 1])
 
 
+_INCIDENCE = np.zeros((len(BASE_PAIRS), 4), dtype=bool)  # pair k contains base j
+_INCIDENCE[np.arange(len(BASE_PAIRS)), _PAIR_I] = True
+_INCIDENCE[np.arange(len(BASE_PAIRS)), _PAIR_J] = True
+
+
 def _pair_flags(pair_bad: np.ndarray) -> np.ndarray:
-    """Per-base flags ``(4,)`` from per-pair flags over ``BASE_PAIRS``: both bases of a bad pair."""
-    hit = np.concatenate([_PAIR_I[pair_bad], _PAIR_J[pair_bad]])
-    return np.bincount(hit, minlength=4) > 0
+    """Per-base flags ``(..., 4)`` from per-pair flags ``(..., 6)`` over ``BASE_PAIRS``: both
+    bases of a bad pair."""
+    return np.any(pair_bad[..., :, None] & _INCIDENCE, axis=-2)
 
 
 ROBUST_SLACK = (0.03, 0.03, 3.0)  # eq. 5 [m], eq. 6 [m], eq. 7 [N] kept at planned waypoints
@@ -79,18 +84,20 @@ class Checker:
         return bad | _pair_flags(sep)
 
     def move_violations(self, M0: np.ndarray, M1: np.ndarray) -> np.ndarray:
-        """Per-base flags for the straight simultaneous move ``M0 → M1`` (exact swept tests).
+        """Per-base flags ``(..., 4)`` for the straight simultaneous move ``M0 (4, 2)`` →
+        ``M1 (..., 4, 2)`` (exact swept tests; a leading axis checks many moves at once).
 
         Eq. 3: distance from each base's segment to each obstacle centre; eq. 2: the relative
         motion of two bases is a segment too, so its distance to the origin is their closest
         approach; the arena is convex, so the end point decides (the start is a vertex already
-        checked). Counts as two collision checks (the end state and the sweep).
+        checked). Counts as two collision checks (the end state and the sweep) per move.
         """
-        self.collision_checks += 2
+        self.collision_checks += 2 * int(np.prod(M1.shape[:-2]))
         bad = np.any((M1 < self.lower) | (M1 > self.upper), axis=-1)
-        d = point_segment_distance(self._obs[None, :, :2], M0[:, None, :], M1[:, None, :])
+        d = point_segment_distance(self._obs[:, :2], M0[:, None, :], M1[..., :, None, :])
         bad |= np.any(d <= self._clear, axis=-1)
-        rel0, rel1 = M0[_PAIR_I] - M0[_PAIR_J], M1[_PAIR_I] - M1[_PAIR_J]
+        rel0 = M0[_PAIR_I] - M0[_PAIR_J]
+        rel1 = M1[..., _PAIR_I, :] - M1[..., _PAIR_J, :]
         close = point_segment_distance(np.zeros(2), rel0, rel1) <= self.preset.constraints.L_m
         return bad | _pair_flags(close)
 
