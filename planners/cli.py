@@ -184,6 +184,12 @@ def cmd_batch(args: argparse.Namespace) -> int:
     md_path = batch.write_text_atomic(out / "table.md", table)
     print(table, end="")
     print(f"\nwrote {csv_path} and {md_path}")
+    if args.arena_db:
+        from planners.arena import write_arena_db
+
+        db = write_arena_db(rows, args.arena_db, experiment=f"mcdpr-{args.preset}-{args.runs}",
+                            time_limit=args.time_limit)
+        print(f"wrote {db} (Planner Arena database: plannerarena {db})")
     return 0
 
 
@@ -241,11 +247,47 @@ def _add_batch(sub: Any) -> None:
                    help="first scenario seed (default: 0)")
     p.add_argument("--preset", default="paper", help="parameter preset (default: paper)")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    p.add_argument("--arena-db", metavar="FILE.db", help="also write the runs as a Planner Arena "
+                   "(OMPL benchmark) database")
     p.set_defaults(func=cmd_batch)
 
 
+def cmd_arena(args: argparse.Namespace) -> int:
+    """Convert a batch's runs.csv into a Planner Arena database."""
+    from planners import batch
+    from planners.arena import write_arena_db
+
+    check_time_limit(args.time_limit)
+    try:
+        rows = batch.read_runs_csv(args.runs_csv)
+    except OSError as exc:
+        raise ValueError(f"{args.runs_csv}: cannot read ({exc.strerror})") from None
+    except (ValueError, UnicodeDecodeError) as exc:
+        raise ValueError(f"{args.runs_csv}: not a runs.csv of mcdpr batch ({exc})") from None
+    if not rows or "planner" not in rows[0]:
+        raise ValueError(f"{args.runs_csv}: expected the runs.csv of mcdpr batch "
+                         "(a header with planner, seed, success, ...) and at least one run")
+    db = write_arena_db(rows, args.out, experiment=args.experiment, time_limit=args.time_limit)
+    print(f"wrote {db} ({len(rows)} runs; view it with: plannerarena {db})")
+    return 0
+
+
+def _add_arena(sub: Any) -> None:
+    p = sub.add_parser("arena", help="convert a batch's runs.csv to a Planner Arena database",
+                       description="Write the runs of a `mcdpr batch` runs.csv as an SQLite "
+                       "database in the schema of OMPL's benchmark tools, for Planner Arena "
+                       "(pip install plannerarena).")
+    p.add_argument("runs_csv", metavar="RUNS.csv", help="runs.csv written by mcdpr batch")
+    p.add_argument("--out", required=True, metavar="FILE.db", help="database to write")
+    p.add_argument("--time-limit", type=float, default=DEFAULT_TIME_LIMIT, metavar="S",
+                   help=f"the batch's time limit per run [s] (default: {DEFAULT_TIME_LIMIT:g})")
+    p.add_argument("--experiment", default="mcdpr-batch", help="experiment name")
+    p.set_defaults(func=cmd_arena)
+
+
 def add_commands(sub: Any) -> None:
-    """The planner layer's commands: ``plan``, ``plot`` and ``batch``."""
+    """The planner layer's commands: ``plan``, ``plot``, ``batch`` and ``arena``."""
     _add_plan(sub)
     _add_plot(sub)
+    _add_arena(sub)
     _add_batch(sub)
