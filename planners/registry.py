@@ -12,6 +12,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from mcdpr_gym.config import Preset
+from planners.baselines.direct_transcription import DirectTranscriptionPlanner, DTSampler
 from planners.baselines.iterative import IterativePlanner, IterativeSampler
 from planners.baselines.ompl_bases import OMPL_PLANNERS, OMPLBasePlanner, OMPLSampler
 from planners.rrt import BaseRRT
@@ -54,6 +55,11 @@ PLANNERS["iterative"] = PlannerSpec(
     "Iterative Algorithm (Rasheed et al. 2019, our reading): greedy pre-defined moves "
     "maximising the wrench capacity margin",
     lambda checker, preset, sampler: IterativePlanner(checker, preset, IterativeSampler()),
+    accepts_sampler=False)
+PLANNERS["direct-transcription"] = PlannerSpec(
+    "Direct Transcription (Rasheed et al. 2019, our reading): bases, end-effector and tensions "
+    "as one NLP (CasADi/IPOPT)",
+    lambda checker, preset, sampler: DirectTranscriptionPlanner(checker, preset, DTSampler()),
     accepts_sampler=False)
 PLANNERS.update({
     name: PlannerSpec(f"OMPL's {cls} for the bases (optional 'ompl' extra), shared rest",

@@ -1,0 +1,54 @@
+"""The Direct Transcription baseline (CasADi/IPOPT): a re-checked plan, failures with reasons."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from recheck import recheck_plan
+
+from mcdpr_gym.scenario import scenario_from_seed
+from planners.baselines.direct_transcription import _Constraints, _headings
+from planners.collaborative import plan_scenario
+
+pytest.importorskip("casadi", reason="the optional 'baselines' extra (casadi) is not installed "
+                                     "(pip install -e \".[baselines]\")")
+
+
+def test_direct_transcription_plans_an_easy_scenario_that_passes_the_recheck(tmp_path):
+    plan = plan_scenario(scenario_from_seed(8), "direct-transcription", seed=8, time_limit=120)
+    assert plan.success, plan.message
+    assert plan.stats["sampler"] == "direct-transcription"
+    plan.write(tmp_path / "plan.json")
+    assert recheck_plan(json.loads((tmp_path / "plan.json").read_text())) == []
+
+
+def test_constraint_bounds_broadcast_and_headings_follow_travel():
+    import casadi as ca
+
+    x = ca.SX.sym("x", 3)
+    g = _Constraints()
+    g.bounded(0.0, x, [1.0, 2.0, 3.0])
+    g.eq(x[0], 5.0)
+    g.geq(x[1], -1.0)
+    assert g.lo == [0.0, 0.0, 0.0, 5.0, -1.0] and g.hi[:4] == [1.0, 2.0, 3.0, 5.0]
+    assert g.hi[4] == np.inf
+    M = np.zeros((3, 4, 2))
+    M[1, 0] = [1.0, 0.0]
+    M[2, 0] = [1.0, 1.0]
+    h = _headings(M, np.full(4, 0.3))
+    assert np.allclose(h[:, 0], [0.0, np.pi / 2, np.pi / 2]) and np.allclose(h[:, 1:], 0.3)
+
+
+@pytest.mark.slow
+def test_straight_line_guess_fails_with_a_reason():
+    from planners.baselines.direct_transcription import DirectTranscriptionPlanner, DTSampler
+    from planners.validity import Checker
+
+    scn = scenario_from_seed(8)
+    preset = scn.resolve()
+    planner = DirectTranscriptionPlanner(Checker(scn, preset), preset, DTSampler(),
+                                         guess="straight")
+    res = planner.solve(np.random.default_rng(0), 120.0)
+    assert not res.success and ("IPOPT" in res.message or "breaks" in res.message)
