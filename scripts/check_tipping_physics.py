@@ -1,0 +1,46 @@
+"""Agreement of the model's tipping prediction (eq. 12–13) with PyBullet, on random cases.
+
+For ``--cases`` random single-base cases (:func:`mcdpr_gym.sim.tipping_check.random_case`), the
+model predicts a tip when a tipping moment is positive; PyBullet pulls the base with the same
+cable forces for 1 s and reports its tilt. Prints the agreement rate overall and away from the
+boundary (|largest moment| > 1 N·m), and the confusion counts.
+
+Usage: ``python scripts/check_tipping_physics.py --cases 500 --seed 0``.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+from tqdm import tqdm
+
+from mcdpr_gym.config import get_preset
+from mcdpr_gym.sim.tipping_check import TIP_ANGLE, predicted_moments, random_case, simulate_tip
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--cases", type=int, default=500, help="random cases")
+    ap.add_argument("--seed", type=int, default=0, help="seed of the cases")
+    args = ap.parse_args()
+    robot = get_preset("paper").robot
+    rng = np.random.default_rng(args.seed)
+    moments, tipped = [], []
+    for _ in tqdm(range(args.cases), desc="cases"):
+        case = random_case(rng, robot)
+        moments.append(float(predicted_moments(case, robot).max()))
+        tipped.append(simulate_tip(case, robot) > TIP_ANGLE)
+    m, sim = np.array(moments), np.array(tipped)
+    pred = m > 0.0
+    clear = np.abs(m) > 1.0
+    print(f"{args.cases} cases: model predicts {pred.sum()} tips, PyBullet shows {sim.sum()}")
+    away = np.mean(pred[clear] == sim[clear])
+    print(f"agreement: {np.mean(pred == sim):.1%} overall, {away:.1%} with |moment| > 1 N·m "
+          f"({clear.sum()} cases)")
+    print(f"predicted tip, did not tip: {np.sum(pred & ~sim)}; "
+          f"predicted stable, tipped: {np.sum(~pred & sim)}")
+
+
+if __name__ == "__main__":
+    main()
