@@ -57,10 +57,19 @@ def quat_from_yaw(theta: float) -> list[float]:
     return [0.0, 0.0, float(np.sin(theta / 2)), float(np.cos(theta / 2))]
 
 
+def rotation_matrix(quat: np.ndarray) -> np.ndarray:
+    """Rotation matrix ``(3, 3)`` of quaternion ``(x, y, z, w)`` (PyBullet's order)."""
+    x, y, z, w = quat
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+    ])
+
+
 def up_vector(quat: np.ndarray) -> np.ndarray:
     """The body's z axis in the world for quaternion ``(x, y, z, w)``."""
-    x, y, z, w = quat
-    return np.array([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)])
+    return rotation_matrix(quat)[:, 2]
 
 
 class BulletWorld:
@@ -97,11 +106,15 @@ class BulletWorld:
         self.bodies[self._name(name)] = body
         return body
 
-    def add_box(self, name: str, position: np.ndarray, size: float, mass: float) -> int:
-        """A free cube of side ``size`` [m] and ``mass`` [kg] centred at ``position``."""
+    def add_box(self, name: str, position: np.ndarray, size: float, mass: float,
+                inertia: float | None = None) -> int:
+        """A free cube of side ``size`` [m] and ``mass`` [kg] centred at ``position``;
+        ``inertia`` [kg·m²] overrides its rotational inertia (all three axes)."""
         p = self._p
         shape = p.createCollisionShape(pybullet.GEOM_BOX, halfExtents=[size / 2] * 3)
         body = p.createMultiBody(mass, shape, basePosition=list(map(float, position)))
+        if inertia is not None:
+            p.changeDynamics(body, -1, localInertiaDiagonal=[float(inertia)] * 3)
         self.bodies[self._name(name)] = body
         return body
 

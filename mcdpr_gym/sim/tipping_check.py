@@ -15,7 +15,7 @@ import numpy as np
 
 from mcdpr_gym.config import RobotConfig
 from mcdpr_gym.model.indices import cable_state
-from mcdpr_gym.sim.bullet import BulletWorld
+from mcdpr_gym.sim.bullet import BulletWorld, rotation_matrix
 
 TIP_ANGLE = np.radians(10.0)  # tilt that counts as tipped [rad]
 
@@ -49,7 +49,7 @@ def simulate_tip(case: TipCase, robot: RobotConfig, duration: float = 1.0) -> fl
         world.step(48)  # settle on the contacts (0.2 s)
         for _ in range(round(duration / world.timestep)):
             origin, quat = world.frame("base")
-            R = _rotation(quat)
+            R = rotation_matrix(quat)
             for f, a in zip(forces, local, strict=True):
                 world.apply_force("base", f, origin + R @ a)
             world.step()
@@ -57,16 +57,6 @@ def simulate_tip(case: TipCase, robot: RobotConfig, duration: float = 1.0) -> fl
             if worst > TIP_ANGLE:
                 break
     return worst
-
-
-def _rotation(quat: np.ndarray) -> np.ndarray:
-    """Rotation matrix of quaternion ``(x, y, z, w)``."""
-    x, y, z, w = quat
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-    ])
 
 
 def random_case(rng: np.random.Generator, robot: RobotConfig) -> TipCase:
