@@ -1,0 +1,44 @@
+"""Where the time of one plan goes: stage timings and the functions that take the most time.
+
+Plans the paper scenario of ``--seed`` once under cProfile and prints the plan's stage timings
+(``rrt_s``, ``ee_s``, ``smoothing_s``), its statistics, and the ``--top`` functions by cumulative
+and by own time.
+
+Usage: ``python scripts/profile_plan.py --seed 2 --planner adaptive-rrt --top 15``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import cProfile
+import io
+import pstats
+
+from mcdpr_gym.scenario import scenario_from_seed
+from planners.collaborative import plan_scenario
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seed", type=int, default=2, help="scenario and planner seed")
+    ap.add_argument("--planner", default="adaptive-rrt", help="planner name")
+    ap.add_argument("--time-limit", type=float, default=30.0, help="budget [s]")
+    ap.add_argument("--top", type=int, default=15, help="functions listed per ordering")
+    args = ap.parse_args()
+    scenario = scenario_from_seed(args.seed)
+    prof = cProfile.Profile()
+    plan = prof.runcall(plan_scenario, scenario, args.planner, seed=args.seed,
+                        time_limit=args.time_limit)
+    print(f"success {plan.success}  {plan.message}")
+    print("timing [s]: " + ", ".join(f"{k} {v:.3f}" for k, v in plan.timing.items()))
+    print("stats: " + ", ".join(f"{k} {v}" for k, v in plan.stats.items()))
+    for order in ("cumulative", "tottime"):
+        buf = io.StringIO()
+        pstats.Stats(prof, stream=buf).strip_dirs().sort_stats(order).print_stats(args.top)
+        text = buf.getvalue()
+        print(f"\n--- by {order} ---")
+        print(text[text.index("ncalls"):].rstrip())
+
+
+if __name__ == "__main__":
+    main()
