@@ -21,10 +21,11 @@ import os
 import platform
 import re
 import sqlite3
-import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
+
+from mcdpr_gym.io import atomic_target
 
 STATUS = ("Unknown status", "Invalid start", "Invalid goal", "Unrecognized goal type", "Timeout",
           "Approximate solution", "Exact solution", "Crash", "Abort", "Infeasible")
@@ -83,37 +84,29 @@ def write_arena_db(rows: Sequence[dict[str, Any]], path: str | os.PathLike[str],
                    experiment: str, time_limit: float, version: str = "mcdpr-gym") -> Path:
     """Write batch ``rows`` (the dicts of :mod:`planners.batch`) as a Planner Arena database."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     planners = list(dict.fromkeys(r["planner"] for r in rows))
     n_runs = max((sum(r["planner"] == p for r in rows) for p in planners), default=0)
     total = sum(_value(r.get("wall_time_s")) or 0.0 for r in rows)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    try:
-        with sqlite3.connect(tmp) as conn:
-            for statement in SCHEMA:
-                conn.execute(statement)
-            conn.executemany("INSERT INTO enums VALUES (?, ?, ?)",
-                             [("status", k, s) for k, s in enumerate(STATUS)])
-            conn.execute("INSERT INTO experiments VALUES (NULL, ?, ?, ?, 0, ?, ?, ?, ?, ?, 0, ?)",
-                         (experiment, total, time_limit, n_runs, version, platform.node(),
-                          platform.processor() or platform.machine(),
-                          datetime.datetime.now().isoformat(timespec="seconds"),
-                          "paper-style scenarios, seeds as in the runs' seed column"))
-            ids = {}
-            for p in planners:
-                cur = conn.execute("INSERT INTO plannerConfigs VALUES (NULL, ?, '')",
-                                   (f"geometric_{p}",))
-                ids[p] = cur.lastrowid
-            cols = ", ".join(["experimentid", "plannerid", "solved", "status"]
-                             + [c for c, _, _ in RUN_COLUMNS])
-            marks = ", ".join("?" * (4 + len(RUN_COLUMNS)))
-            conn.executemany(f"INSERT INTO runs ({cols}) VALUES ({marks})", [
-                (1, ids[r["planner"]], int(bool(r["success"])), run_status(r))
-                + tuple(_value(r.get(key)) for _, _, key in RUN_COLUMNS) for r in rows])
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
+    with atomic_target(path) as tmp, contextlib.closing(sqlite3.connect(tmp)) as conn:
+        for statement in SCHEMA:
+            conn.execute(statement)
+        conn.executemany("INSERT INTO enums VALUES (?, ?, ?)",
+                         [("status", k, s) for k, s in enumerate(STATUS)])
+        conn.execute("INSERT INTO experiments VALUES (NULL, ?, ?, ?, 0, ?, ?, ?, ?, ?, 0, ?)",
+                     (experiment, total, time_limit, n_runs, version, platform.node(),
+                      platform.processor() or platform.machine(),
+                      datetime.datetime.now().isoformat(timespec="seconds"),
+                      "paper-style scenarios, seeds as in the runs' seed column"))
+        ids = {}
+        for p in planners:
+            cur = conn.execute("INSERT INTO plannerConfigs VALUES (NULL, ?, '')",
+                               (f"geometric_{p}",))
+            ids[p] = cur.lastrowid
+        cols = ", ".join(["experimentid", "plannerid", "solved", "status"]
+                         + [c for c, _, _ in RUN_COLUMNS])
+        marks = ", ".join("?" * (4 + len(RUN_COLUMNS)))
+        conn.executemany(f"INSERT INTO runs ({cols}) VALUES ({marks})", [
+            (1, ids[r["planner"]], int(bool(r["success"])), run_status(r))
+            + tuple(_value(r.get(key)) for _, _, key in RUN_COLUMNS) for r in rows])
+        conn.commit()
     return path

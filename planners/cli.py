@@ -11,10 +11,13 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 import time
 from pathlib import Path
 from typing import Any
+
+from mcdpr_gym.io import write_text_atomic
 
 DEFAULT_PLANNER = "adaptive-rrt"
 DEFAULT_TIME_LIMIT = 10.0  # planner budget per plan [s]
@@ -154,8 +157,34 @@ def parse_planner_list(text: str, known: dict[str, Any]) -> list[str]:
     return names
 
 
+def check_writable_dir(path: str, flag: str) -> Path:
+    """``path`` as a folder that exists (created if needed) and can be written to, checked
+    before any long run; ``ValueError`` naming ``flag`` otherwise."""
+    out = Path(path)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"{flag} {path}: exists and is not a folder")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / f".mcdpr-write-test-{os.getpid()}"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as exc:
+        raise ValueError(f"{flag} {path}: cannot write there ({exc.strerror or exc})") from None
+    return out
+
+
+def check_output_file(path: str, flag: str) -> Path:
+    """``path`` as a file that can be written (its folder writable, not a folder itself)."""
+    out = Path(path)
+    if out.is_dir():
+        raise ValueError(f"{flag} {path}: is a folder, expected a file name")
+    check_writable_dir(str(out.parent), flag)
+    return out
+
+
 def _check_batch_args(args: argparse.Namespace) -> list[str]:
-    """The planner names of a ``batch`` call; ``ValueError`` for any bad flag."""
+    """The planner names of a ``batch`` call; ``ValueError`` for any bad flag (the output
+    locations included, so that a long batch cannot fail at the end)."""
     from mcdpr_gym.config import get_preset
 
     if args.runs < 1:
@@ -165,7 +194,11 @@ def _check_batch_args(args: argparse.Namespace) -> list[str]:
     check_seed(args.first_seed, "--first-seed")
     check_time_limit(args.time_limit)
     get_preset(args.preset)
-    return parse_planner_list(args.planners, known_planners())
+    names = parse_planner_list(args.planners, known_planners())
+    check_writable_dir(args.out, "--out")
+    if args.arena_db:
+        check_output_file(args.arena_db, "--arena-db")
+    return names
 
 
 def cmd_batch(args: argparse.Namespace) -> int:
@@ -177,11 +210,11 @@ def cmd_batch(args: argparse.Namespace) -> int:
     specs = [batch.RunSpec(p, s, args.time_limit, args.preset) for p in planners for s in seeds]
     rows = batch.run_batch(specs, jobs=args.jobs)
     out = Path(args.out)
-    csv_path = batch.write_text_atomic(out / "runs.csv", batch.rows_to_csv(rows))
+    csv_path = write_text_atomic(out / "runs.csv", batch.rows_to_csv(rows))
     summaries = batch.summarize(rows, planners)
     footer = batch.machine_line(args.runs, args.time_limit, args.first_seed, args.jobs)
     table = batch.table_markdown(summaries, batch.pair_ratios(summaries), footer)
-    md_path = batch.write_text_atomic(out / "table.md", table)
+    md_path = write_text_atomic(out / "table.md", table)
     print(table, end="")
     print(f"\nwrote {csv_path} and {md_path}")
     if args.arena_db:
@@ -258,6 +291,7 @@ def cmd_arena(args: argparse.Namespace) -> int:
     from planners.arena import write_arena_db
 
     check_time_limit(args.time_limit)
+    check_output_file(args.out, "--out")
     try:
         rows = batch.read_runs_csv(args.runs_csv)
     except OSError as exc:

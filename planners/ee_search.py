@@ -64,8 +64,9 @@ def best_feasible_many(checker: Checker, bases: np.ndarray, cells: list[np.ndarr
 
     Lazy and batched over waypoints: every round checks, for each waypoint still short of ``k``
     cells, its next untried cells in γ order (twice as many as in the previous round), all in a
-    few calls. The answer is that of checking the cells one by one in γ order. None when
-    ``deadline`` (a ``time.perf_counter()`` value) passes first.
+    few calls. The answer is that of checking the cells with γ > 0 one by one in γ order (cells
+    with γ ≤ 0 — a degenerate Jacobian or an empty tension polygon — are never feasible). None
+    when ``deadline`` (a ``time.perf_counter()`` value) passes first.
     """
     Q = len(cells)
     gam = _gammas(checker, bases, cells)
@@ -150,7 +151,8 @@ def search_many(checker: Checker, bases: np.ndarray, step: float, k: int = 1,
     coarse = best_feasible_many(checker, bases, cells, k=k, around=around, deadline=deadline)
     if coarse is None:
         return None
-    local = [c.P[0] + step * _OFFSETS if len(c.P) else np.zeros((0, 3)) for c in coarse]
+    local = [_in_z(c.P[0] + step * _OFFSETS, z_lo, z_hi) if len(c.P) else np.zeros((0, 3))
+             for c in coarse]
     fine = best_feasible_many(checker, bases, local, k=1, around=around, deadline=deadline)
     if fine is None:
         return None
@@ -171,6 +173,11 @@ def search_many(checker: Checker, bases: np.ndarray, step: float, k: int = 1,
     return out
 
 
+def _in_z(P: np.ndarray, z_lo: float, z_hi: float) -> np.ndarray:
+    """The cells of ``P (N, 3)`` whose height lies in ``[z_lo, z_hi]`` [m]."""
+    return P[(P[:, 2] >= z_lo - 1e-9) & (P[:, 2] <= z_hi + 1e-9)]
+
+
 def search(checker: Checker, bases: np.ndarray, step: float, k: int = 1,
            extra: np.ndarray | None = None, around: np.ndarray | None = None) -> Cells:
     """:func:`search_many` for one waypoint ``bases (4, 3)``."""
@@ -186,7 +193,7 @@ def near_point(checker: Checker, bases: np.ndarray, p: np.ndarray, step: float) 
     itself when none is: the end-effector for a knot inserted by the repair."""
     offsets = np.stack(np.meshgrid(*[np.linspace(-step, step, 5)] * 3, indexing="ij"),
                        -1).reshape(-1, 3)
-    cells = best_feasible(checker, bases, p + offsets, k=1)
+    cells = best_feasible(checker, bases, _in_z(p + offsets, *z_range(checker)), k=1)
     return cells.P[0] if len(cells.P) else p
 
 

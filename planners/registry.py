@@ -52,8 +52,8 @@ PLANNERS: dict[str, PlannerSpec] = {
         _rrt(lambda preset: GoalBiasSampler(p=preset.planner.goal_bias))),
 }
 PLANNERS["iterative"] = PlannerSpec(
-    "Iterative Algorithm (Rasheed et al. 2019, our reading): greedy pre-defined moves "
-    "maximising the wrench capacity margin",
+    "Iterative Algorithm (Rasheed et al. 2019, our reading): depth-first traversal of "
+    "pre-defined moves, best wrench capacity margin first",
     lambda checker, preset, sampler: IterativePlanner(checker, preset, IterativeSampler()),
     accepts_sampler=False)
 PLANNERS["direct-transcription"] = PlannerSpec(

@@ -100,27 +100,27 @@ class BulletWorld:
 
     def add_cylinder(self, name: str, x: float, y: float, radius: float, height: float) -> int:
         """A fixed upright cylinder standing on the ground [m]."""
-        p = self._p
+        p, name = self._p, self._name(name)
         shape = p.createCollisionShape(pybullet.GEOM_CYLINDER, radius=radius, height=height)
         body = p.createMultiBody(0.0, shape, basePosition=[x, y, height / 2])
-        self.bodies[self._name(name)] = body
+        self.bodies[name] = body
         return body
 
     def add_box(self, name: str, position: np.ndarray, size: float, mass: float,
                 inertia: float | None = None) -> int:
         """A free cube of side ``size`` [m] and ``mass`` [kg] centred at ``position``;
         ``inertia`` [kg·m²] overrides its rotational inertia (all three axes)."""
-        p = self._p
+        p, name = self._p, self._name(name)
         shape = p.createCollisionShape(pybullet.GEOM_BOX, halfExtents=[size / 2] * 3)
         body = p.createMultiBody(mass, shape, basePosition=list(map(float, position)))
         if inertia is not None:
             p.changeDynamics(body, -1, localInertiaDiagonal=[float(inertia)] * 3)
-        self.bodies[self._name(name)] = body
+        self.bodies[name] = body
         return body
 
     def add_base(self, name: str, pose: np.ndarray, robot: RobotConfig) -> int:
         """A mobile base at ``pose = (x, y, θ)`` [m, rad] resting on its three contacts."""
-        p = self._p
+        p, name = self._p, self._name(name)
         r = CONTACT_RADIUS
         contacts = [[float(cx), float(cy), r] for cx, cy in robot.contacts]
         h = float(robot.exit_heights[1])
@@ -135,7 +135,7 @@ class BulletWorld:
                                  baseInertialFramePosition=com)
         p.changeDynamics(body, -1, lateralFriction=FRICTION, activationState=
                          pybullet.ACTIVATION_STATE_DISABLE_SLEEPING)
-        self.bodies[self._name(name)] = body
+        self.bodies[name] = body
         return body
 
     # -- running --------------------------------------------------------------------------

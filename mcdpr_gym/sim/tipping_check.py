@@ -44,7 +44,7 @@ def simulate_tip(case: TipCase, robot: RobotConfig, duration: float = 1.0) -> fl
     forces = -case.t[:, None] * cs.u[k]  # (2, 3) on the base [N]
     local = [np.array([0.0, 0.0, h]) for h in robot.exit_heights]
     worst = 0.0
-    with BulletWorld() as world:
+    with BulletWorld(gravity=robot.gravity) as world:
         world.add_base("base", case.bases[case.j], robot)
         world.step(48)  # settle on the contacts (0.2 s)
         for _ in range(round(duration / world.timestep)):

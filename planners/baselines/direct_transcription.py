@@ -79,6 +79,7 @@ class DirectTranscriptionPlanner(BaseRRT):
     def solve(self, rng: np.random.Generator, time_limit: float) -> RRTResult:
         """Solve the NLP from the initial guess; ``rng`` seeds the RRT of the "rrt" guess."""
         t0 = time.perf_counter()
+        casadi_module()  # fail before any search when casadi is missing
         guess = self._rrt_guess(rng, time_limit) if self.guess == "rrt" else self._guess()
         if isinstance(guess, str):
             return RRTResult(False, guess, Tree(), [], 0, time.perf_counter() - t0)
@@ -87,7 +88,7 @@ class DirectTranscriptionPlanner(BaseRRT):
         for _ in range(OUTER):
             remaining = time_limit - (time.perf_counter() - t0)
             if remaining <= 0:
-                why = "time limit reached"
+                why = "time limit reached before IPOPT converged"
                 break
             heading = _headings(M, np.asarray(self.checker.scenario.bases_start)[:, 2])
             sol = self._solve_nlp(M, P, T, heading, remaining)
@@ -329,12 +330,13 @@ class _Constraints:
 
 
 def _headings(M: np.ndarray, theta0: np.ndarray) -> np.ndarray:
-    """Headings ``(K, 4)`` [rad] along waypoints ``M (K, 4, 2)``: the direction of the next
-    move (the previous one at the end), held while a base does not move."""
+    """Headings ``(K, 4)`` [rad] at waypoints ``M (K, 4, 2)`` as the exact check sees them: the
+    direction of the move into waypoint k (``θ0`` at the start), held while a base is still."""
     out = np.empty(M.shape[:2])
     last = np.asarray(theta0, dtype=float).copy()
-    for k in range(len(M)):
-        d = M[min(k + 1, len(M) - 1)] - M[k] if k + 1 < len(M) else M[k] - M[k - 1]
+    out[0] = last
+    for k in range(1, len(M)):
+        d = M[k] - M[k - 1]
         moving = np.linalg.norm(d, axis=-1) > 1e-9
         last = np.where(moving, np.arctan2(d[:, 1], d[:, 0]), last)
         out[k] = last

@@ -16,8 +16,10 @@ every base, pick the one maximising the wrench capacity". Our reading, step by s
    end-effector's weight to the boundary of the wrench set the cables can hold with every base
    upright, :func:`mcdpr_gym.model.statics.wrench_capacity_margin`) of an end-effector at the
    formation's centre, at the best of ``EE_HEIGHTS`` (at the last step: at ``ee_goal``), with the
-   headings the move gives, among the positions that keep eq. 5–7 with the planner's slack.
-   The best combination is taken; that position is its end-effector witness.
+   headings the move gives, among the positions that keep eq. 5–7 with the planner's slack,
+   less ``PROGRESS_WEIGHT`` × the summed goal distance after the move (without this term the
+   traversal lets the formation collapse and gets stuck). That position is the combination's
+   end-effector witness.
 4. Depth first: take the best combination and continue from it; where no combination is left,
    go back to the previous formation and take its next best (formations already visited, to
    1 cm, are skipped). This is the exhaustive traversal whose cost the paper reports (it grows
@@ -56,8 +58,9 @@ class IterativeSampler:
 
 def base_options(M: np.ndarray, goal: np.ndarray, arrived: np.ndarray, eta: float
                  ) -> list[np.ndarray]:
-    """Per base, its pre-defined next positions ``(k_j, 2)`` [m]: stay first, then steps of
-    ``eta`` [m] at ``MOVE_ANGLES`` from the goal direction (onto the goal when within reach)."""
+    """Per base, its pre-defined next positions ``(k_j, 2)`` [m], distinct and sorted: stay, and
+    steps of ``eta`` [m] at ``MOVE_ANGLES`` from the goal direction (onto the goal when within
+    reach)."""
     out = []
     for j in range(4):
         if arrived[j]:
@@ -84,7 +87,8 @@ def combinations(options: list[np.ndarray]) -> np.ndarray:
 
 @dataclass
 class IterativePlanner(BaseRRT):
-    """Depth-first traversal of pre-defined next states, best wrench capacity margin first."""
+    """Depth-first traversal of pre-defined next states, best ranked first (wrench capacity
+    margin less the progress term)."""
 
     def solve(self, rng: np.random.Generator, time_limit: float) -> RRTResult:
         """Traverse until all bases arrive; ``rng`` is unused (the algorithm is deterministic)."""

@@ -77,8 +77,10 @@ class OMPLBasePlanner(BaseRRT):
         """Plan with OMPL, then validate the path lazily; re-plan after a blacklisted state."""
         t0 = time.perf_counter()
         ob, og, ou = ompl_modules()
-        ou.setLogLevel(ou.LOG_NONE)  # OMPL warns on every re-seed; errors come back as results
+        level = ou.getLogLevel()
+        ou.setLogLevel(ou.LOG_NONE)  # OMPL warns on every re-seed (the seed still takes effect)
         ou.RNG.setSeed(int(rng.integers(1, 2**31 - 1)))
+        ou.setLogLevel(level)
         ss = self._setup(ob, og)
         nodes, why = 0, "no path"
         for _ in range(MAX_LAZY_ROUNDS):
@@ -95,6 +97,8 @@ class OMPLBasePlanner(BaseRRT):
             nodes += data.numVertices()
             if not ss.haveExactSolutionPath():
                 why = f"OMPL {self.ompl_class} found no path"
+                if time.perf_counter() - t0 >= 0.999 * time_limit:
+                    why += " within the time limit"
                 break
             ss.simplifySolution()
             path = ss.getSolutionPath()
@@ -156,7 +160,9 @@ class OMPLBasePlanner(BaseRRT):
         scn = self.checker.scenario
         goal = np.asarray(scn.bases_goal, dtype=float)
         start = np.asarray(scn.bases_start, dtype=float)
-        if not np.allclose(states[-1], goal, atol=0.0):
+        if np.linalg.norm(states[-1] - goal) <= GOAL_TOLERANCE:
+            states[-1] = goal  # OMPL's goal region: end exactly on the goal
+        else:
             states = np.concatenate([states, goal[None]], axis=0)
         tree = Tree()
         tree.add(start[:, :2], np.zeros((4, 2)), start[:, 2], -1, 0.0,

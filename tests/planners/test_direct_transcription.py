@@ -38,7 +38,7 @@ def test_constraint_bounds_broadcast_and_headings_follow_travel():
     M[1, 0] = [1.0, 0.0]
     M[2, 0] = [1.0, 1.0]
     h = _headings(M, np.full(4, 0.3))
-    assert np.allclose(h[:, 0], [0.0, np.pi / 2, np.pi / 2]) and np.allclose(h[:, 1:], 0.3)
+    assert np.allclose(h[:, 0], [0.3, 0.0, np.pi / 2]) and np.allclose(h[:, 1:], 0.3)
 
 
 @pytest.mark.slow

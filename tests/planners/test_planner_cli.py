@@ -87,13 +87,13 @@ def test_tiny_time_limit_exits_1_quickly_with_the_reason(tmp_path):
     t0 = time.perf_counter()
     r = mcdpr("plan", "--seed", "2", "--time-limit", "0.05", "--planner", "goal-bias-rrt",
               "--ee-mode", "greedy", "--record-time", "--out", str(out))
-    assert time.perf_counter() - t0 < 3.0
+    assert time.perf_counter() - t0 < 10.0  # process start-up (imports) included
     assert r.returncode == 1, (r.stdout, r.stderr)
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and "time limit" in lines[0]
     doc = json.loads(out.read_text())
     assert doc["success"] is False and "time limit" in doc["message"]
-    assert doc["stats"]["planning_time_s"] is not None  # --record-time
+    assert doc["stats"]["planning_time_s"] <= 0.05 * 1.1 + 0.05  # --record-time; the limit held
 
 
 def test_list_planners():
