@@ -199,6 +199,18 @@ def test_batch_bad_input_exits_2(tmp_path, args, needle):
     assert not (tmp_path / "b").exists()
 
 
+def test_batch_output_locations_are_checked_before_running(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("x", encoding="utf-8")
+    line = one_line_error(mcdpr("batch", "--runs", "1", "--planners", "adaptive-rrt",
+                                "--out", str(blocker)))
+    assert "--out" in line and "not a folder" in line
+    line = one_line_error(mcdpr("batch", "--runs", "1", "--planners", "adaptive-rrt",
+                                "--out", str(tmp_path / "b"), "--arena-db", str(tmp_path)))
+    assert "--arena-db" in line and "is a folder" in line
+    assert not (tmp_path / "b" / "runs.csv").exists()
+
+
 def test_a_raising_run_is_recorded_as_failed():
     row = run_one(RunSpec("no-such-planner", 0, 1.0))
     assert row["success"] is False and "no-such-planner" in row["message"]
