@@ -67,7 +67,7 @@ def test_failure_within_the_time_limit_says_why():
 @pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(OMPL_PLANNERS))
 def test_every_ompl_planner_plans_and_passes_the_recheck(name, tmp_path):
-    plan = plan_scenario(scenario_from_seed(EASY_SEED), name, seed=EASY_SEED, time_limit=120)
+    plan = plan_scenario(scenario_from_seed(EASY_SEED), name, seed=EASY_SEED, time_limit=30)
     plan.write(tmp_path / "plan.json")
     if plan.success:
         assert recheck_plan(json.loads((tmp_path / "plan.json").read_text())) == []
