@@ -19,10 +19,10 @@ one nonlinear program:
   guess and refreshed in up to ``OUTER`` re-solves.
 * **initial guess** (``guess``): by default the path of the adaptive goal-biased RRT (its
   vertices and end-effector witnesses; tensions at mid-range), found with half the time limit —
-  so the time reported includes that search. From straight lines (``guess="straight"``: bases
-  and end-effector from start to goal, the number of steps set by the longest base move at
-  ``0.5·η`` per step) IPOPT ends in a point of local infeasibility on the paper scenarios we
-  tried (seed 8), since the lines cross the obstacles.
+  so the time reported includes that search. ``guess="straight"``: bases and end-effector on
+  straight lines from start to goal (crossing the obstacles), the number of steps set by the
+  longest base move at ``0.5·η`` per step; on paper scenario 8 IPOPT reaches a feasible
+  solution from it too (168 iterations, ~19 s; slow test).
 
 IPOPT's solution is a set of waypoints; like every planner's path it is then checked exactly
 (swept moves, eq. 4, an end-effector witness per state at the true headings) and goes through

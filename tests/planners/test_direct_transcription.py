@@ -42,7 +42,7 @@ def test_constraint_bounds_broadcast_and_headings_follow_travel():
 
 
 @pytest.mark.slow
-def test_straight_line_guess_fails_with_a_reason():
+def test_straight_line_guess_also_reaches_the_goal_on_an_easy_scenario():
     from planners.baselines.direct_transcription import DirectTranscriptionPlanner, DTSampler
     from planners.validity import Checker
 
@@ -51,4 +51,6 @@ def test_straight_line_guess_fails_with_a_reason():
     planner = DirectTranscriptionPlanner(Checker(scn, preset), preset, DTSampler(),
                                          guess="straight")
     res = planner.solve(np.random.default_rng(0), 120.0)
-    assert not res.success and ("IPOPT" in res.message or "breaks" in res.message)
+    assert res.success, res.message
+    final = res.tree.pos[res.path[-1]]
+    assert np.allclose(final, scn.bases_goal)
