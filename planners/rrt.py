@@ -172,6 +172,26 @@ class BaseRRT:
         bad = self.checker.move_violations(M0, M1)
         return bad | self.checker.turn_violations(tree.direction[parent], M0, M1)
 
+    def append_checked(self, tree: Tree, M1: np.ndarray, ee_guess: np.ndarray | None = None,
+                       final: bool = False) -> str | None:
+        """Append ``M1 (4, 2)`` as a child of the last vertex of a chain (a path found by
+        another base planner) after the exact move and turn checks and with an end-effector
+        witness (tried first at ``ee_guess``, default the parent's). None when appended, else
+        which check failed: ``"move"`` (eq. 2–4, arena) or ``"end-effector"`` (eq. 5–7)."""
+        parent = tree.n - 1
+        if self._edge_ok(tree, parent, M1).any():
+            return "move"
+        direction, heading = self._poses(tree, parent, M1)
+        guess = tree.ee[parent] if ee_guess is None else ee_guess
+        ee = self._witness(np.column_stack([M1, heading]), guess, final)
+        if ee is None:
+            return "end-effector"
+        goal = np.asarray(self.checker.scenario.bases_goal, dtype=float)
+        cost = tree.cost[parent] + float(edge_cost(tree.pos[parent], M1))
+        arrived = np.linalg.norm(M1 - goal, axis=-1) < 1e-12
+        tree.add(M1, direction, heading, parent, cost, arrived, ee)
+        return None
+
     def _choose_parent(self, tree: Tree, near: int, M1: np.ndarray, arrived: np.ndarray,
                        lo: int) -> int:
         """RRT*-style choice of the cheapest valid parent within ``r_c`` (lines 12–20).

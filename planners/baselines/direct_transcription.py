@@ -39,7 +39,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mcdpr_gym.model.geometry import rotation_2d
-from planners.rrt import BaseRRT, RRTResult, Tree, edge_cost
+from planners.rrt import BaseRRT, RRTResult, Tree
 from planners.samplers import AdaptiveSampler
 from planners.shortcut import resample
 
@@ -288,19 +288,14 @@ class DirectTranscriptionPlanner(BaseRRT):
         tree.add(start[:, :2], np.zeros((4, 2)), start[:, 2], -1, 0.0,
                  np.zeros(4, dtype=bool), scn.ee_start)
         for k in range(1, len(M)):
-            for s, M1 in enumerate(resample(M[k - 1], M[k], self.preset.planner.eta)):
-                parent = tree.n - 1
-                if self._edge_ok(tree, parent, M1).any():
+            steps = resample(M[k - 1], M[k], self.preset.planner.eta)
+            for s, M1 in enumerate(steps):
+                final = k == len(M) - 1 and s == len(steps) - 1
+                failed = self.append_checked(tree, M1, P[k], final)
+                if failed == "move":
                     return tree, f"eq. 2–4 or the arena on the move to waypoint {k}"
-                direction, heading = self._poses(tree, parent, M1)
-                final = k == len(M) - 1 and s == len(resample(M[k - 1], M[k],
-                                                              self.preset.planner.eta)) - 1
-                ee = self._witness(np.column_stack([M1, heading]), P[k], final)
-                if ee is None:
+                if failed:
                     return tree, f"eq. 5–7 (no end-effector position) at waypoint {k}"
-                cost = tree.cost[parent] + float(edge_cost(tree.pos[parent], M1))
-                arrived = np.linalg.norm(M1 - goal, axis=-1) < 1e-12
-                tree.add(M1, direction, heading, parent, cost, arrived, ee)
         return tree, None
 
 

@@ -32,7 +32,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from planners.rrt import BaseRRT, RRTResult, Tree, edge_cost
+from planners.rrt import BaseRRT, RRTResult, Tree
 from planners.shortcut import resample
 
 OMPL_PLANNERS = {  # our name → OMPL geometric planner class
@@ -169,16 +169,10 @@ class OMPLBasePlanner(BaseRRT):
                  np.zeros(4, dtype=bool), scn.ee_start)
         fine = [resample(a, b, self.preset.planner.eta) for a, b in itertools.pairwise(states)]
         fine = np.concatenate(fine, axis=0) if fine else np.zeros((0, 4, 2))
+        why = {"move": "eq. 2–4 or the arena broken on a path edge",
+               "end-effector": "no feasible end-effector position (eq. 5–7) on the path"}
         for k, M1 in enumerate(fine):
-            parent = tree.n - 1
-            if self._edge_ok(tree, parent, M1).any():
-                return tree, M1, "eq. 2–4 or the arena broken on a path edge"
-            direction, heading = self._poses(tree, parent, M1)
-            final = k == len(fine) - 1
-            ee = self._witness(np.column_stack([M1, heading]), tree.ee[parent], final)
-            if ee is None:
-                return tree, M1, "no feasible end-effector position (eq. 5–7) on the path"
-            cost = tree.cost[parent] + float(edge_cost(tree.pos[parent], M1))
-            arrived = np.linalg.norm(M1 - goal, axis=-1) < 1e-12
-            tree.add(M1, direction, heading, parent, cost, arrived, ee)
+            failed = self.append_checked(tree, M1, final=k == len(fine) - 1)
+            if failed:
+                return tree, M1, why[failed]
         return tree, None, ""
