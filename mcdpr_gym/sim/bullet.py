@@ -6,11 +6,11 @@ restored (microseconds, for resets). Units: metres, kilograms, seconds, newtons,
 
 Bodies built here (primitives, no URDF files):
 
-* ``add_base``: a mobile base as one rigid body whose collision shape is three small spheres at
-  the wheel contacts (caster, left, right) of :class:`~mcdpr_gym.config.RobotConfig` plus the
-  column as a thin cylinder, mass ``base_mass`` with the centre of mass at ``com_offset``; its
-  frame origin is on the column axis at ground level, x along the heading. It can really tip:
-  nothing holds it but gravity and friction.
+* ``add_base``: a differential-drive base: a chassis with a caster ball and the column, and two
+  driven wheels on revolute joints, touching the ground at the contacts (caster, left, right) of
+  :class:`~mcdpr_gym.config.RobotConfig`; mass ``base_mass`` with the centre of mass at
+  ``com_offset``; its frame origin is on the column axis at ground level, x along the heading.
+  It can really tip: nothing holds it but gravity and friction.
 * ``add_cylinder``: a fixed upright cylinder (an obstacle);
 * ``add_box``: a free cube (the end-effector).
 
@@ -21,6 +21,7 @@ before each :meth:`BulletWorld.step` (PyBullet clears external forces after ever
 from __future__ import annotations
 
 import contextlib
+import functools
 import os
 from collections.abc import Iterator
 
@@ -30,9 +31,13 @@ from pybullet_utils import bullet_client
 
 from mcdpr_gym.config import RobotConfig
 
-CONTACT_RADIUS = 0.02  # radius of the spheres at the wheel contacts [m]
+WHEEL_RADIUS = 0.05  # radius of the driven wheels and of the caster ball [m]
+WHEEL_MASS = 1.0  # mass of one driven wheel, part of base_mass [kg]
+WHEEL_TORQUE = 20.0  # torque limit of a wheel motor [N·m] (400 N at the ground)
 COLUMN_RADIUS = 0.03  # radius of the lifting column's collision cylinder [m]
-FRICTION = 1.5  # lateral friction of the contacts and the ground [-]
+FRICTION = 1.5  # lateral friction of the wheels and the ground [-]
+WHEEL_WIDTH = 0.03  # width of a driven wheel [m]
+CASTER_FRICTION = 0.1  # friction of the caster ball, which slides where a real caster swivels [-]
 
 
 @contextlib.contextmanager
@@ -55,6 +60,11 @@ def _quiet_stdout() -> Iterator[None]:
 def quat_from_yaw(theta: float) -> list[float]:
     """Quaternion ``(x, y, z, w)`` of a rotation by ``theta`` [rad] about the vertical."""
     return [0.0, 0.0, float(np.sin(theta / 2)), float(np.cos(theta / 2))]
+
+
+def quat_from_roll(phi: float) -> list[float]:
+    """Quaternion ``(x, y, z, w)`` of a rotation by ``phi`` [rad] about the x axis."""
+    return [float(np.sin(phi / 2)), 0.0, 0.0, float(np.cos(phi / 2))]
 
 
 def rotation_matrix(quat: np.ndarray) -> np.ndarray:
@@ -84,13 +94,27 @@ class BulletWorld:
             raise ValueError(f"timestep = {timestep!r}: expected a positive number of seconds")
         with _quiet_stdout():
             self._p = bullet_client.BulletClient(connection_mode=pybullet.DIRECT)
+        cid = self._p._client
+        self._apply = functools.partial(pybullet.applyExternalForce, physicsClientId=cid)
+        self._pose = functools.partial(pybullet.getBasePositionAndOrientation,
+                                       physicsClientId=cid)
+        self._step = functools.partial(pybullet.stepSimulation, physicsClientId=cid)
         self.timestep = float(timestep)
-        self._p.setGravity(0.0, 0.0, -gravity)
-        self._p.setTimeStep(self.timestep)
+        self._gravity = float(gravity)
         self.bodies: dict[str, int] = {}
-        plane = self._p.createCollisionShape(pybullet.GEOM_PLANE)
-        self.bodies["ground"] = self._p.createMultiBody(0.0, plane)
-        self._p.changeDynamics(self.bodies["ground"], -1, lateralFriction=FRICTION)
+        self._inertial: dict[int, tuple] = {}  # body -> inverse of its inertial frame offset
+        self.clear()
+
+    def clear(self) -> None:
+        """Remove every body but a new ground plane (the world's settings stay)."""
+        p = self._p
+        p.resetSimulation()
+        p.setGravity(0.0, 0.0, -self._gravity)
+        p.setTimeStep(self.timestep)
+        self.bodies, self._inertial = {}, {}
+        plane = p.createCollisionShape(pybullet.GEOM_PLANE)
+        self.bodies["ground"] = p.createMultiBody(0.0, plane)
+        p.changeDynamics(self.bodies["ground"], -1, lateralFriction=FRICTION)
 
     # -- building -------------------------------------------------------------------------
     def _name(self, name: str) -> str:
@@ -98,66 +122,125 @@ class BulletWorld:
             raise ValueError(f"body {name!r}: already exists")
         return name
 
-    def add_cylinder(self, name: str, x: float, y: float, radius: float, height: float) -> int:
-        """A fixed upright cylinder standing on the ground [m]."""
+    def add_cylinder(self, name: str, x: float, y: float, radius: float, height: float,
+                     color: tuple[float, ...] = (0.5, 0.5, 0.5, 1.0)) -> int:
+        """A fixed upright cylinder standing on the ground [m], RGBA ``color``."""
         p, name = self._p, self._name(name)
         shape = p.createCollisionShape(pybullet.GEOM_CYLINDER, radius=radius, height=height)
-        body = p.createMultiBody(0.0, shape, basePosition=[x, y, height / 2])
+        visual = p.createVisualShape(pybullet.GEOM_CYLINDER, radius=radius, length=height,
+                                     rgbaColor=list(color))
+        body = p.createMultiBody(0.0, shape, visual, basePosition=[x, y, height / 2])
         self.bodies[name] = body
         return body
 
     def add_box(self, name: str, position: np.ndarray, size: float, mass: float,
-                inertia: float | None = None) -> int:
+                inertia: float | None = None, color: tuple[float, ...] = (0.9, 0.7, 0.1, 1.0)
+                ) -> int:
         """A free cube of side ``size`` [m] and ``mass`` [kg] centred at ``position``;
         ``inertia`` [kg·m²] overrides its rotational inertia (all three axes)."""
         p, name = self._p, self._name(name)
         shape = p.createCollisionShape(pybullet.GEOM_BOX, halfExtents=[size / 2] * 3)
-        body = p.createMultiBody(mass, shape, basePosition=list(map(float, position)))
+        visual = p.createVisualShape(pybullet.GEOM_BOX, halfExtents=[size / 2] * 3,
+                                     rgbaColor=list(color))
+        body = p.createMultiBody(mass, shape, visual, basePosition=list(map(float, position)))
         if inertia is not None:
             p.changeDynamics(body, -1, localInertiaDiagonal=[float(inertia)] * 3)
         self.bodies[name] = body
         return body
 
     def add_base(self, name: str, pose: np.ndarray, robot: RobotConfig) -> int:
-        """A mobile base at ``pose = (x, y, θ)`` [m, rad] resting on its three contacts."""
+        """A differential-drive base at ``pose = (x, y, θ)`` [m, rad] on its three contacts.
+
+        The chassis (the column), two driven wheels (balls of :data:`WHEEL_RADIUS` on revolute
+        joints about the base's y axis, touching the ground at the left and right
+        ``wheel_contacts``) and a caster (a free ball on a spherical joint at the caster
+        contact) together weigh ``base_mass`` with their centre of mass at ``com_offset``.
+        Drive it with :meth:`set_wheel_speeds`; it starts with the wheels braked (speed 0).
+        """
         p, name = self._p, self._name(name)
-        r = CONTACT_RADIUS
-        contacts = [[float(cx), float(cy), r] for cx, cy in robot.contacts]
+        r = WHEEL_RADIUS
+        caster, left, right = (np.array([cx, cy, r]) for cx, cy in robot.contacts)
         h = float(robot.exit_heights[1])
-        shape = p.createCollisionShapeArray(
-            [pybullet.GEOM_SPHERE] * 3 + [pybullet.GEOM_CYLINDER],
-            radii=[r, r, r, COLUMN_RADIUS], lengths=[0.0, 0.0, 0.0, h - 2 * r],
-            collisionFramePositions=contacts + [[0.0, 0.0, h / 2 + r]])
-        com = [float(c) for c in robot.com_offset]
-        body = p.createMultiBody(robot.base_mass, shape,
-                                 basePosition=[float(pose[0]), float(pose[1]), 0.0],
-                                 baseOrientation=quat_from_yaw(float(pose[2])),
-                                 baseInertialFramePosition=com)
-        p.changeDynamics(body, -1, lateralFriction=FRICTION, activationState=
-                         pybullet.ACTIVATION_STATE_DISABLE_SLEEPING)
+        column = [0.0, 0.0, h / 2 + r]
+        chassis = p.createCollisionShapeArray(
+            [pybullet.GEOM_SPHERE, pybullet.GEOM_CYLINDER], radii=[r, COLUMN_RADIUS],
+            lengths=[0.0, h - 2 * r], collisionFramePositions=[caster.tolist(), column])
+        visual = p.createVisualShapeArray(
+            [pybullet.GEOM_SPHERE, pybullet.GEOM_CYLINDER, pybullet.GEOM_CYLINDER],
+            radii=[r, COLUMN_RADIUS, robot.base_radius], lengths=[0.0, h - 2 * r, 0.02],
+            visualFramePositions=[caster.tolist(), column, [0.0, 0.0, 2 * r]],
+            rgbaColors=[[0.1, 0.1, 0.1, 1], [0.6, 0.6, 0.65, 1], [0.2, 0.45, 0.8, 1]])
+        axle = quat_from_roll(np.pi / 2)  # a cylinder's axis is its z: turn it onto y
+        wheel = p.createCollisionShape(pybullet.GEOM_CYLINDER, radius=r, height=WHEEL_WIDTH,
+                                       collisionFrameOrientation=axle)
+        wheel_visual = p.createVisualShape(pybullet.GEOM_CYLINDER, radius=r, length=WHEEL_WIDTH,
+                                           visualFrameOrientation=axle,
+                                           rgbaColor=[0.1, 0.1, 0.1, 1])
+        m_chassis = robot.base_mass - 2 * WHEEL_MASS
+        com = (robot.base_mass * np.asarray(robot.com_offset, dtype=float)
+               - WHEEL_MASS * (left + right)) / m_chassis
+        body = p.createMultiBody(
+            m_chassis, chassis, visual, basePosition=[float(pose[0]), float(pose[1]), 0.0],
+            baseOrientation=quat_from_yaw(float(pose[2])), baseInertialFramePosition=com.tolist(),
+            linkMasses=[WHEEL_MASS] * 2, linkCollisionShapeIndices=[wheel] * 2,
+            linkVisualShapeIndices=[wheel_visual] * 2,
+            linkPositions=[left.tolist(), right.tolist()],  # in the base link frame
+            linkOrientations=[[0, 0, 0, 1]] * 2, linkInertialFramePositions=[[0, 0, 0]] * 2,
+            linkInertialFrameOrientations=[[0, 0, 0, 1]] * 2, linkParentIndices=[0, 0],
+            linkJointTypes=[pybullet.JOINT_REVOLUTE] * 2, linkJointAxis=[[0, 1, 0]] * 2)
+        p.changeDynamics(body, -1, lateralFriction=CASTER_FRICTION,
+                         activationState=pybullet.ACTIVATION_STATE_DISABLE_SLEEPING)
+        for link in (0, 1):
+            p.changeDynamics(body, link, lateralFriction=FRICTION)
         self.bodies[name] = body
+        self.set_wheel_speeds(name, 0.0, 0.0)
         return body
+
+    def set_wheel_speeds(self, name: str, left: float, right: float) -> None:
+        """Drive base ``name``'s wheels at ground speeds ``left``, ``right`` [m/s] (velocity
+        motors of at most :data:`WHEEL_TORQUE`; 0 brakes)."""
+        self._p.setJointMotorControlArray(
+            self.bodies[name], [0, 1], pybullet.VELOCITY_CONTROL,
+            targetVelocities=[left / WHEEL_RADIUS, right / WHEEL_RADIUS],
+            forces=[WHEEL_TORQUE, WHEEL_TORQUE])
+
+    def wheel_positions(self, name: str) -> np.ndarray:
+        """World positions ``(2, 3)`` [m] of base ``name``'s left and right wheel centres."""
+        states = self._p.getLinkStates(self.bodies[name], [0, 1])
+        return np.array([s[0] for s in states])
 
     # -- running --------------------------------------------------------------------------
     def apply_force(self, name: str, force: np.ndarray, point: np.ndarray) -> None:
         """Apply ``force`` [N] at the world ``point`` [m] of body ``name`` for the next step."""
-        self._p.applyExternalForce(self.bodies[name], -1, list(map(float, force)),
-                                   list(map(float, point)), pybullet.WORLD_FRAME)
+        self._apply(self.bodies[name], -1, force.tolist() if isinstance(force, np.ndarray)
+                    else force, point.tolist() if isinstance(point, np.ndarray) else point,
+                    pybullet.WORLD_FRAME)
 
     def step(self, n: int = 1) -> None:
         """Advance ``n`` physics steps."""
         for _ in range(n):
-            self._p.stepSimulation()
+            self._step()
 
     def frame(self, name: str) -> tuple[np.ndarray, np.ndarray]:
         """Position [m] and quaternion ``(x, y, z, w)`` of body ``name``'s frame origin (the base
         frame for bases: PyBullet reports the centre of mass, we undo the offset)."""
         body = self.bodies[name]
-        pos, quat = self._p.getBasePositionAndOrientation(body)
-        local = self._p.getDynamicsInfo(body, -1)[3]  # inertial frame position in the body
-        origin, _ = self._p.multiplyTransforms(pos, quat, *self._p.invertTransform(local,
-                                                                                  [0, 0, 0, 1]))
+        pos, quat = self._pose(body)
+        if body not in self._inertial:
+            local = self._p.getDynamicsInfo(body, -1)[3]  # inertial frame in the body frame
+            self._inertial[body] = self._p.invertTransform(local, [0, 0, 0, 1])
+        origin, _ = pybullet.multiplyTransforms(pos, quat, *self._inertial[body])
         return np.array(origin), np.array(quat)
+
+    def pose_matrix(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        """Frame origin [m] and rotation matrix ``(3, 3)`` of body ``name`` (see :meth:`frame`)."""
+        origin, quat = self.frame(name)
+        return origin, np.array(pybullet.getMatrixFromQuaternion(quat)).reshape(3, 3)
+
+    def velocity(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        """Linear velocity of the centre of mass [m/s] and angular velocity [rad/s] of ``name``."""
+        v, w = self._p.getBaseVelocity(self.bodies[name])
+        return np.array(v), np.array(w)
 
     def tilt(self, name: str) -> float:
         """Angle [rad] between body ``name``'s z axis and the vertical."""
@@ -170,6 +253,17 @@ class BulletWorld:
 
     def restore_state(self, state: int) -> None:
         self._p.restoreState(stateId=state)
+
+    def render(self, width: int, height: int, target: np.ndarray, distance: float,
+               yaw: float = 0.0, pitch: float = -60.0) -> np.ndarray:
+        """An ``(height, width, 3)`` uint8 image from a camera looking at ``target`` [m] from
+        ``distance`` [m], ``yaw`` and ``pitch`` [deg] (TinyRenderer: works headless)."""
+        p = self._p
+        view = p.computeViewMatrixFromYawPitchRoll(list(map(float, target)), distance, yaw, pitch,
+                                                   0.0, 2)
+        proj = p.computeProjectionMatrixFOV(60.0, width / height, 0.05, 100.0)
+        img = p.getCameraImage(width, height, view, proj, renderer=pybullet.ER_TINY_RENDERER)[2]
+        return np.asarray(img, dtype=np.uint8).reshape(height, width, 4)[..., :3].copy()
 
     def close(self) -> None:
         """Disconnect; the world cannot be used afterwards."""

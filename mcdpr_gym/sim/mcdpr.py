@@ -26,8 +26,14 @@ from mcdpr_gym.sim.bullet import BulletWorld, rotation_matrix
 
 K_LENGTH = 400.0  # cable-length feedback gain [N/m]: ~60 rad/s with the 0.4 kg cube
 D_LENGTH = 8.0  # cable-length-rate feedback gain [N·s/m]: about critically damped
+WHEEL_ACCEL = 0.5  # ramp of the wheels' ground speeds [m/s²]
 EE_INERTIA = 1.0e3  # rotational inertia of the cube [kg·m²]: the model's translation-only
 # end-effector (its cable moments are not balanced, so a light cube would spin)
+
+
+OBSTACLE_COLOR = (0.55, 0.55, 0.55, 1.0)
+TARGET_COLOR = (0.85, 0.35, 0.2, 1.0)
+EE_COLOR = (0.95, 0.75, 0.1, 1.0)
 
 
 def base_name(j: int) -> str:
@@ -35,20 +41,41 @@ def base_name(j: int) -> str:
 
 
 class MCDPRSim:
-    """A scenario built in a :class:`BulletWorld`, with cable forces towards ``P_cmd``."""
+    """A scenario built in a :class:`BulletWorld`: bases driven through their wheels, cable
+    forces towards the commanded end-effector position ``P_cmd``.
+
+    ``timestep`` [s] is the physics step. :meth:`step` computes the feed-forward tensions once
+    (at the bases' poses when it is called) and closes the length loop at every physics step.
+    """
 
     def __init__(self, scenario: Scenario, robot: RobotConfig, timestep: float = 1.0 / 240.0
                  ) -> None:
         self.robot = robot
         self.world = BulletWorld(timestep=timestep, gravity=robot.gravity)
+        left, right = robot.contacts[1, 1], robot.contacts[2, 1]
+        self._track = (float(left), float(right))  # lateral wheel offsets [m]
+        self._heights = np.asarray(robot.exit_heights, dtype=float)
+        self._anchor_offsets = robot.anchors
+        self._names = [base_name(k // 2) for k in range(8)]
+        self.build(scenario)
+
+    def build(self, scenario: Scenario) -> None:
+        """(Re)build the world for ``scenario``: obstacles, bases at rest, the cube at
+        ``ee_start``."""
+        world, robot = self.world, self.robot
+        world.clear()
         for q, (x, y, r, h) in enumerate(np.asarray(scenario.obstacles, dtype=float)):
-            self.world.add_cylinder(f"obstacle{q}", x, y, r, h)
+            color = TARGET_COLOR if q == scenario.target_obstacle else OBSTACLE_COLOR
+            world.add_cylinder(f"obstacle{q}", x, y, r, h, color=color)
         for j, pose in enumerate(np.asarray(scenario.bases_start, dtype=float)):
-            self.world.add_base(base_name(j), pose, robot)
-        self.world.add_box("ee", np.asarray(scenario.ee_start, dtype=float), robot.ee_size,
-                           robot.ee_mass, inertia=EE_INERTIA)
+            world.add_base(base_name(j), pose, robot)
+        world.add_box("ee", np.asarray(scenario.ee_start, dtype=float), robot.ee_size,
+                      robot.ee_mass, inertia=EE_INERTIA, color=EE_COLOR)
         self.tensions = np.zeros(8)
+        self.feasible = True
         self._prev_length: np.ndarray | None = None
+        self._wheels = np.zeros((4, 2))  # wheel ground speeds now, left and right [m/s]
+        self._wheel_goal = np.zeros((4, 2))  # and where they ramp to [m/s]
 
     # -- state ----------------------------------------------------------------------------
     def base_poses(self) -> np.ndarray:
@@ -60,8 +87,21 @@ class MCDPRSim:
             out[j] = origin[0], origin[1], np.arctan2(R[1, 0], R[0, 0])
         return out
 
+    def base_speeds(self) -> np.ndarray:
+        """Forward speed [m/s] of each base's centre of mass along its heading and yaw rate
+        [rad/s], ``(4, 2)``."""
+        out = np.empty((4, 2))
+        for j in range(4):
+            v, w = self.world.velocity(base_name(j))
+            _, quat = self.world.frame(base_name(j))
+            out[j] = rotation_matrix(quat)[:, 0] @ v, w[2]
+        return out
+
     def ee_position(self) -> np.ndarray:
         return self.world.frame("ee")[0]
+
+    def ee_velocity(self) -> np.ndarray:
+        return self.world.velocity("ee")[0]
 
     def tilts(self) -> np.ndarray:
         """Tilt of every base [rad] (0 upright)."""
@@ -72,44 +112,77 @@ class MCDPRSim:
         actual poses (tilted bases, rotated cube included)."""
         A = np.empty((8, 3))
         for j in range(4):
-            origin, quat = self.world.frame(base_name(j))
-            R = rotation_matrix(quat)
-            for i, h in enumerate(self.robot.exit_heights):
-                A[2 * j + i] = origin + R @ np.array([0.0, 0.0, h])
-        P, quat = self.world.frame("ee")
-        B = P + self.robot.anchors @ rotation_matrix(quat).T
-        return A, B
+            origin, R = self.world.pose_matrix(base_name(j))
+            A[2 * j: 2 * j + 2] = origin + np.outer(self._heights, R[:, 2])
+        P, R = self.world.pose_matrix("ee")
+        return A, P + self._anchor_offsets @ R.T
 
-    # -- cables ---------------------------------------------------------------------------
-    def cable_forces(self, P_cmd: np.ndarray) -> np.ndarray:
-        """Tensions ``(8,)`` [N] for this step, towards ``P_cmd (3,)``; applies the forces."""
+    # -- actuation ------------------------------------------------------------------------
+    def drive(self, speed: np.ndarray, turn: np.ndarray) -> None:
+        """Differential drive: forward ``speed (4,)`` [m/s] and ``turn (4,)`` rate [rad/s] per
+        base, turned into wheel ground speeds ``v − ω·y_wheel``; :meth:`step` ramps the wheels
+        towards them at :data:`WHEEL_ACCEL` (a tall base jerked to speed would tip)."""
+        left, right = self._track
+        v, w = np.asarray(speed, dtype=float), np.asarray(turn, dtype=float)
+        self._wheel_goal = np.column_stack([v - w * left, v - w * right])
+
+    def _ramp_wheels(self) -> None:
+        if np.array_equal(self._wheels, self._wheel_goal):
+            return
+        dv = WHEEL_ACCEL * self.world.timestep
+        self._wheels = self._wheels + np.clip(self._wheel_goal - self._wheels, -dv, dv)
+        for j in range(4):
+            self.world.set_wheel_speeds(base_name(j), *self._wheels[j])
+
+    def feedforward(self, P_cmd: np.ndarray) -> np.ndarray:
+        """The model's tension distribution ``(8,)`` [N] at ``P_cmd`` and the bases' current
+        poses; sets :attr:`feasible` (False: no equilibrium without tipping, per the model)."""
+        cmd = cable_state(self.base_poses(), np.asarray(P_cmd, dtype=float), self.robot)
+        res = tension_distribution(cmd.u, cmd.c0, cmd.C, self.robot)
+        self.feasible = bool(res.feasible)
+        return res.tensions
+
+    def cable_forces(self, P_cmd: np.ndarray, t_ff: np.ndarray | None = None) -> np.ndarray:
+        """Tensions ``(8,)`` [N] for this physics step, towards ``P_cmd (3,)``; applies the
+        forces. ``t_ff`` defaults to :meth:`feedforward` at ``P_cmd``."""
         robot = self.robot
+        if t_ff is None:
+            t_ff = self.feedforward(P_cmd)
         A, B = self.cable_points()
         vec = A - B
-        length = np.linalg.norm(vec, axis=-1)
+        length = np.sqrt(np.einsum("ij,ij->i", vec, vec))
         u = vec / length[:, None]
-        P_cmd = np.asarray(P_cmd, dtype=float)
-        cmd = cable_state(self.base_poses(), P_cmd, robot)
-        t_ff = tension_distribution(cmd.u, cmd.c0, cmd.C, robot).tensions
         # commanded lengths from the actual exit points (a loaded base leans a little)
-        _, quat = self.world.frame("ee")
-        l_cmd = np.linalg.norm(A - (P_cmd + robot.anchors @ rotation_matrix(quat).T), axis=-1)
+        d = A - (B - self.ee_position() + np.asarray(P_cmd, dtype=float))
+        l_cmd = np.sqrt(np.einsum("ij,ij->i", d, d))
         rate = np.zeros(8) if self._prev_length is None else \
             (length - self._prev_length) / self.world.timestep
         self._prev_length = length
         t = np.clip(t_ff + K_LENGTH * (length - l_cmd) + D_LENGTH * rate,
                     robot.t_min, robot.t_max)
+        f = (t[:, None] * u).tolist()
+        fb = (-t[:, None] * u).tolist()
+        A, B = A.tolist(), B.tolist()
+        apply = self.world.apply_force
         for k in range(8):
-            self.world.apply_force("ee", t[k] * u[k], B[k])
-            self.world.apply_force(base_name(k // 2), -t[k] * u[k], A[k])
+            apply("ee", f[k], B[k])
+            apply(self._names[k], fb[k], A[k])
         self.tensions = t
         return t
 
     def step(self, P_cmd: np.ndarray, n: int = 1) -> None:
         """``n`` physics steps with the cables pulling towards ``P_cmd``."""
+        t_ff = self.feedforward(P_cmd)
         for _ in range(n):
-            self.cable_forces(P_cmd)
+            self._ramp_wheels()
+            self.cable_forces(P_cmd, t_ff)
             self.world.step()
+
+    def render(self, width: int = 320, height: int = 240) -> np.ndarray:
+        """An ``(height, width, 3)`` uint8 view of the robot from above and behind."""
+        centre = np.mean(self.base_poses()[:, :2], axis=0)
+        return self.world.render(width, height, [centre[0], centre[1], 0.5], distance=5.5,
+                                 yaw=0.0, pitch=-55.0)
 
     def close(self) -> None:
         self.world.close()

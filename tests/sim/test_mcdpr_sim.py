@@ -22,7 +22,9 @@ def test_end_effector_hangs_at_the_commanded_position_with_the_models_tensions()
         model = tension_distribution(cs.u, cs.c0, cs.C, robot).tensions
         assert np.allclose(sim.tensions, model, atol=0.5)
         assert np.all(sim.tilts() < np.radians(1.0))
-        assert np.allclose(sim.base_poses(), scn.bases_start, atol=5e-3)
+        # the wheels' velocity motors brake softly: the bases creep by millimetres
+        drift = sim.base_poses() - scn.bases_start
+        assert np.abs(drift[:, :2]).max() < 5e-3 and np.abs(drift[:, 2]).max() < 1e-2
 
 
 def test_end_effector_follows_a_commanded_step():
@@ -33,3 +35,37 @@ def test_end_effector_follows_a_commanded_step():
         sim.step(target, 360)  # 1.5 s
         assert np.linalg.norm(sim.ee_position() - target) < 5e-3
         assert np.all(sim.tilts() < np.radians(1.0))
+
+
+def test_bases_drive_through_their_wheels():
+    scn = scenario_from_seed(0)
+    robot = scn.resolve().robot
+    P = np.asarray(scn.ee_start, dtype=float)
+    with MCDPRSim(scn, robot) as sim:
+        sim.step(P, 48)
+        start = sim.base_poses()
+        sim.drive(np.full(4, 0.1), np.zeros(4))
+        sim.step(P, 240)  # 1 s: ramp to 0.1 m/s in 0.2 s, then cruise
+        moved = sim.base_poses() - start
+        heading = np.column_stack([np.cos(start[:, 2]), np.sin(start[:, 2])])
+        forward = np.sum(moved[:, :2] * heading, axis=1)
+        assert np.all((forward > 0.07) & (forward < 0.1))
+        assert np.all(np.abs(sim.base_speeds()[:, 0] - 0.1) < 0.02)
+        sim.drive(np.zeros(4), np.full(4, 0.5))
+        before = sim.base_poses()[:, 2]
+        sim.step(P, 240)
+        turned = np.angle(np.exp(1j * (sim.base_poses()[:, 2] - before)))
+        assert np.all((turned > 0.3) & (turned < 0.5))
+
+
+def test_render_is_an_rgb_image_and_build_resets_the_world():
+    scn = scenario_from_seed(1)
+    robot = scn.resolve().robot
+    with MCDPRSim(scn, robot) as sim:
+        img = sim.render(64, 48)
+        assert img.shape == (48, 64, 3) and img.dtype == np.uint8 and img.std() > 0
+        sim.drive(np.full(4, 0.2), np.zeros(4))
+        sim.step(scn.ee_start, 120)
+        sim.build(scn)
+        assert np.allclose(sim.base_poses(), scn.bases_start, atol=1e-9)
+        assert np.allclose(sim.ee_position(), scn.ee_start, atol=1e-9)
