@@ -27,7 +27,7 @@ from planners.rrt import BaseRRT
 from planners.samplers import Sampler
 from planners.shortcut import shortcut_path
 from planners.smoothing import Trajectory, insert_midpoints, sample_trajectory, track_width
-from planners.validity import Checker
+from planners.validity import ROBUST_SLACK, Checker
 
 DENSE_PER_SEGMENT = 4  # samples of the dense re-check per ΔT
 REPAIR_ROUNDS = 4
@@ -40,6 +40,8 @@ class PlanOptions:
     ee_candidates: int = 6  # cells kept per waypoint for the DP
     ee_max_step: float = 0.2  # bound on the end-effector step between waypoints (DP) [m]
     shortcut: bool = True  # shortcut the RRT path before smoothing (planners.shortcut)
+    slack: tuple[float, float, float] = ROBUST_SLACK  # kept at waypoints: eq. 5, 6 [m], 7 [N]
+    tip_margin: float = 0.0  # every base kept this far from tipping, dense re-check too [N·m]
 
     def __post_init__(self) -> None:
         if self.ee_mode not in ("dp", "greedy"):
@@ -196,7 +198,7 @@ def plan_scenario(scenario: Scenario, planner: str = "adaptive-rrt", seed: int =
     options = options or PlanOptions()
     validate_scenario(scenario, preset)
     rng = np.random.default_rng(seed)
-    checker = Checker(scenario, preset)
+    checker = Checker(scenario, preset, slack=tuple(options.slack), tip_margin=options.tip_margin)
     plan = Plan(planner=planner, scenario=scenario, params=preset.to_params(), seed=seed)
     rrt_planner = make_base_planner(planner, checker, preset, sampler)
     plan.stats = {"sampler": rrt_planner.sampler.name, "attempts": 0, "iterations": 0, "nodes": 0}

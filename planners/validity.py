@@ -56,12 +56,14 @@ class Checker:
 
     ``slack`` is what the planner keeps in hand at the waypoints it chooses (eq. 5 [m], eq. 6
     [m], eq. 7 [N]), so that the smoothed trajectory between them stays feasible; the dense
-    re-check itself uses no slack.
+    re-check itself uses no slack. ``tip_margin`` [N·m] tightens eq. 7 everywhere, dense
+    re-check included: no base may come closer than that to tipping (the paper: 0).
     """
 
     scenario: Scenario
     preset: Preset
     slack: tuple[float, float, float] = ROBUST_SLACK
+    tip_margin: float = 0.0  # eq. 7 with every tipping moment below −tip_margin [N·m]
     collision_checks: int = 0
     ee_checks: int = 0
     _obs: np.ndarray = field(init=False, repr=False)
@@ -133,6 +135,6 @@ class Checker:
         out = np.full(len(P), -np.inf)
         ok = np.flatnonzero(geo > 0.0)
         if ok.size:
-            cap = wrench_capacity_margin(cs.u[ok], cs.c0[ok], cs.C[ok], robot)
+            cap = wrench_capacity_margin(cs.u[ok], cs.c0[ok] + self.tip_margin, cs.C[ok], robot)
             out[ok] = np.minimum(geo[ok], cap - slack[2])
         return out

@@ -162,8 +162,9 @@ class TensionResult:
 
 
 def tension_distribution(u: np.ndarray, c0: np.ndarray, C: np.ndarray,
-                         robot: RobotConfig) -> TensionResult:
-    """Actual cable tensions: closed form first, the LP where it fails or a base would tip.
+                         robot: RobotConfig, min_margin: float = 0.0) -> TensionResult:
+    """Actual cable tensions: closed form first, the LP where it fails or a base would tip
+    (or comes within ``min_margin`` [N·m] of tipping: the LP maximises the margin).
 
     Infeasible states get the LP's least-violating tensions, clipped to the bounds
     (``feasible = False``, ``method = "infeasible"``), so a simulator always has a tension to apply.
@@ -173,7 +174,7 @@ def tension_distribution(u: np.ndarray, c0: np.ndarray, C: np.ndarray,
     c02 = np.broadcast_to(c0, lead + (4, 3)).reshape((-1, 4, 3))
     C2 = np.broadcast_to(C, lead + (4, 3, 2)).reshape((-1, 4, 3, 2))
     t, ok = closed_form_tensions(u2, robot, ftp_centres(c02, C2, robot))
-    ok = ok & np.all(tipping_moments(c02, C2, t) < 0.0, axis=(-1, -2))
+    ok = ok & np.all(tipping_moments(c02, C2, t) < -min_margin, axis=(-1, -2))
     method = np.where(ok, "closed-form", "lp").astype(object)
     feasible = ok.copy()
     for k in np.flatnonzero(~ok):

@@ -5,7 +5,7 @@ Cables are never rigid constraints (that would hide tipping): before every physi
 cable pulls its exit point ``A_ij`` (on the base's column) and its anchor ``B_ij`` (a corner of
 the cube, which may rotate in the physics) towards each other with tension
 
-``t = clip(t_ff + K_LENGTH·(l − l_cmd) + D_LENGTH·dl/dt, t_min, t_max)``,
+``t = clip(t_ff + K_LENGTH·e + D_LENGTH·de/dt, t_min, t_max)``,  ``e = l − l_cmd``,
 
 where ``t_ff`` is the model's tension distribution (:func:`mcdpr_gym.model.statics.
 tension_distribution`) at the commanded end-effector position ``P_cmd`` and the bases' current
@@ -25,8 +25,11 @@ from mcdpr_gym.scenario import Scenario
 from mcdpr_gym.sim.bullet import BulletWorld, rotation_matrix
 
 K_LENGTH = 400.0  # cable-length feedback gain [N/m]: ~60 rad/s with the 0.4 kg cube
-D_LENGTH = 8.0  # cable-length-rate feedback gain [N·s/m]: about critically damped
-WHEEL_ACCEL = 0.5  # ramp of the wheels' ground speeds [m/s²]
+D_LENGTH = 8.0  # length-error-rate feedback gain [N·s/m]: about critically damped
+FF_MARGIN = 5.0  # feed-forward tensions closer to tipping a base than this come from the
+# maximum-margin LP instead of the closed form [N·m]
+WHEEL_ACCEL = 0.3  # ramp of the wheels' ground speeds [m/s²] (40 kg · 0.3 m/s² at the
+# centre of mass, 0.36 m up, is a 4.3 N·m tipping moment)
 EE_INERTIA = 1.0e3  # rotational inertia of the cube [kg·m²]: the model's translation-only
 # end-effector (its cable moments are not balanced, so a light cube would spin)
 
@@ -73,7 +76,7 @@ class MCDPRSim:
                       robot.ee_mass, inertia=EE_INERTIA, color=EE_COLOR)
         self.tensions = np.zeros(8)
         self.feasible = True
-        self._prev_length: np.ndarray | None = None
+        self._prev_error: np.ndarray | None = None
         self._wheels = np.zeros((4, 2))  # wheel ground speeds now, left and right [m/s]
         self._wheel_goal = np.zeros((4, 2))  # and where they ramp to [m/s]
 
@@ -136,15 +139,18 @@ class MCDPRSim:
 
     def feedforward(self, P_cmd: np.ndarray) -> np.ndarray:
         """The model's tension distribution ``(8,)`` [N] at ``P_cmd`` and the bases' current
-        poses; sets :attr:`feasible` (False: no equilibrium without tipping, per the model)."""
+        poses, at least :data:`FF_MARGIN` from tipping where the state allows; sets
+        :attr:`feasible` (False: no equilibrium without tipping, per the model)."""
         cmd = cable_state(self.base_poses(), np.asarray(P_cmd, dtype=float), self.robot)
-        res = tension_distribution(cmd.u, cmd.c0, cmd.C, self.robot)
+        res = tension_distribution(cmd.u, cmd.c0, cmd.C, self.robot, min_margin=FF_MARGIN)
         self.feasible = bool(res.feasible)
         return res.tensions
 
     def cable_forces(self, P_cmd: np.ndarray, t_ff: np.ndarray | None = None) -> np.ndarray:
         """Tensions ``(8,)`` [N] for this physics step, towards ``P_cmd (3,)``; applies the
-        forces. ``t_ff`` defaults to :meth:`feedforward` at ``P_cmd``."""
+        forces. ``t_ff`` defaults to :meth:`feedforward` at ``P_cmd``. The damping acts on the
+        rate of the length error, so that cables paid out or reeled in at the commanded rate
+        carry no extra tension."""
         robot = self.robot
         if t_ff is None:
             t_ff = self.feedforward(P_cmd)
@@ -154,12 +160,11 @@ class MCDPRSim:
         u = vec / length[:, None]
         # commanded lengths from the actual exit points (a loaded base leans a little)
         d = A - (B - self.ee_position() + np.asarray(P_cmd, dtype=float))
-        l_cmd = np.sqrt(np.einsum("ij,ij->i", d, d))
-        rate = np.zeros(8) if self._prev_length is None else \
-            (length - self._prev_length) / self.world.timestep
-        self._prev_length = length
-        t = np.clip(t_ff + K_LENGTH * (length - l_cmd) + D_LENGTH * rate,
-                    robot.t_min, robot.t_max)
+        error = length - np.sqrt(np.einsum("ij,ij->i", d, d))
+        rate = np.zeros(8) if self._prev_error is None else \
+            (error - self._prev_error) / self.world.timestep
+        self._prev_error = error
+        t = np.clip(t_ff + K_LENGTH * error + D_LENGTH * rate, robot.t_min, robot.t_max)
         f = (t[:, None] * u).tolist()
         fb = (-t[:, None] * u).tolist()
         A, B = A.tolist(), B.tolist()
@@ -170,12 +175,16 @@ class MCDPRSim:
         self.tensions = t
         return t
 
-    def step(self, P_cmd: np.ndarray, n: int = 1) -> None:
-        """``n`` physics steps with the cables pulling towards ``P_cmd``."""
+    def step(self, P_cmd: np.ndarray, n: int = 1, P_from: np.ndarray | None = None) -> None:
+        """``n`` physics steps with the cables pulling towards ``P_cmd``; with ``P_from`` the
+        command moves linearly from there to ``P_cmd`` over the ``n`` steps (no jumps in the
+        commanded lengths). The feed-forward tensions are those at ``P_cmd``."""
+        P_cmd = np.asarray(P_cmd, dtype=float)
         t_ff = self.feedforward(P_cmd)
-        for _ in range(n):
+        start = P_cmd if P_from is None else np.asarray(P_from, dtype=float)
+        for k in range(n):
             self._ramp_wheels()
-            self.cable_forces(P_cmd, t_ff)
+            self.cable_forces(start + (k + 1) / n * (P_cmd - start), t_ff)
             self.world.step()
 
     def render(self, width: int = 320, height: int = 240) -> np.ndarray:

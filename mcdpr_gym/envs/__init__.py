@@ -1,0 +1,36 @@
+"""Gymnasium environments, registered when ``mcdpr_gym`` is imported.
+
+``ENV_IDS`` lists every id; each has ``max_episode_steps`` set here (a ``TimeLimit``).
+The kinematic ids also have a native vector env: ``gymnasium.make_vec(ID, num_envs=N)``
+(``vectorization_mode="vector_entry_point"``) steps all N in one batched NumPy call.
+"""
+
+from __future__ import annotations
+
+from gymnasium.envs.registration import register, registry
+
+MAX_EPISODE_STEPS = 3000  # 300 s at the default control period of 0.1 s
+_ENTRY = "mcdpr_gym.envs.mcdpr_v0:MCDPREnv"
+_VECTOR = "mcdpr_gym.envs.vector:MCDPRVectorEnv"
+
+# id -> constructor keyword arguments
+_SPECS: dict[str, dict[str, object]] = {
+    "mcdpr_gym/MCDPR-v0": {"backend": "bullet"},
+    "mcdpr_gym/MCDPRGoal-v0": {"backend": "bullet", "goal_conditioned": True},
+    "mcdpr_gym/MCDPRKinematic-v0": {"backend": "kinematic"},
+    "mcdpr_gym/MCDPRGoalKinematic-v0": {"backend": "kinematic", "goal_conditioned": True},
+}
+ENV_IDS: tuple[str, ...] = tuple(_SPECS)
+
+
+def register_envs() -> None:
+    """Register every id of :data:`ENV_IDS` (idempotent)."""
+    for env_id, kwargs in _SPECS.items():
+        if env_id in registry:
+            continue
+        vector = {"vector_entry_point": _VECTOR} if kwargs["backend"] == "kinematic" else {}
+        register(id=env_id, entry_point=_ENTRY, max_episode_steps=MAX_EPISODE_STEPS,
+                 kwargs=dict(kwargs), **vector)
+
+
+register_envs()

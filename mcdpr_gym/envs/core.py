@@ -1,0 +1,254 @@
+"""What every MCDPR environment shares: its settings, actions, observations, reward and episode
+end, as pure NumPy functions batched over a leading axis (one env, or a vector of envs).
+
+Units: metres, seconds, radians, newtons. The robot part (bases, cables, physics or kinematics)
+lives in the backends; the task part (goals, reward, success) lives here.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, fields
+
+import numpy as np
+
+from mcdpr_gym.config import ConstraintConfig, RobotConfig
+from mcdpr_gym.model.collision import box_cylinder_distance, segment_cylinder_distance
+from mcdpr_gym.model.constraints import base_separation_margin, cable_length_margin
+from mcdpr_gym.model.geometry import anchor_points
+from mcdpr_gym.model.indices import CableState
+from mcdpr_gym.model.kinematics import gamma_k, jacobian
+from mcdpr_gym.model.tipping import gamma_s
+
+N_BASES = 4
+ACTION_DIM = 2 * N_BASES + 3  # (speed, turn) per base, then the end-effector velocity
+# where a collision margin ends an episode, in the order it is tested
+COLLISIONS = ("base_separation", "base_obstacle", "cable_obstacle", "arena")
+REWARD_TERMS = ("progress", "margin", "gamma", "effort", "collision", "tipping", "success")
+MARGIN_CUTOFF = 0.5  # cable–obstacle distances beyond L_c + this are lower bounds [m]
+
+
+def _default_weights() -> dict[str, float]:
+    return {"progress": 1.0, "margin": 0.5, "gamma": 0.05, "effort": 0.01,
+            "collision": 10.0, "tipping": 10.0, "success": 10.0}
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """Settings of the MCDPR environments (our choices; the paper has no environment).
+
+    ``weights`` has one entry per reward term of :data:`REWARD_TERMS` (the reward is
+    ``Σ weights[k] · terms[k]``).
+    """
+
+    control_dt: float = 0.1  # time per env step [s]
+    physics_hz: float = 120.0  # PyBullet rate [Hz]; a multiple of 1 / control_dt
+    max_speed: float = 0.4  # base forward speed at action ±1 [m/s]
+    max_turn: float = 1.0  # base turn rate at action ±1 [rad/s]
+    max_ee_speed: float = 0.4  # end-effector speed per axis at action ±1 [m/s]
+    goal_tolerance: float = 0.3  # a base is at its goal within this distance [m] (r_gc)
+    ee_goal_tolerance: float = 0.1  # the end-effector is at its goal within this [m]
+    tip_angle_deg: float = 10.0  # PyBullet: a base tilted more than this has tipped [deg]
+    margin_band: float = 0.1  # the margin term penalises margins below this [m]
+    n_near: int = 2  # nearest obstacles observed per base
+    weights: dict[str, float] = field(default_factory=_default_weights)
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            if f.name in ("weights", "n_near"):
+                continue
+            v = getattr(self, f.name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v) \
+                    or v <= 0:
+                raise ValueError(f"EnvConfig.{f.name} = {v!r}: expected a positive number")
+        ratio = self.physics_hz * self.control_dt
+        if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+            raise ValueError(f"EnvConfig.physics_hz = {self.physics_hz!r}, control_dt = "
+                             f"{self.control_dt!r}: expected physics_hz · control_dt to be a "
+                             "positive integer (physics steps per env step)")
+        if isinstance(self.n_near, bool) or not isinstance(self.n_near, int) or self.n_near < 1:
+            raise ValueError(f"EnvConfig.n_near = {self.n_near!r}: expected an integer >= 1")
+        if set(self.weights) != set(REWARD_TERMS):
+            raise ValueError(f"EnvConfig.weights: expected exactly the keys "
+                             f"{', '.join(REWARD_TERMS)}; got {', '.join(sorted(self.weights))}")
+
+    @property
+    def substeps(self) -> int:
+        """Physics steps per env step."""
+        return round(self.physics_hz * self.control_dt)
+
+    def obs_dim(self, goal_conditioned: bool = False) -> int:
+        """Length of the flat observation (:func:`observe`)."""
+        per_base = 6 + 3 * self.n_near + (0 if goal_conditioned else 2)
+        return N_BASES * per_base + 6 + (0 if goal_conditioned else 3) + 8 + 2
+
+
+# -- actions ------------------------------------------------------------------------------
+
+
+def check_action(action: np.ndarray, lead: tuple[int, ...] = ()) -> np.ndarray:
+    """The action as a float array of shape ``lead + (11,)``; ``ValueError`` when it has
+    another shape, is not finite or leaves ``[-1, 1]``."""
+    a = np.asarray(action, dtype=float)
+    if a.shape != lead + (ACTION_DIM,):
+        raise ValueError(f"action: expected shape {lead + (ACTION_DIM,)}, got {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError("action: expected finite values, got NaN or inf")
+    if np.any(np.abs(a) > 1.0 + 1e-6):
+        raise ValueError(f"action: expected values in [-1, 1], got {a.min():.3g} … {a.max():.3g}")
+    return np.clip(a, -1.0, 1.0)
+
+
+def scale_action(a: np.ndarray, cfg: EnvConfig) -> tuple[np.ndarray, ...]:
+    """``(speed (..., 4) [m/s], turn (..., 4) [rad/s], ee_velocity (..., 3) [m/s])``."""
+    return (a[..., 0:8:2] * cfg.max_speed, a[..., 1:8:2] * cfg.max_turn,
+            a[..., 8:11] * cfg.max_ee_speed)
+
+
+# -- observations -------------------------------------------------------------------------
+
+
+def nearest_obstacles(bases: np.ndarray, obstacles: np.ndarray, r_m: float, k: int
+                      ) -> np.ndarray:
+    """For each base, its ``k`` nearest obstacles as ``(dx, dy, clearance)`` [m], shape
+    ``(..., 4, k, 3)``; clearance is the distance between the base's and the obstacle's safety
+    circles. Missing obstacles (fewer than ``k``) read as far away: ``(0, 0, 10)``."""
+    obstacles = np.asarray(obstacles, dtype=float)
+    lead = bases.shape[:-2]
+    out = np.zeros(lead + (N_BASES, k, 3))
+    out[..., 2] = 10.0
+    if obstacles.shape[-2] == 0:
+        return out
+    d = obstacles[..., None, :, :2] - bases[..., :, None, :2]  # (..., 4, Q, 2)
+    clear = np.hypot(d[..., 0], d[..., 1]) - obstacles[..., None, :, 2] - r_m
+    n = min(k, clear.shape[-1])
+    idx = np.argsort(clear, axis=-1)[..., :n]
+    out[..., :n, :2] = np.take_along_axis(d, idx[..., None], axis=-2)
+    out[..., :n, 2] = np.take_along_axis(clear, idx, axis=-1)
+    return out
+
+
+def observe(state: dict[str, np.ndarray], goals: dict[str, np.ndarray], near: np.ndarray,
+            robot: RobotConfig, goal_conditioned: bool = False) -> np.ndarray:
+    """The flat float32 observation, shape ``(..., EnvConfig.obs_dim)``.
+
+    Per base j (repeated for the four bases): ``x, y`` [m], ``cos θ, sin θ``, forward speed
+    [m/s], turn rate [rad/s], (goal − position) ``dx, dy`` [m] (not in the goal-conditioned
+    variant), the ``n_near`` nearest obstacles ``(dx, dy, clearance)`` [m]; then the
+    end-effector position and velocity [m, m/s], (goal − position) [m] (not goal-conditioned),
+    the eight tensions divided by ``t_max``, and γ_k, γ_s.
+    """
+    bases, lead = state["bases"], state["bases"].shape[:-2]
+    per_base = [bases[..., :2], np.cos(bases[..., 2:3]), np.sin(bases[..., 2:3]),
+                state["base_speeds"]]
+    if not goal_conditioned:
+        per_base.append(goals["bases"] - bases[..., :2])
+    per_base.append(near.reshape(lead + (N_BASES, -1)))
+    parts = [np.concatenate(per_base, axis=-1).reshape(lead + (-1,)),
+             state["ee"], state["ee_velocity"]]
+    if not goal_conditioned:
+        parts.append(goals["ee"] - state["ee"])
+    parts += [state["tensions"] / robot.t_max, state["gamma"]]
+    return np.concatenate(parts, axis=-1).astype(np.float32)
+
+
+def indices(cs: CableState, robot: RobotConfig) -> np.ndarray:
+    """``(γ_k, γ_s)`` of the cable states, shape ``(..., 2)``."""
+    return np.stack([gamma_k(jacobian(cs.u)), gamma_s(cs.c0, cs.C, robot.t_min, robot.t_max)],
+                    axis=-1)
+
+
+def arena_margin(bases: np.ndarray, arena: np.ndarray, r_m: float) -> np.ndarray:
+    """Worst distance [m] of a base's safety circle inside the arena ``(4,)`` or ``(..., 4)``
+    (xmin, ymin, xmax, ymax), shape ``(...)``."""
+    a = np.asarray(arena, dtype=float)[..., None, :]
+    x, y = bases[..., 0], bases[..., 1]
+    m = np.minimum(np.minimum(x - a[..., 0], a[..., 2] - x),
+                   np.minimum(y - a[..., 1], a[..., 3] - y))
+    return m.min(axis=-1) - r_m
+
+
+def margins(bases: np.ndarray, P: np.ndarray, cs: CableState, robot: RobotConfig,
+            limits: ConstraintConfig, obstacles: np.ndarray, arena: np.ndarray
+            ) -> dict[str, np.ndarray]:
+    """The worst margin [m] of each per-state constraint of SPEC §2 (eq. 2, 3, 5, 6, arena),
+    shape ``(...)`` each, for base poses ``(..., 4, 3)``, end-effector positions ``(..., 3)``
+    obstacles ``(Q, 4)`` and arena ``(4,)`` shared or ``(..., Q, 4)``, ``(..., 4)`` per state. Eq. 5 is exact within
+    ``L_c +`` :data:`MARGIN_CUTOFF` [m], a lower bound beyond."""
+    obs = np.asarray(obstacles, dtype=float)
+    lead = bases.shape[:-2]
+    out = {
+        "base_separation": base_separation_margin(bases, limits.L_m).min(axis=-1),
+        "arena": arena_margin(bases, arena, robot.base_radius),
+        "cable_length": cable_length_margin(cs.length, limits.l_min, limits.l_max).min(axis=-1),
+    }
+    if obs.shape[-2] == 0:
+        return {**out, "base_obstacle": np.full(lead, np.inf), "cable_obstacle":
+                np.full(lead, np.inf)}
+    d = bases[..., :, None, :2] - obs[..., None, :, :2]  # (..., 4, Q, 2)
+    clear = np.sqrt(np.sum(d * d, axis=-1)) - robot.base_radius - obs[..., None, :, 2]
+    B = anchor_points(P, robot.anchors)  # (..., 8, 3)
+    d_cab = segment_cylinder_distance(B[..., :, None, :], cs.a[..., :, None, :],
+                                      obs[..., None, :, :], cutoff=limits.L_c + MARGIN_CUTOFF)
+    d_box = box_cylinder_distance(P[..., None, :], 0.5 * robot.ee_size, obs)
+    out["base_obstacle"] = clear.reshape(lead + (-1,)).min(axis=-1)
+    out["cable_obstacle"] = np.minimum(d_cab.reshape(lead + (-1,)).min(axis=-1),
+                                       d_box.min(axis=-1)) - limits.L_c
+    return out
+
+
+# -- reward and episode end ---------------------------------------------------------------
+
+
+def goal_distance(bases_xy: np.ndarray, ee: np.ndarray, goals: dict[str, np.ndarray]
+                  ) -> np.ndarray:
+    """Σ_j ‖m_j − g_j‖ + ‖P − P_goal‖ [m], shape ``(...)``."""
+    d = np.linalg.norm(bases_xy - goals["bases"], axis=-1).sum(axis=-1)
+    return d + np.linalg.norm(ee - goals["ee"], axis=-1)
+
+
+def is_success(achieved: np.ndarray, desired: np.ndarray, cfg: EnvConfig) -> np.ndarray:
+    """Goals reached? ``achieved``/``desired`` are ``(..., 11)``: the four bases' x, y then
+    the end-effector position [m]."""
+    base = np.linalg.norm((achieved[..., :8] - desired[..., :8]).reshape(
+        achieved.shape[:-1] + (N_BASES, 2)), axis=-1)
+    ee = np.linalg.norm(achieved[..., 8:] - desired[..., 8:], axis=-1)
+    return np.all(base < cfg.goal_tolerance, axis=-1) & (ee < cfg.ee_goal_tolerance)
+
+
+def ending(margin: dict[str, np.ndarray], tipped: np.ndarray, success: np.ndarray
+           ) -> np.ndarray:
+    """Why each episode ends, ``(...)`` of str: "" (it goes on), "tipping", a collision name
+    of :data:`COLLISIONS`, "cable_length" or "success" (the first that applies, in this order)."""
+    out = np.full(np.shape(tipped), "", dtype=object)
+    out = np.where(success, "success", out)
+    out = np.where(margin["cable_length"] < 0.0, "cable_length", out)
+    for name in reversed(COLLISIONS):
+        out = np.where(margin[name] <= 0.0, name, out)
+    return np.where(tipped, "tipping", out)
+
+
+def reward_terms(progress: np.ndarray, margin: dict[str, np.ndarray], gamma: np.ndarray,
+                 action: np.ndarray, end: np.ndarray, cfg: EnvConfig) -> dict[str, np.ndarray]:
+    """The named reward terms, each ``(...)`` (the reward is ``Σ weights[k] · terms[k]``):
+
+    * progress: decrease of :func:`goal_distance` in this step [m];
+    * margin: ``−Σ max(0, 1 − margin / margin_band)`` over the margins, in ``[−5, 0]`` once
+      clipped per constraint at −1;
+    * gamma: γ_k + γ_s; effort: ``−mean(a²)``;
+    * collision, tipping: −1 when the episode ends so; success: +1 when it ends so.
+    """
+    m = np.stack([margin[k] for k in (*COLLISIONS, "cable_length")], axis=-1)
+    return {
+        "progress": progress,
+        "margin": -np.clip(1.0 - m / cfg.margin_band, 0.0, 1.0).sum(axis=-1),
+        "gamma": gamma.sum(axis=-1),
+        "effort": -np.mean(action**2, axis=-1),
+        "collision": -np.isin(end, COLLISIONS).astype(float),
+        "tipping": -(end == "tipping").astype(float),
+        "success": (end == "success").astype(float),
+    }
+
+
+def total_reward(terms: dict[str, np.ndarray], cfg: EnvConfig) -> np.ndarray:
+    """``Σ weights[k] · terms[k]``."""
+    return sum(cfg.weights[k] * terms[k] for k in REWARD_TERMS)

@@ -1,0 +1,319 @@
+"""``mcdpr_gym/MCDPR-v0`` and its variants: four differential-drive bases carry an
+end-effector on eight cables to the goals of a paper-style scenario."""
+
+from __future__ import annotations
+
+import os
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from mcdpr_gym.config import Preset, get_preset
+from mcdpr_gym.envs import core
+from mcdpr_gym.envs.backends import BulletRobot, KinematicRobot
+from mcdpr_gym.envs.experts import Expert, make_expert
+from mcdpr_gym.envs.render import topview
+from mcdpr_gym.scenario import Scenario, generate_scenario, load_scenario, scenario_from_seed
+
+BACKENDS = ("bullet", "kinematic")
+
+
+def scenario_goals(scn: Scenario) -> dict[str, np.ndarray]:
+    """Base goals ``(4, 2)`` and the end-effector goal ``(3,)`` [m]; a scenario without an
+    end-effector goal uses the goal formation's centre at the start height."""
+    bases = np.asarray(scn.bases_goal, dtype=float)
+    ee = scn.ee_goal if scn.ee_goal is not None else \
+        np.array([*bases.mean(axis=0), scn.ee_start[2]])
+    return {"bases": bases, "ee": np.asarray(ee, dtype=float)}
+
+
+def flat_goal(bases_xy: np.ndarray, ee: np.ndarray) -> np.ndarray:
+    """The 11-vector of goals: the four bases' x, y then the end-effector position [m]."""
+    lead = bases_xy.shape[:-2]
+    return np.concatenate([bases_xy.reshape(lead + (8,)), ee], axis=-1).astype(np.float32)
+
+
+def _scenario_option(value: Any) -> Scenario:
+    if isinstance(value, Scenario):
+        return value
+    if isinstance(value, dict):
+        return Scenario.from_dict(value)
+    if isinstance(value, (str, os.PathLike)):
+        return load_scenario(value)
+    raise ValueError(f"options['scenario']: expected a Scenario, a mcdpr-scenario/1 dict or a "
+                     f"file path, got {type(value).__name__}")
+
+
+class MCDPREnv(gym.Env):
+    """A mobile cable-driven parallel robot: four differential-drive bases, each with a column
+    carrying two cables, hold a 0.1 m cube on eight cables; drive the bases and the cube to
+    their goals past the obstacles without a collision, a slack or overlong cable, or a base
+    tipping over.
+
+    **Backends.** ``"bullet"``: PyBullet (DIRECT), wheels driven by velocity motors, cables as
+    unilateral forces (the model's tensions plus length feedback, clipped to ``[t_min, t_max]``),
+    tipping when a base tilts more than ``tip_angle_deg``. ``"kinematic"``: the NumPy model alone
+    (exact differential-drive kinematics, the cube where commanded, tipping when eq. 7 has no
+    solution); same spaces, many times faster.
+
+    **Action** ``Box(-1, 1, (11,), float32)``: per base j ``(speed, turn)`` at indices
+    ``2j, 2j+1`` scaled by ``max_speed`` [m/s] and ``max_turn`` [rad/s] (the axle centre's
+    forward speed and the yaw rate), then the end-effector velocity ``(vx, vy, vz)`` scaled by
+    ``max_ee_speed`` [m/s] (cable lengths follow the commanded position). Actions outside the
+    space raise ``ValueError``.
+
+    **Observation** ``Box(-inf, inf, (75,), float32)`` (:func:`mcdpr_gym.envs.core.observe`):
+    per base x, y [m], cos θ, sin θ, speed [m/s], turn rate [rad/s], goal − position [m], the two
+    nearest obstacles (dx, dy, clearance) [m]; the end-effector position, velocity and goal −
+    position; tensions / t_max; γ_k, γ_s. The goal-conditioned variant has a ``Dict`` with
+    ``observation`` (64 values: the same without the goal differences), ``achieved_goal`` and
+    ``desired_goal`` (11: bases' x, y and the end-effector position [m]).
+
+    **Reward** ``Σ weights[k] · terms[k]`` over the terms of :data:`core.REWARD_TERMS`
+    (progress, margin, gamma, effort, collision, tipping, success; see
+    :func:`core.reward_terms`), each in ``info["reward_terms"]``; the goal-conditioned variant's
+    reward is :meth:`compute_reward`: 0 on success, −1 otherwise.
+
+    **Start.** ``reset(seed)`` draws a paper-style scenario from the env's generator;
+    ``options={"scenario": Scenario | dict | path}`` or ``{"scenario_seed": int}`` picks one.
+
+    **Episode end.** ``terminated`` on success, a collision (eq. 2, 3, 5, arena), a cable length
+    outside ``[l_min, l_max]`` (eq. 6) or tipping; ``info["termination"]`` names which (or "").
+    ``truncated`` by the registered ``max_episode_steps``. ``info`` carries the margins of SPEC
+    §2 [m], ``wrench_ok`` (eq. 7 at the state), tensions, γ_k, γ_s and the reward terms.
+
+    **Expert.** ``expert="adaptive-rrt"`` (any planner name, or an object with ``reset``/``act``)
+    plans at every reset; :meth:`expert_action` is its action for the current state.
+
+    **Version history.** v0: first release.
+    """
+
+    metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 10}
+
+    def __init__(self, backend: str = "bullet", preset: str | Preset = "paper",
+                 config: core.EnvConfig | None = None, render_mode: str | None = None,
+                 scenario: Any = None, expert: str | Expert | None = None,
+                 expert_options: dict[str, Any] | None = None, goal_conditioned: bool = False,
+                 width: int = 320, height: int = 240) -> None:
+        self._init_kwargs = {k: v for k, v in locals().items()
+                             if k not in ("self", "__class__")}
+        if backend not in BACKENDS:
+            raise ValueError(f"backend = {backend!r}: expected one of {', '.join(BACKENDS)}")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode = {render_mode!r}: expected None or one of "
+                             f"{', '.join(self.metadata['render_modes'])}")
+        self.backend, self.render_mode = backend, render_mode
+        self.preset = get_preset(preset) if isinstance(preset, str) else preset
+        self.config = config or core.EnvConfig()
+        self.goal_conditioned = bool(goal_conditioned)
+        self.width, self.height = int(width), int(height)
+        self._fixed_scenario = None if scenario is None else _scenario_option(scenario)
+        self._expert = make_expert(expert, **(expert_options or {})) \
+            if isinstance(expert, str) else expert
+        self.metadata = {**self.metadata, "render_fps": round(1.0 / self.config.control_dt)}
+        self.action_space = spaces.Box(-1.0, 1.0, (core.ACTION_DIM,), np.float32)
+        flat = spaces.Box(-np.inf, np.inf, (self.config.obs_dim(self.goal_conditioned),),
+                          np.float32)
+        if self.goal_conditioned:
+            goal = spaces.Box(-np.inf, np.inf, (11,), np.float32)
+            self.observation_space = spaces.Dict(
+                {"observation": flat, "achieved_goal": goal, "desired_goal": goal})
+        else:
+            self.observation_space = flat
+        self._robot: Any = None
+        self._robot_cfg = None
+        self.scenario: Scenario | None = None
+        self._figure: Any = None
+
+    # -- pickling: rebuild from the constructor's arguments ---------------------------------
+    def __getstate__(self) -> dict[str, Any]:
+        return {"init_kwargs": self._init_kwargs}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__init__(**state["init_kwargs"])
+
+    # -- gymnasium API ----------------------------------------------------------------------
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
+              ) -> tuple[Any, dict[str, Any]]:
+        super().reset(seed=seed)
+        scn = self._pick_scenario(options or {})
+        expert_seed = int(self.np_random.integers(2**31))
+        preset = scn.resolve() if scn.params or scn.preset != self.preset.name else self.preset
+        self.scenario, self._active = scn, preset
+        self._goals = scenario_goals(scn)
+        self._obstacles = np.asarray(scn.obstacles, dtype=float)
+        self._place(scn, preset)
+        self._t = 0.0
+        self._state = self._read_state()
+        self._margins = self._margins_of(self._state)
+        self._distance = float(core.goal_distance(self._state["bases"][:, :2], self._state["ee"],
+                                                  self._goals))
+        if self._expert is not None:
+            self._expert.reset(scn, preset, self.config, expert_seed)
+        return self._observation(), self._info("", None)
+
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        if self.scenario is None:
+            raise RuntimeError("step() before reset(): call env.reset() first")
+        a = core.check_action(action)
+        speed, turn, ee_vel = core.scale_action(a, self.config)
+        if self.backend == "kinematic":
+            self._robot.advance(speed[None], turn[None], ee_vel[None])
+        else:
+            self._robot.advance(speed, turn, ee_vel)
+        self._t += self.config.control_dt
+        s = self._state = self._read_state()
+        m = self._margins = self._margins_of(s)
+        achieved, desired = self._goal_vectors()
+        success = core.is_success(achieved, desired, self.config)
+        end = str(core.ending(m, s["tipped"], success)[()])
+        distance = float(core.goal_distance(s["bases"][:, :2], s["ee"], self._goals))
+        terms = core.reward_terms(np.array(self._distance - distance), m, s["gamma"], a,
+                                  np.array(end), self.config)
+        self._distance = distance
+        info = self._info(end, terms)
+        if self.goal_conditioned:
+            reward = float(self.compute_reward(achieved, desired, info))
+        else:
+            reward = float(core.total_reward(terms, self.config))
+        if self.render_mode == "human":
+            self.render()
+        return self._observation(), reward, end != "", False, info
+
+    def compute_reward(self, achieved_goal: np.ndarray, desired_goal: np.ndarray,
+                       info: Any) -> np.ndarray:
+        """Sparse goal reward, vectorised over leading axes: 0 where every base is within
+        ``goal_tolerance`` of its goal and the cube within ``ee_goal_tolerance``, else −1.
+        Needs no ``info`` (HER relabels with empty ones)."""
+        ok = core.is_success(np.asarray(achieved_goal), np.asarray(desired_goal), self.config)
+        return np.where(ok, 0.0, -1.0).astype(np.float32)
+
+    def render(self) -> np.ndarray | None:
+        if self.render_mode is None or self.scenario is None:
+            return None
+        img = self._image()
+        if self.render_mode == "rgb_array":
+            return img
+        import matplotlib.pyplot as plt  # "human": a window that is updated at every step
+
+        if self._figure is None:
+            self._figure = plt.figure("mcdpr-gym")
+            self._axes_image = plt.imshow(img)
+            plt.axis("off")
+        self._axes_image.set_data(img)
+        plt.pause(1e-3)
+        return None
+
+    def close(self) -> None:
+        if self._robot is not None and hasattr(self._robot, "close"):
+            self._robot.close()
+        self._robot = None
+        if self._figure is not None:
+            import matplotlib.pyplot as plt
+
+            plt.close(self._figure)
+            self._figure = None
+
+    # -- the expert -------------------------------------------------------------------------
+    def expert_action(self) -> np.ndarray:
+        """The expert's action (float32, in the action space) for the current state."""
+        if self._expert is None:
+            raise ValueError("expert_action(): this env has no expert; make it with "
+                             "expert='adaptive-rrt' (or another planner name)")
+        if self.scenario is None:
+            raise RuntimeError("expert_action() before reset(): call env.reset() first")
+        a = np.asarray(self._expert.act(self._t, self.state), dtype=np.float32)
+        return np.clip(a, -1.0, 1.0)
+
+    @property
+    def expert(self) -> Expert | None:
+        return self._expert
+
+    @property
+    def state(self) -> dict[str, Any]:
+        """The backend's state (copies): poses, speeds, end-effector, tensions, γ, margins."""
+        s = {k: np.copy(v) for k, v in self._state.items() if k != "cs"}
+        return {**s, "margins": dict(self._margins), "time": self._t}
+
+    # -- internals --------------------------------------------------------------------------
+    def _pick_scenario(self, options: dict[str, Any]) -> Scenario:
+        unknown = set(options) - {"scenario", "scenario_seed"}
+        if unknown:
+            raise ValueError(f"options: unknown keys {sorted(unknown)}; expected 'scenario' or "
+                             "'scenario_seed'")
+        if "scenario" in options:
+            return _scenario_option(options["scenario"])
+        if "scenario_seed" in options:
+            return scenario_from_seed(options["scenario_seed"], self.preset)
+        if self._fixed_scenario is not None:
+            return self._fixed_scenario
+        return generate_scenario(self.np_random, self.preset)
+
+    def _place(self, scn: Scenario, preset: Preset) -> None:
+        if self._robot is None or self._robot_cfg != preset.robot:
+            self.close()
+            self._robot = KinematicRobot(1, preset.robot, self.config) \
+                if self.backend == "kinematic" else BulletRobot(preset.robot, self.config)
+            self._robot_cfg = preset.robot
+        if self.backend == "kinematic":
+            self._robot.place(np.array([0]), np.asarray(scn.bases_start)[None],
+                              np.asarray(scn.ee_start)[None])
+        else:
+            self._robot.place(scn)
+
+    def _read_state(self) -> dict[str, Any]:
+        s = self._robot.state()
+        if self.backend != "kinematic":
+            return s
+        out = {k: v[0] for k, v in s.items() if k != "cs"}
+        cs = s["cs"]
+        out["cs"] = type(cs)(**{f: getattr(cs, f)[0] for f in cs.__dataclass_fields__})
+        return out
+
+    def _margins_of(self, s: dict[str, Any]) -> dict[str, float]:
+        p = self._active
+        m = core.margins(s["bases"], s["ee"], s["cs"], p.robot, p.constraints, self._obstacles,
+                         self.scenario.arena)
+        return {k: float(v) for k, v in m.items()}
+
+    def _goal_vectors(self) -> tuple[np.ndarray, np.ndarray]:
+        s = self._state
+        return (flat_goal(s["bases"][:, :2], s["ee"]),
+                flat_goal(self._goals["bases"], self._goals["ee"]))
+
+    def _observation(self) -> Any:
+        s = self._state
+        near = core.nearest_obstacles(s["bases"], self._obstacles, self._active.robot.base_radius,
+                                      self.config.n_near)
+        obs = core.observe(s, self._goals, near, self._active.robot, self.goal_conditioned)
+        if not self.goal_conditioned:
+            return obs
+        achieved, desired = self._goal_vectors()
+        return {"observation": obs, "achieved_goal": achieved, "desired_goal": desired}
+
+    def _info(self, end: str, terms: dict[str, np.ndarray] | None) -> dict[str, Any]:
+        s = self._state
+        info = {
+            "is_success": end == "success",
+            "termination": end,
+            "time": self._t,
+            "margins": dict(self._margins),
+            "wrench_ok": bool(s["wrench_ok"]),
+            "tipped": bool(s["tipped"]),
+            "tensions": np.array(s["tensions"], dtype=float),
+            "gamma_k": float(s["gamma"][0]),
+            "gamma_s": float(s["gamma"][1]),
+        }
+        if terms is not None:
+            info["reward_terms"] = {k: float(v) for k, v in terms.items()}
+        return info
+
+    def _image(self) -> np.ndarray:
+        if self.backend == "bullet":
+            return self._robot.render(self.width, self.height)
+        s, scn = self._state, self.scenario
+        return topview(scn.arena, scn.obstacles, scn.target_obstacle, self._goals["bases"],
+                       s["bases"], s["ee"], self._active.robot.base_radius, self.width,
+                       self.height)

@@ -1,0 +1,183 @@
+"""A native Gymnasium ``VectorEnv`` of the kinematic MCDPR: N robots stepped in one batched
+NumPy call, with the spaces, reward and episode end of :class:`~mcdpr_gym.envs.mcdpr_v0.MCDPREnv`.
+
+Made by ``gymnasium.make_vec("mcdpr_gym/MCDPRKinematic-v0", num_envs=N)`` (or the goal-conditioned
+id). Autoreset follows Gymnasium's NEXT_STEP mode: the step after an episode ends resets that env
+(its action is ignored, reward 0, not terminated). Episodes draw their scenario from a pool of
+``pool_size`` paper-style scenarios generated from the seed at the first ``reset`` (a new
+scenario costs milliseconds; thousands of envs reset every step).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from mcdpr_gym.config import Preset, get_preset
+from mcdpr_gym.envs import MAX_EPISODE_STEPS, core
+from mcdpr_gym.envs.backends import KinematicRobot
+from mcdpr_gym.envs.mcdpr_v0 import flat_goal, scenario_goals
+from mcdpr_gym.envs.render import topview
+from mcdpr_gym.scenario import Scenario, generate_scenario
+
+
+def _pool_arrays(scenarios: list[Scenario]) -> dict[str, np.ndarray]:
+    """Stacked scenario arrays; obstacle lists are padded to one length with far, empty
+    cylinders."""
+    q = max(len(s.obstacles) for s in scenarios)
+    far = np.array([1e6, 1e6, 0.0, 0.0])
+    obstacles = np.stack([np.vstack([s.obstacles, np.tile(far, (q - len(s.obstacles), 1))])
+                          for s in scenarios])
+    goals = [scenario_goals(s) for s in scenarios]
+    return {"obstacles": obstacles,
+            "arena": np.stack([s.arena for s in scenarios]),
+            "target": np.array([s.target_obstacle for s in scenarios]),
+            "bases_start": np.stack([s.bases_start for s in scenarios]),
+            "ee_start": np.stack([s.ee_start for s in scenarios]),
+            "goal_bases": np.stack([g["bases"] for g in goals]),
+            "goal_ee": np.stack([g["ee"] for g in goals])}
+
+
+class MCDPRVectorEnv(VectorEnv):
+    """``num_envs`` kinematic MCDPRs (see the module docstring)."""
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 10,
+                "autoreset_mode": AutoresetMode.NEXT_STEP}
+
+    def __init__(self, num_envs: int = 1, backend: str = "kinematic",
+                 preset: str | Preset = "paper", config: core.EnvConfig | None = None,
+                 goal_conditioned: bool = False, max_episode_steps: int = MAX_EPISODE_STEPS,
+                 pool_size: int = 256, render_mode: str | None = None, width: int = 320,
+                 height: int = 240) -> None:
+        if backend != "kinematic":
+            raise ValueError(f"backend = {backend!r}: the native vector env is kinematic only; "
+                             "use gymnasium.make_vec(..., vectorization_mode='async') for PyBullet")
+        for name, value, lo in (("num_envs", num_envs, 1), ("pool_size", pool_size, 1),
+                                ("max_episode_steps", max_episode_steps, 1)):
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < lo:
+                raise ValueError(f"{name} = {value!r}: expected an integer >= {lo}")
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode = {render_mode!r}: expected None or 'rgb_array'")
+        self.num_envs, self.render_mode = int(num_envs), render_mode
+        self.preset = get_preset(preset) if isinstance(preset, str) else preset
+        self.config = config or core.EnvConfig()
+        self.goal_conditioned = bool(goal_conditioned)
+        self.max_episode_steps, self.pool_size = int(max_episode_steps), int(pool_size)
+        self.width, self.height = int(width), int(height)
+        self.metadata = {**self.metadata, "render_fps": round(1.0 / self.config.control_dt)}
+        self.single_action_space = spaces.Box(-1.0, 1.0, (core.ACTION_DIM,), np.float32)
+        flat = spaces.Box(-np.inf, np.inf, (self.config.obs_dim(self.goal_conditioned),),
+                          np.float32)
+        if self.goal_conditioned:
+            goal = spaces.Box(-np.inf, np.inf, (11,), np.float32)
+            self.single_observation_space = spaces.Dict(
+                {"observation": flat, "achieved_goal": goal, "desired_goal": goal})
+        else:
+            self.single_observation_space = flat
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.robot = KinematicRobot(self.num_envs, self.preset.robot, self.config)
+        self._pool: dict[str, np.ndarray] | None = None
+
+    # -- gymnasium API ----------------------------------------------------------------------
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
+              ) -> tuple[Any, dict[str, Any]]:
+        super().reset(seed=seed)
+        if options:
+            raise ValueError(f"options: the vector env takes none, got {sorted(options)}")
+        if self._pool is None or seed is not None:
+            scenarios = [generate_scenario(self.np_random, self.preset)
+                         for _ in range(self.pool_size)]
+            self._pool = _pool_arrays(scenarios)
+        self._scn = np.zeros(self.num_envs, dtype=int)
+        self._steps = np.zeros(self.num_envs, dtype=int)
+        self._prev_done = np.zeros(self.num_envs, dtype=bool)
+        self._restart(np.ones(self.num_envs, dtype=bool))
+        self._evaluate()
+        self._distance = self._goal_distance()
+        obs = self._observation()
+        return obs, {"is_success": np.zeros(self.num_envs, dtype=bool)}
+
+    def step(self, actions: Any) -> tuple[Any, np.ndarray, np.ndarray, np.ndarray, dict]:
+        a = core.check_action(actions, (self.num_envs,))
+        speed, turn, ee_vel = core.scale_action(a, self.config)
+        self.robot.advance(speed, turn, ee_vel)
+        restart = self._prev_done
+        if restart.any():
+            self._restart(restart)
+        self._steps = np.where(restart, 0, self._steps + 1)
+        self._evaluate()
+        success = core.is_success(*self._goal_vectors(), self.config)
+        end = core.ending(self._margins, self._state["tipped"], success)
+        end[restart] = ""
+        distance = self._goal_distance()
+        progress = np.where(restart, 0.0, self._distance - distance)
+        self._distance = distance
+        terms = core.reward_terms(progress, self._margins, self._state["gamma"], a, end,
+                                  self.config)
+        if self.goal_conditioned:
+            reward = self.compute_reward(*self._goal_vectors(), None)
+        else:
+            reward = core.total_reward(terms, self.config).astype(np.float32)
+        reward = np.where(restart, 0.0, reward).astype(np.float32)
+        terminated = end != ""
+        truncated = ~terminated & ~restart & (self._steps >= self.max_episode_steps)
+        self._prev_done = terminated | truncated
+        info = {"is_success": end == "success", "termination": end,
+                "margins": self._margins, "reward_terms": terms}
+        return self._observation(), reward, terminated, truncated, info
+
+    def compute_reward(self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any
+                       ) -> np.ndarray:
+        """0 where the goals are reached, −1 elsewhere (as the single env)."""
+        ok = core.is_success(np.asarray(achieved_goal), np.asarray(desired_goal), self.config)
+        return np.where(ok, 0.0, -1.0).astype(np.float32)
+
+    def render(self) -> np.ndarray | None:
+        """A top view of env 0."""
+        if self.render_mode is None or self._pool is None:
+            return None
+        k, s = self._scn[0], self._state
+        return topview(self._pool["arena"][k], self._pool["obstacles"][k],
+                       int(self._pool["target"][k]), self._pool["goal_bases"][k],
+                       s["bases"][0], s["ee"][0], self.preset.robot.base_radius, self.width,
+                       self.height)
+
+    # -- internals --------------------------------------------------------------------------
+    def _restart(self, mask: np.ndarray) -> None:
+        idx = np.flatnonzero(mask)
+        self._scn[idx] = self.np_random.integers(self.pool_size, size=len(idx))
+        k = self._scn[idx]
+        self.robot.place(idx, self._pool["bases_start"][k], self._pool["ee_start"][k])
+        p = self._pool
+        self._obstacles, self._arena = p["obstacles"][self._scn], p["arena"][self._scn]
+        self._goals = {"bases": p["goal_bases"][self._scn], "ee": p["goal_ee"][self._scn]}
+
+    def _evaluate(self) -> None:
+        self._state = s = self.robot.state()
+        p = self.preset
+        self._margins = core.margins(s["bases"], s["ee"], s["cs"], p.robot, p.constraints,
+                                     self._obstacles, self._arena)
+
+    def _goal_distance(self) -> np.ndarray:
+        s = self._state
+        return core.goal_distance(s["bases"][..., :2], s["ee"], self._goals)
+
+    def _goal_vectors(self) -> tuple[np.ndarray, np.ndarray]:
+        s = self._state
+        return (flat_goal(s["bases"][..., :2], s["ee"]),
+                flat_goal(self._goals["bases"], self._goals["ee"]))
+
+    def _observation(self) -> Any:
+        s = self._state
+        near = core.nearest_obstacles(s["bases"], self._obstacles, self.preset.robot.base_radius,
+                                      self.config.n_near)
+        obs = core.observe(s, self._goals, near, self.preset.robot, self.goal_conditioned)
+        if not self.goal_conditioned:
+            return obs
+        achieved, desired = self._goal_vectors()
+        return {"observation": obs, "achieved_goal": achieved, "desired_goal": desired}
