@@ -1,14 +1,14 @@
 """The planner as an expert policy for the environments: plan at reset, then track the plan
 through the env's own action space.
 
-:class:`PlanTracker` follows a :class:`~mcdpr_gym.plan.Plan`'s trajectory, slowed down
-segment by segment so that no base, turn or end-effector speed of the reference exceeds
+:class:`PlanTracker` follows a :class:`~mcdpr_gym.plan.Plan`'s trajectory, slowed down segment by
+segment so that no base, turn or end-effector speed of the reference exceeds
 :data:`SPEED_SHARE` of the env's limits and no speed changes faster than :data:`ACCEL`
-(:func:`retime`). Each base's column (the base frame origin, ``d`` ahead of the wheel axle) tracks its
-reference with ``u = ṗ_ref + K_BASE (p_ref − p)`` (``ṗ_ref``: the reference's mean velocity
-over the coming env step), turned into the axle's speed and the turn rate
-by inverting the point's differential-drive kinematics (``v = h·u``, ``ω = h⊥·u / d``); the
-end-effector is commanded ``ṗ_ref + K_EE (p_ref − p)``.
+(:func:`retime`). Each base's column (the base frame origin, ``d`` ahead of the wheel axle)
+tracks its reference with ``u = ṗ_ref + K_BASE (p_ref − p)`` (``ṗ_ref``: the reference's mean
+velocity over the coming env step), turned into the axle's speed and the turn rate by inverting
+the point's differential-drive kinematics (``v = h·u``, ``ω = h⊥·u / d``); the end-effector is
+commanded ``ṗ_ref + K_EE (p_ref − p)``.
 
 Importing this module registers one expert per planner name with
 :func:`mcdpr_gym.envs.experts.register_expert`.
@@ -152,8 +152,8 @@ class PlannerExpert:
     paper's constraints (strict feasibility) do not leave: the expert plans with bases and
     cables ``clearance`` [m] fatter (:func:`margin_preset`), keeps every base ``tip_margin``
     [N·m] from tipping (accelerating a base at 0.3 m/s² alone costs 4.3 N·m) and
-    ``wrench_slack`` [N] of wrench capacity at the waypoints (the planner's default is 3 N). The defaults were chosen on
-scenarios 0–3 (``scripts/check_expert.py``). Where the scenario is
+    ``wrench_slack`` [N] of wrench capacity at the waypoints (the planner's default is 3 N);
+    the defaults were chosen on scenarios 0–5 (``scripts/check_expert.py``). Where the scenario is
     infeasible for the fatter robot it plans for the real one. If planning fails, :attr:`plan`
     says why (``success = False``) and the expert stands still (zero action).
     """

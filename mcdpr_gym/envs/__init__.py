@@ -11,6 +11,7 @@ from gymnasium.envs.registration import register, registry
 
 MAX_EPISODE_STEPS = 3000  # 300 s at the default control period of 0.1 s
 _ENTRY = "mcdpr_gym.envs.mcdpr_v0:MCDPREnv"
+_GOAL_ENTRY = "mcdpr_gym.envs.mcdpr_v0:MCDPRGoalEnv"
 _VECTOR = "mcdpr_gym.envs.vector:MCDPRVectorEnv"
 
 # id -> constructor keyword arguments
@@ -29,7 +30,8 @@ def register_envs() -> None:
         if env_id in registry:
             continue
         vector = {"vector_entry_point": _VECTOR} if kwargs["backend"] == "kinematic" else {}
-        register(id=env_id, entry_point=_ENTRY, max_episode_steps=MAX_EPISODE_STEPS,
+        entry = _GOAL_ENTRY if kwargs.get("goal_conditioned") else _ENTRY
+        register(id=env_id, entry_point=entry, max_episode_steps=MAX_EPISODE_STEPS,
                  kwargs=dict(kwargs), **vector)
 
 

@@ -24,6 +24,7 @@ ACTION_DIM = 2 * N_BASES + 3  # (speed, turn) per base, then the end-effector ve
 # where a collision margin ends an episode, in the order it is tested
 COLLISIONS = ("base_separation", "base_obstacle", "cable_obstacle", "arena")
 REWARD_TERMS = ("progress", "margin", "gamma", "effort", "collision", "tipping", "success")
+OBS_LIMIT = 1.0e3  # observation bounds (every value is clipped to ±this; metres, m/s, …)
 MARGIN_CUTOFF = 0.5  # cable–obstacle distances beyond L_c + this are lower bounds [m]
 
 
@@ -148,7 +149,7 @@ def observe(state: dict[str, np.ndarray], goals: dict[str, np.ndarray], near: np
     if not goal_conditioned:
         parts.append(goals["ee"] - state["ee"])
     parts += [state["tensions"] / robot.t_max, state["gamma"]]
-    return np.concatenate(parts, axis=-1).astype(np.float32)
+    return np.clip(np.concatenate(parts, axis=-1), -OBS_LIMIT, OBS_LIMIT).astype(np.float32)
 
 
 def indices(cs: CableState, robot: RobotConfig) -> np.ndarray:
@@ -171,9 +172,9 @@ def margins(bases: np.ndarray, P: np.ndarray, cs: CableState, robot: RobotConfig
             limits: ConstraintConfig, obstacles: np.ndarray, arena: np.ndarray
             ) -> dict[str, np.ndarray]:
     """The worst margin [m] of each per-state constraint of SPEC §2 (eq. 2, 3, 5, 6, arena),
-    shape ``(...)`` each, for base poses ``(..., 4, 3)``, end-effector positions ``(..., 3)``
-    obstacles ``(Q, 4)`` and arena ``(4,)`` shared or ``(..., Q, 4)``, ``(..., 4)`` per state. Eq. 5 is exact within
-    ``L_c +`` :data:`MARGIN_CUTOFF` [m], a lower bound beyond."""
+    shape ``(...)`` each, for base poses ``(..., 4, 3)``, end-effector positions ``(..., 3)``,
+    obstacles ``(Q, 4)`` and arena ``(4,)`` shared or ``(..., Q, 4)``, ``(..., 4)`` per state.
+    Eq. 5 is exact within ``L_c +`` :data:`MARGIN_CUTOFF` [m], a lower bound beyond."""
     obs = np.asarray(obstacles, dtype=float)
     lead = bases.shape[:-2]
     out = {

@@ -4,7 +4,7 @@ end-effector on eight cables to the goals of a paper-style scenario."""
 from __future__ import annotations
 
 import os
-from typing import Any
+from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
@@ -32,7 +32,8 @@ def scenario_goals(scn: Scenario) -> dict[str, np.ndarray]:
 def flat_goal(bases_xy: np.ndarray, ee: np.ndarray) -> np.ndarray:
     """The 11-vector of goals: the four bases' x, y then the end-effector position [m]."""
     lead = bases_xy.shape[:-2]
-    return np.concatenate([bases_xy.reshape(lead + (8,)), ee], axis=-1).astype(np.float32)
+    flat = np.concatenate([bases_xy.reshape(lead + (8,)), ee], axis=-1)
+    return np.clip(flat, -core.OBS_LIMIT, core.OBS_LIMIT).astype(np.float32)
 
 
 def _scenario_option(value: Any) -> Scenario:
@@ -64,7 +65,8 @@ class MCDPREnv(gym.Env):
     ``max_ee_speed`` [m/s] (cable lengths follow the commanded position). Actions outside the
     space raise ``ValueError``.
 
-    **Observation** ``Box(-inf, inf, (75,), float32)`` (:func:`mcdpr_gym.envs.core.observe`):
+    **Observation** ``Box(-1000, 1000, (75,), float32)`` (values clipped to the box;
+    :func:`mcdpr_gym.envs.core.observe`):
     per base x, y [m], cos θ, sin θ, speed [m/s], turn rate [rad/s], goal − position [m], the two
     nearest obstacles (dx, dy, clearance) [m]; the end-effector position, velocity and goal −
     position; tensions / t_max; γ_k, γ_s. The goal-conditioned variant has a ``Dict`` with
@@ -90,13 +92,15 @@ class MCDPREnv(gym.Env):
     **Version history.** v0: first release.
     """
 
-    metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 10}
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array", "human"],
+                                          "render_fps": 10}
+    goal_conditioned = False
 
     def __init__(self, backend: str = "bullet", preset: str | Preset = "paper",
                  config: core.EnvConfig | None = None, render_mode: str | None = None,
                  scenario: Any = None, expert: str | Expert | None = None,
-                 expert_options: dict[str, Any] | None = None, goal_conditioned: bool = False,
-                 width: int = 320, height: int = 240) -> None:
+                 expert_options: dict[str, Any] | None = None, width: int = 320,
+                 height: int = 240) -> None:
         self._init_kwargs = {k: v for k, v in locals().items()
                              if k not in ("self", "__class__")}
         if backend not in BACKENDS:
@@ -107,17 +111,16 @@ class MCDPREnv(gym.Env):
         self.backend, self.render_mode = backend, render_mode
         self.preset = get_preset(preset) if isinstance(preset, str) else preset
         self.config = config or core.EnvConfig()
-        self.goal_conditioned = bool(goal_conditioned)
         self.width, self.height = int(width), int(height)
         self._fixed_scenario = None if scenario is None else _scenario_option(scenario)
         self._expert = make_expert(expert, **(expert_options or {})) \
             if isinstance(expert, str) else expert
         self.metadata = {**self.metadata, "render_fps": round(1.0 / self.config.control_dt)}
         self.action_space = spaces.Box(-1.0, 1.0, (core.ACTION_DIM,), np.float32)
-        flat = spaces.Box(-np.inf, np.inf, (self.config.obs_dim(self.goal_conditioned),),
-                          np.float32)
+        flat = spaces.Box(-core.OBS_LIMIT, core.OBS_LIMIT,
+                          (self.config.obs_dim(self.goal_conditioned),), np.float32)
         if self.goal_conditioned:
-            goal = spaces.Box(-np.inf, np.inf, (11,), np.float32)
+            goal = spaces.Box(-core.OBS_LIMIT, core.OBS_LIMIT, (11,), np.float32)
             self.observation_space = spaces.Dict(
                 {"observation": flat, "achieved_goal": goal, "desired_goal": goal})
         else:
@@ -181,14 +184,6 @@ class MCDPREnv(gym.Env):
         if self.render_mode == "human":
             self.render()
         return self._observation(), reward, end != "", False, info
-
-    def compute_reward(self, achieved_goal: np.ndarray, desired_goal: np.ndarray,
-                       info: Any) -> np.ndarray:
-        """Sparse goal reward, vectorised over leading axes: 0 where every base is within
-        ``goal_tolerance`` of its goal and the cube within ``ee_goal_tolerance``, else −1.
-        Needs no ``info`` (HER relabels with empty ones)."""
-        ok = core.is_success(np.asarray(achieved_goal), np.asarray(desired_goal), self.config)
-        return np.where(ok, 0.0, -1.0).astype(np.float32)
 
     def render(self) -> np.ndarray | None:
         if self.render_mode is None or self.scenario is None:
@@ -317,3 +312,26 @@ class MCDPREnv(gym.Env):
         return topview(scn.arena, scn.obstacles, scn.target_obstacle, self._goals["bases"],
                        s["bases"], s["ee"], self._active.robot.base_radius, self.width,
                        self.height)
+
+
+class MCDPRGoalEnv(MCDPREnv):
+    """The goal-conditioned variant of :class:`MCDPREnv` (for HER): a ``Dict`` observation
+    ``observation / achieved_goal / desired_goal`` and the sparse reward :meth:`compute_reward`.
+    Everything else (backends, actions, episode end, info) is the same."""
+
+    goal_conditioned = True
+
+    def __init__(self, goal_conditioned: bool = True, **kwargs: Any) -> None:
+        if goal_conditioned is not True:
+            raise ValueError("goal_conditioned: MCDPRGoalEnv is always goal-conditioned; use "
+                             "MCDPREnv for the flat observation")
+        super().__init__(**kwargs)
+        self._init_kwargs = {"goal_conditioned": True, **kwargs}
+
+    def compute_reward(self, achieved_goal: np.ndarray, desired_goal: np.ndarray,
+                       info: Any) -> np.ndarray:
+        """Sparse goal reward, vectorised over leading axes: 0 where every base is within
+        ``goal_tolerance`` of its goal and the cube within ``ee_goal_tolerance``, else −1.
+        Needs no ``info`` (HER relabels with empty ones)."""
+        ok = core.is_success(np.asarray(achieved_goal), np.asarray(desired_goal), self.config)
+        return np.where(ok, 0.0, -1.0).astype(np.float32)

@@ -10,7 +10,7 @@ scenario costs milliseconds; thousands of envs reset every step).
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 from gymnasium import spaces
@@ -45,13 +45,13 @@ def _pool_arrays(scenarios: list[Scenario]) -> dict[str, np.ndarray]:
 class MCDPRVectorEnv(VectorEnv):
     """``num_envs`` kinematic MCDPRs (see the module docstring)."""
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 10,
-                "autoreset_mode": AutoresetMode.NEXT_STEP}
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 10,
+                                          "autoreset_mode": AutoresetMode.NEXT_STEP}
 
     def __init__(self, num_envs: int = 1, backend: str = "kinematic",
                  preset: str | Preset = "paper", config: core.EnvConfig | None = None,
                  goal_conditioned: bool = False, max_episode_steps: int = MAX_EPISODE_STEPS,
-                 pool_size: int = 256, render_mode: str | None = None, width: int = 320,
+                 pool_size: int = 64, render_mode: str | None = None, width: int = 320,
                  height: int = 240) -> None:
         if backend != "kinematic":
             raise ValueError(f"backend = {backend!r}: the native vector env is kinematic only; "
@@ -70,10 +70,10 @@ class MCDPRVectorEnv(VectorEnv):
         self.width, self.height = int(width), int(height)
         self.metadata = {**self.metadata, "render_fps": round(1.0 / self.config.control_dt)}
         self.single_action_space = spaces.Box(-1.0, 1.0, (core.ACTION_DIM,), np.float32)
-        flat = spaces.Box(-np.inf, np.inf, (self.config.obs_dim(self.goal_conditioned),),
-                          np.float32)
+        flat = spaces.Box(-core.OBS_LIMIT, core.OBS_LIMIT,
+                          (self.config.obs_dim(self.goal_conditioned),), np.float32)
         if self.goal_conditioned:
-            goal = spaces.Box(-np.inf, np.inf, (11,), np.float32)
+            goal = spaces.Box(-core.OBS_LIMIT, core.OBS_LIMIT, (11,), np.float32)
             self.single_observation_space = spaces.Dict(
                 {"observation": flat, "achieved_goal": goal, "desired_goal": goal})
         else:
@@ -82,6 +82,11 @@ class MCDPRVectorEnv(VectorEnv):
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.robot = KinematicRobot(self.num_envs, self.preset.robot, self.config)
         self._pool: dict[str, np.ndarray] | None = None
+        self.scenarios: list[Scenario] = []  # the pool, drawn at the first reset
+
+    def scenario_of(self, i: int) -> Scenario:
+        """The scenario env ``i`` is running now."""
+        return self.scenarios[int(self._scn[i])]
 
     # -- gymnasium API ----------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
@@ -90,9 +95,9 @@ class MCDPRVectorEnv(VectorEnv):
         if options:
             raise ValueError(f"options: the vector env takes none, got {sorted(options)}")
         if self._pool is None or seed is not None:
-            scenarios = [generate_scenario(self.np_random, self.preset)
-                         for _ in range(self.pool_size)]
-            self._pool = _pool_arrays(scenarios)
+            self.scenarios = [generate_scenario(self.np_random, self.preset)
+                              for _ in range(self.pool_size)]
+            self._pool = _pool_arrays(self.scenarios)
         self._scn = np.zeros(self.num_envs, dtype=int)
         self._steps = np.zeros(self.num_envs, dtype=int)
         self._prev_done = np.zeros(self.num_envs, dtype=bool)

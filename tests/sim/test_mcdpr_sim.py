@@ -7,7 +7,7 @@ import numpy as np
 from mcdpr_gym.model.indices import cable_state
 from mcdpr_gym.model.statics import tension_distribution
 from mcdpr_gym.scenario import scenario_from_seed
-from mcdpr_gym.sim.mcdpr import MCDPRSim
+from mcdpr_gym.sim.mcdpr import FF_MARGIN, MCDPRSim
 
 
 def test_end_effector_hangs_at_the_commanded_position_with_the_models_tensions():
@@ -19,7 +19,7 @@ def test_end_effector_hangs_at_the_commanded_position_with_the_models_tensions()
         assert np.linalg.norm(sim.ee_position() - P) < 1e-3
         assert np.all(sim.tensions >= robot.t_min) and np.all(sim.tensions <= robot.t_max)
         cs = cable_state(np.asarray(scn.bases_start), P, robot)
-        model = tension_distribution(cs.u, cs.c0, cs.C, robot).tensions
+        model = tension_distribution(cs.u, cs.c0, cs.C, robot, min_margin=FF_MARGIN).tensions
         assert np.allclose(sim.tensions, model, atol=0.5)
         assert np.all(sim.tilts() < np.radians(1.0))
         # the wheels' velocity motors brake softly: the bases creep by millimetres
