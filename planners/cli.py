@@ -319,9 +319,53 @@ def _add_arena(sub: Any) -> None:
     p.set_defaults(func=cmd_arena)
 
 
+# -- mcdpr replay -------------------------------------------------------------------------
+
+def cmd_replay(args: argparse.Namespace) -> int:
+    """Replay a plan in the env, print the tracking errors (exit 1 if the goal is not reached)."""
+    from mcdpr_gym.plan import read_plan
+    from planners.replay import replay_plan
+
+    plan = read_plan(args.plan)
+    if args.video:
+        check_output_file(args.video, "--video")
+    res = replay_plan(plan, backend=args.backend, video=args.video, every=args.every,
+                      width=args.width, height=args.height, progress=not args.quiet)
+    s = res.summary()
+    print(f"mcdpr replay: {res.termination} after {res.sim_time:.1f} s simulated ({args.backend})")
+    print(f"  tracking error, bases (worst column): max {100 * s['base_max']:.2f} cm, "
+          f"mean {100 * s['base_mean']:.2f} cm   [paper, CoppeliaSim: max 2.8 cm]")
+    print(f"  tracking error, end-effector:         max {100 * s['ee_max']:.2f} cm, "
+          f"mean {100 * s['ee_mean']:.2f} cm   [paper, CoppeliaSim: max 4.1 cm]")
+    if args.video:
+        print(f"  video: {args.video} ({res.frames} frames)")
+    return 0 if res.termination == "success" else 1
+
+
+def _add_replay(sub: Any) -> None:
+    p = sub.add_parser("replay", help="replay a plan in PyBullet and report the tracking error",
+                       description="Replay a mcdpr-plan/1 file in the environment: the plan is "
+                       "retimed to the env's speed limits and tracked through the env's actions "
+                       "(differential drive, cable lengths); prints the tracking errors of the "
+                       "bases and the end-effector and optionally writes a video. Exit 0 when "
+                       "the goal is reached, 1 when the episode ends otherwise, 2 on bad input.")
+    p.add_argument("plan", metavar="PLAN.json", help="plan file (a successful plan)")
+    p.add_argument("--video", metavar="OUT.gif", default=None,
+                   help="write a video (.gif; .mp4 needs imageio-ffmpeg)")
+    p.add_argument("--backend", choices=("bullet", "kinematic"), default="bullet",
+                   help="PyBullet physics (default) or the kinematic model")
+    p.add_argument("--every", type=int, default=3, metavar="K",
+                   help="film every K-th env step (default 3: 0.3 s)")
+    p.add_argument("--width", type=int, default=320, help="video width [px]")
+    p.add_argument("--height", type=int, default=240, help="video height [px]")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_replay)
+
+
 def add_commands(sub: Any) -> None:
-    """The planner layer's commands: ``plan``, ``plot``, ``batch`` and ``arena``."""
+    """The planner layer's commands: ``plan``, ``plot``, ``batch``, ``arena``, ``replay``."""
     _add_plan(sub)
     _add_plot(sub)
     _add_arena(sub)
     _add_batch(sub)
+    _add_replay(sub)

@@ -82,6 +82,22 @@ def up_vector(quat: np.ndarray) -> np.ndarray:
     return rotation_matrix(quat)[:, 2]
 
 
+def _draw_segments(img: np.ndarray, p0: np.ndarray, p1: np.ndarray, view: np.ndarray,
+                   proj: np.ndarray, samples: int = 200) -> None:
+    """Draw world segments ``p0 → p1`` into ``img`` with the camera's ``view`` and ``proj``
+    matrices (4×4, acting on column vectors)."""
+    h, w = img.shape[:2]
+    s = np.linspace(0.0, 1.0, samples)[:, None, None]
+    pts = (p0[None] + s * (p1 - p0)[None]).reshape(-1, 3)
+    clip = np.c_[pts, np.ones(len(pts))] @ (proj @ view).T
+    front = clip[:, 3] > 1e-6
+    ndc = clip[front, :2] / clip[front, 3:4]
+    x = ((ndc[:, 0] + 1.0) * 0.5 * w).astype(int)
+    y = ((1.0 - ndc[:, 1]) * 0.5 * h).astype(int)
+    inside = (x >= 0) & (x < w) & (y >= 0) & (y < h)
+    img[y[inside], x[inside]] = (40, 40, 40)
+
+
 class BulletWorld:
     """A PyBullet world in DIRECT mode with bodies by name.
 
@@ -255,15 +271,22 @@ class BulletWorld:
         self._p.restoreState(stateId=state)
 
     def render(self, width: int, height: int, target: np.ndarray, distance: float,
-               yaw: float = 0.0, pitch: float = -60.0) -> np.ndarray:
+               yaw: float = 0.0, pitch: float = -60.0,
+               lines: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
         """An ``(height, width, 3)`` uint8 image from a camera looking at ``target`` [m] from
-        ``distance`` [m], ``yaw`` and ``pitch`` [deg] (TinyRenderer: works headless)."""
+        ``distance`` [m], ``yaw`` and ``pitch`` [deg] (TinyRenderer: works headless).
+        ``lines = (P0, P1)``, two ``(n, 3)`` arrays [m], are drawn as dark segments (the
+        renderer has no debug lines)."""
         p = self._p
         view = p.computeViewMatrixFromYawPitchRoll(list(map(float, target)), distance, yaw, pitch,
                                                    0.0, 2)
         proj = p.computeProjectionMatrixFOV(60.0, width / height, 0.05, 100.0)
         img = p.getCameraImage(width, height, view, proj, renderer=pybullet.ER_TINY_RENDERER)[2]
-        return np.asarray(img, dtype=np.uint8).reshape(height, width, 4)[..., :3].copy()
+        img = np.asarray(img, dtype=np.uint8).reshape(height, width, 4)[..., :3].copy()
+        if lines is not None:
+            _draw_segments(img, *lines, np.array(view).reshape(4, 4).T,
+                           np.array(proj).reshape(4, 4).T)
+        return img
 
     def close(self) -> None:
         """Disconnect; the world cannot be used afterwards."""

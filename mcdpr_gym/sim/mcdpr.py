@@ -188,10 +188,11 @@ class MCDPRSim:
             self.world.step()
 
     def render(self, width: int = 320, height: int = 240) -> np.ndarray:
-        """An ``(height, width, 3)`` uint8 view of the robot from above and behind."""
+        """An ``(height, width, 3)`` uint8 view of the robot from above and behind, cables
+        drawn as lines."""
         centre = np.mean(self.base_poses()[:, :2], axis=0)
         return self.world.render(width, height, [centre[0], centre[1], 0.5], distance=5.5,
-                                 yaw=0.0, pitch=-55.0)
+                                 yaw=0.0, pitch=-55.0, lines=self.cable_points())
 
     def close(self) -> None:
         self.world.close()
