@@ -47,3 +47,20 @@ def test_scene_table_matches_the_scene_config():
 
 def test_lever_reference_is_documented():
     assert f"m_Cn ≤ −s · {LEVER_REF:g} m" in DOC.read_text()
+
+
+ENV_DOC = Path(__file__).resolve().parents[1] / "docs" / "env.md"
+
+
+def test_env_settings_and_reward_weights_match_the_code():
+    from mcdpr_gym.envs.core import REWARD_TERMS, EnvConfig
+
+    text = ENV_DOC.read_text()
+    cfg = EnvConfig()
+    rows = _table_rows(text, "## Settings")
+    assert set(rows) == {f for f in asdict(cfg) if f != "weights"}
+    for key, value in rows.items():
+        assert float(value) == float(getattr(cfg, key)), key
+    weights = {k: v for k, v in _table_rows(text, "## Reward").items() if k != "term"}
+    assert list(weights) == list(REWARD_TERMS)
+    assert {k: float(v) for k, v in weights.items()} == cfg.weights

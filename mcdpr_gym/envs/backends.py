@@ -10,7 +10,8 @@
 Both keep the same ``state`` dict (arrays with a leading env axis for the kinematic robot):
 ``bases (…, 4, 3)`` [m, rad], ``base_speeds (…, 4, 2)`` [m/s, rad/s], ``ee``, ``ee_velocity
 (…, 3)`` [m, m/s], ``tensions (…, 8)`` [N], ``gamma (…, 2)`` (γ_k, γ_s), ``tipped (…)``,
-``wrench_ok (…)`` (the model's eq. 7 at the state) and the :class:`CableState` ``cs``.
+``wrench_ok (…)`` (the model's eq. 7 at the state; PyBullet: at the commanded end-effector
+position) and the :class:`CableState` ``cs``.
 """
 
 from __future__ import annotations
@@ -133,7 +134,7 @@ class BulletRobot:
         sim, robot = self.sim, self.robot
         bases, ee = sim.base_poses(), sim.ee_position()
         cs = cable_state(bases, ee, robot)
-        _, ok = model_tensions(cs, robot)
+        ok = np.bool_(sim.feasible)  # eq. 7 at the commanded position, from the feed-forward
         tipped = bool(np.any(sim.tilts() > np.radians(self.cfg.tip_angle_deg)))
         return {"bases": bases, "base_speeds": sim.base_speeds(), "ee": ee,
                 "ee_velocity": sim.ee_velocity(), "tensions": sim.tensions.copy(),

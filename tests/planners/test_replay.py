@@ -1,0 +1,52 @@
+"""mcdpr replay: a plan tracked in the environment, with tracking errors and a video."""
+
+from __future__ import annotations
+
+import pytest
+
+from mcdpr_gym.cli import main
+from mcdpr_gym.plan import read_plan
+from mcdpr_gym.scenario import scenario_from_seed
+from planners.collaborative import plan_scenario
+from planners.replay import replay_plan
+
+
+@pytest.fixture(scope="module")
+def plan_file(tmp_path_factory):
+    plan = plan_scenario(scenario_from_seed(2), seed=0, time_limit=20.0)
+    assert plan.success
+    path = tmp_path_factory.mktemp("replay") / "plan.json"
+    plan.write(path)
+    return path
+
+
+def test_kinematic_replay_tracks_the_plan_to_the_goal(plan_file, tmp_path):
+    res = replay_plan(read_plan(plan_file), backend="kinematic", video=tmp_path / "r.gif",
+                      every=10, width=64, height=48, progress=False)
+    assert res.termination == "success"
+    assert res.summary()["base_max"] < 0.02 and res.summary()["ee_max"] < 0.02
+    assert (tmp_path / "r.gif").stat().st_size > 0 and res.frames > 10
+
+
+def test_replay_cli_prints_errors_and_refuses_bad_input(plan_file, tmp_path, capsys):
+    assert main(["replay", str(plan_file), "--backend", "kinematic", "--quiet"]) == 0
+    out = capsys.readouterr().out
+    assert "tracking error, bases" in out and "paper, CoppeliaSim: max 2.8 cm" in out
+    assert main(["replay", str(tmp_path / "missing.json")]) == 2
+    assert main(["replay", str(plan_file), "--video", str(tmp_path / "v.avi")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 2 and all(line.startswith("mcdpr replay: error:") for line in err)
+    assert ".gif or .mp4" in err[1] and not list(tmp_path.glob("*.avi*"))
+
+
+def test_a_failed_plan_is_refused(tmp_path):
+    plan = plan_scenario(scenario_from_seed(0), seed=0, time_limit=1e-3)
+    assert not plan.success
+    with pytest.raises(ValueError, match="not a successful plan"):
+        replay_plan(plan)
+
+
+@pytest.mark.slow
+def test_pybullet_replay_reaches_the_goal(plan_file):
+    res = replay_plan(read_plan(plan_file), progress=False)
+    assert res.termination == "success", res.summary()
