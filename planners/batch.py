@@ -5,6 +5,8 @@ of a module without heavy top-level imports, so it works in ``spawn`` worker pro
 :func:`run_batch` runs all pairs, in-process (``jobs = 1``) or in a process pool whose workers are
 single-threaded (``OMP_NUM_THREADS`` etc. = 1 in their environment before NumPy is imported).
 A run that raises is recorded as failed with the exception text; the batch goes on.
+With a ``journal`` file every finished row is appended to it at once (one JSON line, flushed), and
+runs already in it are not run again: a killed batch resumes where it stopped.
 
 The aggregation is pure: :func:`summarize` (rows → one :class:`PlannerSummary` per planner),
 :func:`pair_ratios` (summaries → ratios between planners of the same batch) and
@@ -19,6 +21,7 @@ from __future__ import annotations
 import contextlib
 import csv
 import io
+import json
 import math
 import os
 import platform
@@ -147,57 +150,97 @@ def progress_bar(total: int) -> Any:
 
 
 def _run_pool(specs: Sequence[RunSpec], jobs: int,
-              done: Callable[[], None]) -> list[dict[str, Any]]:
-    """Run ``specs`` in a ``spawn`` process pool of ``jobs`` single-threaded workers."""
+              done: Callable[[RunSpec, dict[str, Any]], None]) -> None:
+    """Run ``specs`` in a ``spawn`` process pool of ``jobs`` single-threaded workers, handing
+    each row to ``done`` as it finishes."""
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
-    rows: list[dict[str, Any] | None] = [None] * len(specs)
     with single_threaded_children():
         pool = ProcessPoolExecutor(max_workers=min(jobs, len(specs)),
                                    mp_context=multiprocessing.get_context("spawn"),
                                    initializer=single_thread_env)
         try:
-            futures = {pool.submit(run_one, spec): k for k, spec in enumerate(specs)}
+            futures = {pool.submit(run_one, spec): spec for spec in specs}
             for fut in as_completed(futures):
-                k = futures[fut]
+                spec = futures[fut]
                 try:
-                    rows[k] = fut.result()
+                    row = fut.result()
                 except Exception as exc:  # the worker died, or the row did not come back
-                    rows[k] = failed_row(specs[k], f"{type(exc).__name__}: {exc}")
-                done()
+                    row = failed_row(spec, f"{type(exc).__name__}: {exc}")
+                done(spec, row)
         except BaseException:
             pool.shutdown(wait=False, cancel_futures=True)
             raise
         pool.shutdown()
-    return [row for row in rows if row is not None]
+
+
+class Journal:
+    """Finished rows of a batch, one JSON line each (``{"spec": …, "row": …}``), appended and
+    flushed as they come; a truncated last line (a killed run) is ignored on reading."""
+
+    def __init__(self, path: str | os.PathLike[str]) -> None:
+        self.path = os.fspath(path)
+        self.rows: dict[RunSpec, dict[str, Any]] = {}
+        if os.path.exists(self.path):
+            with open(self.path, encoding="utf-8") as fh:
+                for line in fh:
+                    try:
+                        doc = json.loads(line)
+                        self.rows[RunSpec(**doc["spec"])] = doc["row"]
+                    except (ValueError, KeyError, TypeError):
+                        continue
+
+    def add(self, spec: RunSpec, row: dict[str, Any]) -> None:
+        self.rows[spec] = row
+        doc = {"spec": spec.__dict__, "row": {k: _json_value(v) for k, v in row.items()}}
+        with open(self.path, "a", encoding="utf-8") as fh:
+            fh.write(json.dumps(doc, allow_nan=False) + "\n")
+            fh.flush()
+            os.fsync(fh.fileno())
+
+
+def _json_value(value: Any) -> Any:
+    return None if isinstance(value, float) and not math.isfinite(value) else value
+
+
+def _from_journal(row: dict[str, Any]) -> dict[str, Any]:
+    return {k: (NAN if v is None and k in FLOAT_COLUMNS else v) for k, v in row.items()}
 
 
 def run_batch(specs: Sequence[RunSpec], jobs: int = 1,
-              progress: Callable[[int], Any] | None = progress_bar) -> list[dict[str, Any]]:
+              progress: Callable[[int], Any] | None = progress_bar,
+              journal: str | os.PathLike[str] | None = None) -> list[dict[str, Any]]:
     """Rows of all ``specs``, in the order of ``specs`` whatever ``jobs`` (≥ 1; 1 = in-process).
 
     ``progress(total)`` makes an object with ``update(k)`` and ``close()``; ``None`` for none.
+    ``journal``: a file that records every finished row at once; specs already in it are not
+    run again (their recorded rows are returned).
     """
     if jobs < 1:
         raise ValueError(f"jobs = {jobs!r}: expected an integer ≥ 1")
-    bar = progress(len(specs)) if progress else None
+    book = Journal(journal) if journal is not None else None
+    done_rows = {s: _from_journal(book.rows[s]) for s in specs if book and s in book.rows}
+    todo = [s for s in specs if s not in done_rows]
+    bar = progress(len(todo)) if progress else None
 
-    def done() -> None:
+    def done(spec: RunSpec, row: dict[str, Any]) -> None:
+        done_rows[spec] = row
+        if book is not None:
+            book.add(spec, row)
         if bar is not None:
             bar.update(1)
 
     try:
-        if jobs == 1 or len(specs) <= 1:
-            rows = []
-            for spec in specs:
-                rows.append(run_one(spec))
-                done()
-            return rows
-        return _run_pool(specs, jobs, done)
+        if jobs == 1 or len(todo) <= 1:
+            for spec in todo:
+                done(spec, run_one(spec))
+        else:
+            _run_pool(todo, jobs, done)
     finally:
         if bar is not None:
             bar.close()
+    return [done_rows[s] for s in specs]
 
 
 # -- rows and files -----------------------------------------------------------------------

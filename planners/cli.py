@@ -201,15 +201,21 @@ def _check_batch_args(args: argparse.Namespace) -> list[str]:
     return names
 
 
+JOURNAL = "runs.jsonl"  # a batch's record of finished runs, in its --out folder
+
+
 def cmd_batch(args: argparse.Namespace) -> int:
-    """Run every planner on the same N seeded scenarios; write runs.csv and table.md."""
+    """Run every planner on the same N seeded scenarios; write runs.csv and table.md. Every
+    finished run is recorded in ``--out/runs.jsonl`` at once; the same command run again skips
+    the runs recorded there (resume after an interruption)."""
     from planners import batch
 
     planners = _check_batch_args(args)
     seeds = range(args.first_seed, args.first_seed + args.runs)
-    specs = [batch.RunSpec(p, s, args.time_limit, args.preset) for p in planners for s in seeds]
-    rows = batch.run_batch(specs, jobs=args.jobs)
+    # seed-major: a batch stopped early still has every planner on the same seeds
+    specs = [batch.RunSpec(p, s, args.time_limit, args.preset) for s in seeds for p in planners]
     out = Path(args.out)
+    rows = batch.run_batch(specs, jobs=args.jobs, journal=out / JOURNAL)
     csv_path = write_text_atomic(out / "runs.csv", batch.rows_to_csv(rows))
     summaries = batch.summarize(rows, planners)
     footer = batch.machine_line(args.runs, args.time_limit, args.first_seed, args.jobs)
@@ -268,7 +274,9 @@ def _add_batch(sub: Any) -> None:
     p = sub.add_parser("batch", help="the paper's batch evaluation (Table 2)",
                        description="Run every planner on the same N seeded scenarios (seeds "
                        "S0..S0+N-1), one single-threaded worker process per run, and write "
-                       "DIR/runs.csv and DIR/table.md.")
+                       "DIR/runs.csv and DIR/table.md. Each finished run is recorded in "
+                       "DIR/runs.jsonl at once; the same command run again skips the runs "
+                       "recorded there, so an interrupted batch resumes.")
     p.add_argument("--runs", type=int, required=True, metavar="N", help="scenarios per planner")
     p.add_argument("--planners", required=True, metavar="A,B,...",
                    help="comma-separated planner names")

@@ -151,15 +151,16 @@ class PlannerExpert:
     A plan executed in physics needs room for tracking errors and dynamic loads, which the
     paper's constraints (strict feasibility) do not leave: the expert plans with bases and
     cables ``clearance`` [m] fatter (:func:`margin_preset`), keeps every base ``tip_margin``
-    [N·m] from tipping (accelerating a base at 0.3 m/s² alone costs 4.3 N·m) and
+    [N·m] from tipping (accelerating a base at 0.3 m/s² alone costs 4.3 N·m, and a base
+    near its tipping edge loses traction) and
     ``wrench_slack`` [N] of wrench capacity at the waypoints (the planner's default is 3 N);
-    the defaults were chosen on scenarios 0–5 (``scripts/check_expert.py``). Where the scenario is
+    the defaults were chosen on scenarios 0–9 (``scripts/check_expert.py``). Where the scenario is
     infeasible for the fatter robot it plans for the real one. If planning fails, :attr:`plan`
     says why (``success = False``) and the expert stands still (zero action).
     """
 
-    def __init__(self, planner: str = "adaptive-rrt", time_limit: float = 30.0,
-                 clearance: float = 0.08, wrench_slack: float = 6.0, tip_margin: float = 8.0
+    def __init__(self, planner: str = "adaptive-rrt", time_limit: float = 60.0,
+                 clearance: float = 0.08, wrench_slack: float = 6.0, tip_margin: float = 15.0
                  ) -> None:
         if planner not in PLANNERS:
             raise ValueError(f"planner {planner!r}: unknown; expected one of {', '.join(PLANNERS)}")

@@ -173,9 +173,10 @@ def test_batch_writes_runs_in_order_and_the_table(tmp_path):
     assert r.returncode == 0, r.stderr
     with open(out / "runs.csv", newline="") as fh:
         rows = list(csv.DictReader(fh))
-    assert [(row["planner"], row["seed"]) for row in rows] == [
-        ("adaptive-rrt", "0"), ("adaptive-rrt", "1"), ("goal-bias-rrt", "0"),
+    assert [(row["planner"], row["seed"]) for row in rows] == [  # seed-major
+        ("adaptive-rrt", "0"), ("goal-bias-rrt", "0"), ("adaptive-rrt", "1"),
         ("goal-bias-rrt", "1")]
+    assert len((out / "runs.jsonl").read_text().splitlines()) == 4  # the resume journal
     assert set(COLUMNS) <= set(rows[0])
     for row in rows:
         assert row["success"] in ("true", "false")
@@ -292,3 +293,24 @@ def test_csv_round_trip():
     assert math.isnan(back[2]["gamma_avg"]) and back[1]["nodes"] == 20
     a = summarize(back, ["a", "b"])[0]
     assert a.gamma_avg == pytest.approx(1.3) and a.time_median == pytest.approx(2.0)
+
+
+def test_batch_journal_resumes_without_running_recorded_runs_again(tmp_path):
+    journal = tmp_path / "runs.jsonl"
+    specs = [RunSpec("no-such-planner", s, 1.0) for s in range(3)]
+    first = run_batch(specs[:2], jobs=1, progress=None, journal=journal)
+    with open(journal, "a", encoding="utf-8") as fh:
+        fh.write('{"spec": {"planner": "no-such-pl')  # a run killed while writing its line
+    calls = []
+    import planners.batch as batch_module
+
+    real = batch_module.run_one
+    batch_module.run_one = lambda spec: calls.append(spec) or real(spec)
+    try:
+        rows = run_batch(specs, jobs=1, progress=None, journal=journal)
+    finally:
+        batch_module.run_one = real
+    assert calls == [specs[2]]  # only the missing run
+    assert [r["seed"] for r in rows] == [0, 1, 2]
+    assert rows[:2] == first or all(
+        a["message"] == b["message"] for a, b in zip(rows[:2], first, strict=True))
