@@ -8,6 +8,7 @@ lives in the backends; the task part (goals, reward, success) lives here.
 from __future__ import annotations
 
 from dataclasses import dataclass, field, fields
+from typing import Any
 
 import numpy as np
 
@@ -150,6 +151,34 @@ def observe(state: dict[str, np.ndarray], goals: dict[str, np.ndarray], near: np
         parts.append(goals["ee"] - state["ee"])
     parts += [state["tensions"] / robot.t_max, state["gamma"]]
     return np.clip(np.concatenate(parts, axis=-1), -OBS_LIMIT, OBS_LIMIT).astype(np.float32)
+
+
+def flat_goal(bases_xy: np.ndarray, ee: np.ndarray) -> np.ndarray:
+    """The 11-vector of goals (float32): the four bases' x, y then the end-effector position
+    [m], shape ``(..., 11)``."""
+    lead = bases_xy.shape[:-2]
+    flat = np.concatenate([bases_xy.reshape(lead + (8,)), ee], axis=-1)
+    return np.clip(flat, -OBS_LIMIT, OBS_LIMIT).astype(np.float32)
+
+
+def goal_vectors(state: dict[str, np.ndarray], goals: dict[str, np.ndarray]
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """``(achieved, desired)`` goal vectors of :func:`flat_goal`."""
+    return (flat_goal(state["bases"][..., :2], state["ee"]),
+            flat_goal(goals["bases"], goals["ee"]))
+
+
+def observation(state: dict[str, np.ndarray], goals: dict[str, np.ndarray],
+                obstacles: np.ndarray, robot: RobotConfig, cfg: EnvConfig,
+                goal_conditioned: bool) -> Any:
+    """The env's observation: :func:`observe`'s array, or for the goal-conditioned variant the
+    dict ``observation / achieved_goal / desired_goal``."""
+    near = nearest_obstacles(state["bases"], obstacles, robot.base_radius, cfg.n_near)
+    obs = observe(state, goals, near, robot, goal_conditioned)
+    if not goal_conditioned:
+        return obs
+    achieved, desired = goal_vectors(state, goals)
+    return {"observation": obs, "achieved_goal": achieved, "desired_goal": desired}
 
 
 def indices(cs: CableState, robot: RobotConfig) -> np.ndarray:

@@ -29,13 +29,6 @@ def scenario_goals(scn: Scenario) -> dict[str, np.ndarray]:
     return {"bases": bases, "ee": np.asarray(ee, dtype=float)}
 
 
-def flat_goal(bases_xy: np.ndarray, ee: np.ndarray) -> np.ndarray:
-    """The 11-vector of goals: the four bases' x, y then the end-effector position [m]."""
-    lead = bases_xy.shape[:-2]
-    flat = np.concatenate([bases_xy.reshape(lead + (8,)), ee], axis=-1)
-    return np.clip(flat, -core.OBS_LIMIT, core.OBS_LIMIT).astype(np.float32)
-
-
 def _scenario_option(value: Any) -> Scenario:
     if isinstance(value, Scenario):
         return value
@@ -169,7 +162,7 @@ class MCDPREnv(gym.Env):
         self._t += self.config.control_dt
         s = self._state = self._read_state()
         m = self._margins = self._margins_of(s)
-        achieved, desired = self._goal_vectors()
+        achieved, desired = core.goal_vectors(s, self._goals)
         success = core.is_success(achieved, desired, self.config)
         end = str(core.ending(m, s["tipped"], success)[()])
         distance = float(core.goal_distance(s["bases"][:, :2], s["ee"], self._goals))
@@ -273,20 +266,9 @@ class MCDPREnv(gym.Env):
                          self.scenario.arena)
         return {k: float(v) for k, v in m.items()}
 
-    def _goal_vectors(self) -> tuple[np.ndarray, np.ndarray]:
-        s = self._state
-        return (flat_goal(s["bases"][:, :2], s["ee"]),
-                flat_goal(self._goals["bases"], self._goals["ee"]))
-
     def _observation(self) -> Any:
-        s = self._state
-        near = core.nearest_obstacles(s["bases"], self._obstacles, self._active.robot.base_radius,
-                                      self.config.n_near)
-        obs = core.observe(s, self._goals, near, self._active.robot, self.goal_conditioned)
-        if not self.goal_conditioned:
-            return obs
-        achieved, desired = self._goal_vectors()
-        return {"observation": obs, "achieved_goal": achieved, "desired_goal": desired}
+        return core.observation(self._state, self._goals, self._obstacles, self._active.robot,
+                                self.config, self.goal_conditioned)
 
     def _info(self, end: str, terms: dict[str, np.ndarray] | None) -> dict[str, Any]:
         s = self._state

@@ -20,7 +20,7 @@ from gymnasium.vector.utils import batch_space
 from mcdpr_gym.config import Preset, get_preset
 from mcdpr_gym.envs import MAX_EPISODE_STEPS, core
 from mcdpr_gym.envs.backends import KinematicRobot
-from mcdpr_gym.envs.mcdpr_v0 import flat_goal, scenario_goals
+from mcdpr_gym.envs.mcdpr_v0 import scenario_goals
 from mcdpr_gym.envs.render import topview
 from mcdpr_gym.scenario import Scenario, generate_scenario
 
@@ -173,16 +173,8 @@ class MCDPRVectorEnv(VectorEnv):
         return core.goal_distance(s["bases"][..., :2], s["ee"], self._goals)
 
     def _goal_vectors(self) -> tuple[np.ndarray, np.ndarray]:
-        s = self._state
-        return (flat_goal(s["bases"][..., :2], s["ee"]),
-                flat_goal(self._goals["bases"], self._goals["ee"]))
+        return core.goal_vectors(self._state, self._goals)
 
     def _observation(self) -> Any:
-        s = self._state
-        near = core.nearest_obstacles(s["bases"], self._obstacles, self.preset.robot.base_radius,
-                                      self.config.n_near)
-        obs = core.observe(s, self._goals, near, self.preset.robot, self.goal_conditioned)
-        if not self.goal_conditioned:
-            return obs
-        achieved, desired = self._goal_vectors()
-        return {"observation": obs, "achieved_goal": achieved, "desired_goal": desired}
+        return core.observation(self._state, self._goals, self._obstacles, self.preset.robot,
+                                self.config, self.goal_conditioned)

@@ -249,3 +249,16 @@ def test_env_ids_are_registered_at_import():
     assert set(mcdpr_gym.ENV_IDS) <= set(gym.registry)
     for env_id in ENV_IDS:
         assert gym.spec(env_id).max_episode_steps is not None
+
+
+def test_human_render_mode_draws_into_a_matplotlib_window():
+    import matplotlib
+
+    matplotlib.use("Agg", force=True)  # headless: the window is a figure that is never shown
+    env = gym.make(KINEMATIC, render_mode="human", width=64, height=48)
+    env.reset(seed=0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)  # Agg cannot show a window
+        env.step(np.zeros(11, dtype=np.float32))
+        assert env.unwrapped._axes_image.get_array().shape == (48, 64, 3)
+    env.close()
