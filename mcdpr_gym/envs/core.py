@@ -11,6 +11,7 @@ from dataclasses import dataclass, field, fields
 from typing import Any
 
 import numpy as np
+from gymnasium import spaces
 
 from mcdpr_gym.config import ConstraintConfig, RobotConfig
 from mcdpr_gym.model.collision import box_cylinder_distance, segment_cylinder_distance
@@ -85,6 +86,17 @@ class EnvConfig:
 
 
 # -- actions ------------------------------------------------------------------------------
+
+
+def make_spaces(cfg: EnvConfig, goal_conditioned: bool) -> tuple[spaces.Box, spaces.Space]:
+    """``(action_space, observation_space)`` of one env."""
+    action = spaces.Box(-1.0, 1.0, (ACTION_DIM,), np.float32)
+    flat = spaces.Box(-OBS_LIMIT, OBS_LIMIT, (cfg.obs_dim(goal_conditioned),), np.float32)
+    if not goal_conditioned:
+        return action, flat
+    goal = spaces.Box(-OBS_LIMIT, OBS_LIMIT, (11,), np.float32)
+    return action, spaces.Dict({"observation": flat, "achieved_goal": goal,
+                                "desired_goal": goal})
 
 
 def check_action(action: np.ndarray, lead: tuple[int, ...] = ()) -> np.ndarray:

@@ -8,7 +8,6 @@ from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
-from gymnasium import spaces
 
 from mcdpr_gym.config import Preset, get_preset
 from mcdpr_gym.envs import core
@@ -109,15 +108,8 @@ class MCDPREnv(gym.Env):
         self._expert = make_expert(expert, **(expert_options or {})) \
             if isinstance(expert, str) else expert
         self.metadata = {**self.metadata, "render_fps": round(1.0 / self.config.control_dt)}
-        self.action_space = spaces.Box(-1.0, 1.0, (core.ACTION_DIM,), np.float32)
-        flat = spaces.Box(-core.OBS_LIMIT, core.OBS_LIMIT,
-                          (self.config.obs_dim(self.goal_conditioned),), np.float32)
-        if self.goal_conditioned:
-            goal = spaces.Box(-core.OBS_LIMIT, core.OBS_LIMIT, (11,), np.float32)
-            self.observation_space = spaces.Dict(
-                {"observation": flat, "achieved_goal": goal, "desired_goal": goal})
-        else:
-            self.observation_space = flat
+        self.action_space, self.observation_space = core.make_spaces(self.config,
+                                                                     self.goal_conditioned)
         self._robot: Any = None
         self._robot_cfg = None
         self.scenario: Scenario | None = None

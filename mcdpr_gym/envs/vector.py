@@ -13,7 +13,6 @@ from __future__ import annotations
 from typing import Any, ClassVar
 
 import numpy as np
-from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
@@ -69,15 +68,8 @@ class MCDPRVectorEnv(VectorEnv):
         self.max_episode_steps, self.pool_size = int(max_episode_steps), int(pool_size)
         self.width, self.height = int(width), int(height)
         self.metadata = {**self.metadata, "render_fps": round(1.0 / self.config.control_dt)}
-        self.single_action_space = spaces.Box(-1.0, 1.0, (core.ACTION_DIM,), np.float32)
-        flat = spaces.Box(-core.OBS_LIMIT, core.OBS_LIMIT,
-                          (self.config.obs_dim(self.goal_conditioned),), np.float32)
-        if self.goal_conditioned:
-            goal = spaces.Box(-core.OBS_LIMIT, core.OBS_LIMIT, (11,), np.float32)
-            self.single_observation_space = spaces.Dict(
-                {"observation": flat, "achieved_goal": goal, "desired_goal": goal})
-        else:
-            self.single_observation_space = flat
+        self.single_action_space, self.single_observation_space = core.make_spaces(
+            self.config, self.goal_conditioned)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.robot = KinematicRobot(self.num_envs, self.preset.robot, self.config)
