@@ -1,0 +1,105 @@
+"""Behaviour cloning from a Minari dataset of expert demonstrations, into an SB3 policy.
+
+The policy *is* the policy of a stable-baselines3 model (PPO's ``MlpPolicy`` or SAC's), trained
+by regression of its deterministic action on the expert's actions (mean squared error, Adam).
+So the result warm-starts RL as it is: ``PPO.load(path, env)`` then ``.learn(...)``. Written here
+because ``imitation`` pins an old gymnasium and SB3.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+ALGOS = ("ppo", "sac")
+
+
+def load_demos(dataset_id: str, successful_only: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    """``(observations (N, D), actions (N, 11))`` float32 of a Minari dataset (the observation
+    each action was taken in); episodes whose expert found no plan are left out by default."""
+    import minari
+
+    obs, act = [], []
+    for ep in minari.load_dataset(dataset_id).iterate_episodes():
+        if isinstance(ep.observations, dict):
+            raise ValueError(f"dataset {dataset_id!r}: goal-conditioned (Dict) observations; "
+                             "behaviour cloning takes the flat-observation envs' datasets")
+        if successful_only and "expert_success" in ep.infos and \
+                not bool(np.asarray(ep.infos["expert_success"])[0]):
+            continue
+        obs.append(np.asarray(ep.observations[:-1], dtype=np.float32))
+        act.append(np.asarray(ep.actions, dtype=np.float32))
+    if not obs:
+        raise ValueError(f"dataset {dataset_id!r}: no episode with a successful expert")
+    return np.concatenate(obs), np.concatenate(act)
+
+
+@dataclass
+class BCResult:
+    model: Any  # the SB3 model whose policy was trained
+    losses: list[float] = field(default_factory=list)  # mean training loss per epoch
+
+
+def _deterministic_action(policy: Any, obs: Any) -> Any:
+    """The policy's deterministic action, differentiable (PPO: the Gaussian's mean; SAC: the
+    squashed mean)."""
+    if hasattr(policy, "actor"):  # SAC
+        return policy.actor(obs, deterministic=True)
+    return policy.get_distribution(obs).distribution.mean
+
+
+def make_model(algo: str, env: Any, seed: int, **kwargs: Any) -> Any:
+    """A fresh SB3 model of ``algo`` on ``env`` (``kwargs`` go to its constructor)."""
+    from stable_baselines3 import PPO, SAC
+
+    if algo not in ALGOS:
+        raise ValueError(f"algo = {algo!r}: expected one of {', '.join(ALGOS)}")
+    cls = PPO if algo == "ppo" else SAC
+    return cls("MlpPolicy", env, seed=seed, device="cpu", verbose=0, **kwargs)
+
+
+def train_bc(obs: np.ndarray, actions: np.ndarray, env: Any, algo: str = "ppo",
+             epochs: int = 50, batch_size: int = 64, lr: float = 1e-3, seed: int = 0,
+             model_kwargs: dict[str, Any] | None = None) -> BCResult:
+    """Fit the policy of a new ``algo`` model on ``env`` to ``(obs, actions)``; the batches are
+    shuffled by a generator of ``seed`` (torch's, for the weights, too)."""
+    import torch
+
+    if len(obs) != len(actions) or len(obs) == 0:
+        raise ValueError(f"obs, actions: expected the same non-zero length, got {len(obs)}, "
+                         f"{len(actions)}")
+    torch.manual_seed(seed)
+    model = make_model(algo, env, seed, **(model_kwargs or {}))
+    policy = model.policy
+    params = list(policy.actor.parameters()) if hasattr(policy, "actor") else \
+        list(policy.mlp_extractor.policy_net.parameters()) + list(policy.action_net.parameters())
+    opt = torch.optim.Adam(params, lr=lr)
+    rng = np.random.default_rng(seed)
+    X, Y = torch.as_tensor(obs), torch.as_tensor(actions)
+    losses = []
+    policy.set_training_mode(True)
+    for _ in range(epochs):
+        order = rng.permutation(len(X))
+        total = 0.0
+        for k in range(0, len(X), batch_size):
+            idx = torch.as_tensor(order[k: k + batch_size])
+            pred = _deterministic_action(policy, X[idx])
+            loss = torch.mean((pred - Y[idx]) ** 2)
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            total += loss.item() * len(idx)
+        losses.append(total / len(X))
+    policy.set_training_mode(False)
+    return BCResult(model, losses)
+
+
+def save_bc(result: BCResult, path: str | Path) -> Path:
+    """Save the model (SB3's zip); reload with ``PPO.load`` / ``SAC.load``."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    result.model.save(path)
+    return path.with_suffix(".zip") if path.suffix != ".zip" else path

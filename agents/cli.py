@@ -1,0 +1,144 @@
+"""The learning layer's ``mcdpr`` commands: ``demos`` (and, as they land, training and
+benchmarks). Discovered by :mod:`mcdpr_gym.cli` by name."""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+
+def cmd_demos(args: argparse.Namespace) -> int:
+    """Collect expert demonstrations into a Minari dataset."""
+    if args.episodes < 1:
+        raise ValueError(f"--episodes = {args.episodes}: expected an integer >= 1")
+    if args.first_seed < 0:
+        raise ValueError(f"--first-seed = {args.first_seed}: expected a non-negative integer")
+    if "/" not in args.out or "-v" not in args.out.rsplit("/", 1)[-1]:
+        raise ValueError(f"--out {args.out!r}: expected a Minari dataset id with a version, "
+                         "e.g. mcdpr/paper/expert-v0")
+    try:
+        import minari  # noqa: F401
+
+        from agents.demos import collect_demos
+    except ModuleNotFoundError as exc:
+        raise ValueError(f"demos: {exc.name} is not installed; pip install 'mcdpr-gym[learn]'"
+                         ) from None
+    seeds = range(args.first_seed, args.first_seed + args.episodes)
+    st = collect_demos(args.out, seeds, env_id=args.env, planner=args.planner,
+                       expert_options={"time_limit": args.time_limit}, progress=not args.quiet)
+    print(f"mcdpr demos: wrote dataset {st.dataset_id}: {st.episodes} episodes, {st.steps} steps; "
+          f"planner found a plan in {st.expert_successes}, goal reached in {st.goal_reached}")
+    print(f"  load it with minari.load_dataset({st.dataset_id!r})")
+    return 0
+
+
+def _need_learn_extra() -> None:
+    try:
+        import stable_baselines3  # noqa: F401
+        import yaml  # noqa: F401
+    except ModuleNotFoundError as exc:
+        raise ValueError(f"{exc.name} is not installed; pip install 'mcdpr-gym[learn]' (after "
+                         "pip install torch==2.13.0 for the CPU build)") from None
+
+
+def _key_value(text: str) -> tuple[str, Any]:
+    import yaml
+
+    key, sep, value = text.partition("=")
+    if not sep or not key:
+        raise ValueError(f"--hp {text!r}: expected KEY=VALUE, e.g. n_steps=64")
+    return key, yaml.safe_load(value)
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    """Train an SB3 agent; print the run folder."""
+    _need_learn_extra()
+    from agents.train import TrainConfig, load_hyperparams, train
+
+    load_hyperparams(args.algo, args.env)  # bad --algo / --env: exit 2 before anything starts
+    overrides = dict(_key_value(text) for text in args.hp)
+    cfg = TrainConfig(algo=args.algo, env_id=args.env, steps=args.steps, seed=args.seed,
+                      eval_freq=args.eval_freq, eval_episodes=args.eval_episodes,
+                      checkpoint_freq=args.checkpoint_freq,
+                      max_episode_steps=args.max_episode_steps, runs_dir=args.runs_dir,
+                      progress_bar=not args.quiet, init=args.init, overrides=overrides)
+    out = train(cfg)
+    print(f"mcdpr train: {args.algo} on {args.env} for {args.steps} steps; run folder {out}")
+    print(f"  model {out / 'model.zip'}; TensorBoard: tensorboard --logdir {out / 'tb'}")
+    return 0
+
+
+def cmd_bc(args: argparse.Namespace) -> int:
+    """Behaviour cloning from a Minari dataset into an SB3 policy."""
+    _need_learn_extra()
+    import gymnasium as gym
+
+    import mcdpr_gym  # noqa: F401
+    from agents.bc import load_demos, save_bc, train_bc
+
+    if args.epochs < 1:
+        raise ValueError(f"--epochs = {args.epochs}: expected an integer >= 1")
+    obs, actions = load_demos(args.dataset)
+    res = train_bc(obs, actions, gym.make(args.env), algo=args.algo, epochs=args.epochs,
+                   seed=args.seed)
+    path = save_bc(res, args.out)
+    print(f"mcdpr bc: {len(obs)} expert steps, loss {res.losses[0]:.4f} -> {res.losses[-1]:.4f} "
+          f"over {args.epochs} epochs; wrote {path}")
+    print(f"  warm-start RL with: mcdpr train --algo {args.algo} --env {args.env} --init {path}")
+    return 0
+
+
+def add_commands(sub: Any) -> None:
+    """The learning layer's commands."""
+    p = sub.add_parser("demos", help="roll the planner expert and store a Minari dataset",
+                       description="Roll the planner expert in an env on the paper scenarios of "
+                       "seeds S..S+N-1 and store the episodes as a Minari dataset (offline, under "
+                       "$MINARI_DATASETS_PATH). Episodes whose planner found no plan are kept "
+                       "and flagged (infos['expert_success']).")
+    p.add_argument("--episodes", type=int, required=True, metavar="N", help="episodes")
+    p.add_argument("--out", required=True, metavar="DATASET_ID",
+                   help="Minari dataset id, e.g. mcdpr/paper/expert-v0 (must not exist)")
+    p.add_argument("--first-seed", type=int, default=0, metavar="S", help="first scenario seed")
+    p.add_argument("--env", default="mcdpr_gym/MCDPRKinematic-v0",
+                   help="env id (default: the kinematic env; mcdpr_gym/MCDPR-v0 for PyBullet)")
+    p.add_argument("--planner", default="adaptive-rrt", help="the expert's planner")
+    p.add_argument("--time-limit", type=float, default=60.0, help="planning budget [s]")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_demos)
+
+    p = sub.add_parser("train", help="train PPO, SAC or SAC+HER (stable-baselines3)",
+                       description="Train an SB3 agent with the hyperparameters of "
+                       "agents/hyperparams/ALGO.yml for --env; the run folder "
+                       "runs/ENV__ALGO__SEED__TIME gets the model, EvalCallback's best model and "
+                       "evaluations, checkpoints and TensorBoard logs.")
+    p.add_argument("--algo", required=True, choices=("ppo", "sac", "her"),
+                   help="ppo, sac, or her (SAC with HER on a goal-conditioned env)")
+    p.add_argument("--env", required=True, help="env id, e.g. mcdpr_gym/MCDPRKinematic-v0")
+    p.add_argument("--steps", type=int, required=True, metavar="N", help="env steps")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--eval-freq", type=int, default=5000, metavar="N",
+                   help="env steps between evaluations (0: none)")
+    p.add_argument("--eval-episodes", type=int, default=5, metavar="K")
+    p.add_argument("--checkpoint-freq", type=int, default=10000, metavar="N",
+                   help="env steps between checkpoints (0: none)")
+    p.add_argument("--max-episode-steps", type=int, default=None, metavar="T",
+                   help="override the registered time limit")
+    p.add_argument("--runs-dir", default="runs", help="where run folders go")
+    p.add_argument("--init", default=None, metavar="MODEL.zip",
+                   help="start from this SB3 model (e.g. from mcdpr bc)")
+    p.add_argument("--hp", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a hyperparameter of the YAML (repeatable), e.g. n_steps=64")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_train)
+
+    p = sub.add_parser("bc", help="behaviour cloning from a Minari dataset into an SB3 policy",
+                       description="Fit the policy of a new PPO or SAC model to the expert "
+                       "actions of a Minari dataset (mean squared error); the saved model "
+                       "warm-starts 'mcdpr train --init'.")
+    p.add_argument("--dataset", required=True, help="Minari dataset id (from mcdpr demos)")
+    p.add_argument("--env", default="mcdpr_gym/MCDPRKinematic-v0", help="env id of the policy")
+    p.add_argument("--algo", choices=("ppo", "sac"), default="ppo")
+    p.add_argument("--epochs", type=int, default=50)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", required=True, metavar="MODEL.zip", help="output model")
+    p.set_defaults(func=cmd_bc)

@@ -1,0 +1,138 @@
+"""RL baselines with stable-baselines3: PPO and SAC on the flat envs, SAC+HER on the
+goal-conditioned ones.
+
+Hyperparameters come from ``agents/hyperparams/{algo}.yml`` (rl-zoo3's layout: one entry per env
+id, ``n_envs``, ``n_timesteps``, ``policy`` and the algorithm's keyword arguments; YAML mappings
+where rl-zoo3 evaluates strings). A run writes to ``runs/{env}__{algo}__{seed}__{time}/``: the
+final model, the best model and evaluations of ``EvalCallback``, checkpoints, TensorBoard logs and
+the hyperparameters used.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+ALGOS = ("ppo", "sac", "her")
+
+
+def load_hyperparams(algo: str, env_id: str) -> dict[str, Any]:
+    """The YAML entry of ``env_id`` in ``hyperparams/{algo}.yml`` (a copy)."""
+    import yaml
+
+    if algo not in ALGOS:
+        raise ValueError(f"--algo {algo!r}: expected one of {', '.join(ALGOS)}")
+    text = resources.files("agents").joinpath("hyperparams", f"{algo}.yml").read_text()
+    table = yaml.safe_load(text) or {}
+    if env_id not in table:
+        raise ValueError(f"--env {env_id!r}: no {algo} hyperparameters; expected one of "
+                         f"{', '.join(table)}")
+    return dict(table[env_id])
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    algo: str
+    env_id: str
+    steps: int  # total env steps
+    seed: int = 0
+    eval_freq: int = 5000  # env steps between evaluations (0: none)
+    eval_episodes: int = 5
+    checkpoint_freq: int = 10000  # env steps between checkpoints (0: none)
+    max_episode_steps: int | None = None  # override of the registered time limit
+    runs_dir: str = "runs"
+    progress_bar: bool = True
+    init: str | None = None  # an SB3 zip (e.g. behaviour cloning) to start from
+    overrides: dict[str, Any] | None = None  # hyperparameters replacing the YAML's (n_envs too)
+
+    def __post_init__(self) -> None:
+        for name in ("steps", "eval_episodes"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"--{name.replace('_', '-')} = {getattr(self, name)}: "
+                                 "expected an integer >= 1")
+        for name in ("eval_freq", "checkpoint_freq", "seed"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"--{name.replace('_', '-')} = {getattr(self, name)}: "
+                                 "expected a non-negative integer")
+
+
+def _algorithm(algo: str, hp: dict[str, Any]) -> tuple[Any, dict[str, Any]]:
+    from stable_baselines3 import PPO, SAC, HerReplayBuffer
+
+    if hp.get("replay_buffer_class") == "HerReplayBuffer":
+        hp["replay_buffer_class"] = HerReplayBuffer
+    return (PPO if algo == "ppo" else SAC), hp
+
+
+def _make_env(cfg: TrainConfig, n_envs: int, seed: int) -> Any:
+    """SB3's ``DummyVecEnv`` of ``n_envs`` monitored envs, seeded ``seed, seed + 1, …``."""
+    from stable_baselines3.common.env_util import make_vec_env
+
+    kwargs = {} if cfg.max_episode_steps is None else {"max_episode_steps": cfg.max_episode_steps}
+    return make_vec_env(_EnvFactory(cfg.env_id, kwargs), n_envs=n_envs, seed=seed)
+
+
+@dataclass(frozen=True)
+class _EnvFactory:
+    """A picklable env constructor (``SubprocVecEnv`` needs one)."""
+
+    env_id: str
+    kwargs: dict[str, Any]
+
+    def __call__(self) -> Any:
+        import gymnasium as gym
+
+        import mcdpr_gym  # noqa: F401  (registers the envs)
+
+        return gym.make(self.env_id, **self.kwargs)
+
+
+def run_dir(cfg: TrainConfig) -> Path:
+    """``runs/{env}__{algo}__{seed}__{unix time}`` (CleanRL's naming)."""
+    name = cfg.env_id.replace("/", "_")
+    return Path(cfg.runs_dir) / f"{name}__{cfg.algo}__{cfg.seed}__{int(time.time())}"
+
+
+def train(cfg: TrainConfig) -> Path:
+    """Train and return the run folder (``model.zip`` inside)."""
+    import yaml
+    from stable_baselines3.common.callbacks import CheckpointCallback, EvalCallback
+
+    hp = {**load_hyperparams(cfg.algo, cfg.env_id), **(cfg.overrides or {})}
+    n_envs = int(hp.pop("n_envs", 1))
+    hp.pop("n_timesteps", None)
+    policy = hp.pop("policy", "MlpPolicy")
+    cls, hp = _algorithm(cfg.algo, hp)
+    out = run_dir(cfg)
+    out.mkdir(parents=True, exist_ok=False)
+    (out / "hyperparams.yml").write_text(yaml.safe_dump(
+        {"algo": cfg.algo, "env": cfg.env_id, "steps": cfg.steps, "seed": cfg.seed,
+         "n_envs": n_envs, "policy": policy,
+         **{k: (v.__name__ if isinstance(v, type) else v) for k, v in hp.items()}}))
+    env = _make_env(cfg, n_envs, cfg.seed)
+    eval_env = _make_env(cfg, 1, cfg.seed + 10_000)  # other scenarios than training's
+    if cfg.init:
+        model = cls.load(cfg.init, env=env, device="cpu", seed=cfg.seed,
+                         tensorboard_log=str(out / "tb"))
+    else:
+        model = cls(policy, env, seed=cfg.seed, device="cpu", verbose=0,
+                    tensorboard_log=str(out / "tb"), **hp)
+    callbacks = []
+    if cfg.eval_freq:
+        callbacks.append(EvalCallback(eval_env, n_eval_episodes=cfg.eval_episodes,
+                                      eval_freq=max(1, cfg.eval_freq // n_envs),
+                                      best_model_save_path=str(out), log_path=str(out),
+                                      deterministic=True, verbose=0))
+    if cfg.checkpoint_freq:
+        callbacks.append(CheckpointCallback(save_freq=max(1, cfg.checkpoint_freq // n_envs),
+                                            save_path=str(out / "checkpoints"),
+                                            name_prefix=cfg.algo))
+    model.learn(total_timesteps=cfg.steps, callback=callbacks,
+                progress_bar=cfg.progress_bar, tb_log_name=cfg.algo)
+    model.save(out / "model")
+    env.close()
+    eval_env.close()
+    return out
