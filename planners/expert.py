@@ -136,12 +136,12 @@ class PlanTracker:
 
 
 def margin_preset(preset: Preset, clearance: float) -> Preset:
-    """``preset`` with the base radius ``r_m``, the cable clearance ``L_c`` and the base
-    separation ``L_m`` grown by ``clearance`` [m] (``L_m`` by twice that): a plan for it keeps
-    that much room for tracking errors."""
+    """``preset`` with the base radius ``r_m`` grown by ``clearance`` [m] and the base
+    separation ``L_m`` by twice that: a plan for it keeps that much room for the bases' tracking
+    errors. (The cable clearance ``L_c`` stays: at the goal the cube sits just above the target
+    obstacle, and a larger ``L_c`` makes every paper scenario's goal infeasible.)"""
     params = preset.to_params()
     return preset.with_params({"r_m": params["r_m"] + clearance,
-                               "L_c": params["L_c"] + clearance,
                                "L_m": params["L_m"] + 2 * clearance})
 
 
@@ -149,14 +149,14 @@ class PlannerExpert:
     """Plans with ``planner`` at every reset (``time_limit`` [s]), then tracks the plan.
 
     A plan executed in physics needs room for tracking errors and dynamic loads, which the
-    paper's constraints (strict feasibility) do not leave: the expert plans with bases and
-    cables ``clearance`` [m] fatter (:func:`margin_preset`), keeps every base ``tip_margin``
-    [N·m] from tipping (accelerating a base at 0.3 m/s² alone costs 4.3 N·m, and a base
-    near its tipping edge loses traction) and
-    ``wrench_slack`` [N] of wrench capacity at the waypoints (the planner's default is 3 N);
-    the defaults were chosen on scenarios 0–9 (``scripts/check_expert.py``). Where the scenario is
-    infeasible for the fatter robot it plans for the real one. If planning fails, :attr:`plan`
-    says why (``success = False``) and the expert stands still (zero action).
+    paper's constraints (strict feasibility) do not leave: the expert plans with the bases
+    ``clearance`` [m] fatter (:func:`margin_preset`), keeps every base ``tip_margin`` [N·m] from
+    tipping (accelerating a base at 0.3 m/s² alone costs 4.3 N·m, and a base near its tipping
+    edge loses traction) and ``wrench_slack`` [N] of wrench capacity at the waypoints (the
+    planner's default is 3 N); the defaults were chosen on scenarios 0–9
+    (``scripts/check_expert.py``). Where the scenario's start or goals are infeasible for the
+    fatter robot it tries half and a quarter of ``clearance``, then none. If planning fails,
+    :attr:`plan` says why (``success = False``) and the expert stands still (zero action).
     """
 
     def __init__(self, planner: str = "adaptive-rrt", time_limit: float = 60.0,
@@ -177,8 +177,12 @@ class PlannerExpert:
     def reset(self, scenario: Scenario, preset: Preset, config: EnvConfig, seed: int) -> None:
         slack = (*ROBUST_SLACK[:2], max(ROBUST_SLACK[2], self.wrench_slack))
         options = PlanOptions(slack=slack, tip_margin=self.tip_margin)
-        fat = margin_preset(preset, self.clearance)
-        planning = fat if not scenario_problems(scenario, fat) else preset
+        planning = preset
+        for share in (1.0, 0.5, 0.25):  # as fat as the scenario's start and goals allow
+            fat = margin_preset(preset, share * self.clearance)
+            if not scenario_problems(scenario, fat):
+                planning = fat
+                break
         self.plan = plan_scenario(scenario, self.planner, seed=seed, time_limit=self.time_limit,
                                   preset=planning, options=options)
         self.tracker = PlanTracker(self.plan, preset, config) if self.plan.success else None
