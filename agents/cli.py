@@ -1,5 +1,5 @@
-"""The learning layer's ``mcdpr`` commands: ``demos`` (and, as they land, training and
-benchmarks). Discovered by :mod:`mcdpr_gym.cli` by name."""
+"""The learning layer's ``mcdpr`` commands: ``demos``, ``bc``, ``train`` and ``benchmark``.
+Discovered by :mod:`mcdpr_gym.cli` by name."""
 
 from __future__ import annotations
 
@@ -88,6 +88,38 @@ def cmd_bc(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_benchmark(args: argparse.Namespace) -> int:
+    """Planner and policies on the same held-out scenarios: table.md, episodes.csv, plots."""
+    from pathlib import Path
+
+    from agents import benchmark as bm
+    from mcdpr_gym.io import write_text_atomic
+    from planners.cli import check_writable_dir
+
+    if args.episodes < 1:
+        raise ValueError(f"--episodes = {args.episodes}: expected an integer >= 1")
+    if args.first_seed < 0:
+        raise ValueError(f"--first-seed = {args.first_seed}: expected a non-negative integer")
+    agents = bm.parse_agents(args.agents)
+    if any(a.kind in bm.SB3_KINDS for a in agents):
+        _need_learn_extra()
+    out = check_writable_dir(args.out, "--out")
+    seeds = list(range(args.first_seed, args.first_seed + args.episodes))
+    rows = bm.run_benchmark(agents, seeds, args.env, progress=not args.quiet,
+                            max_steps=args.max_episode_steps)
+    summ = bm.summary(rows)
+    footer = (f"{args.env}, paper scenarios of seeds {seeds[0]}–{seeds[-1]} "
+              f"({len(seeds)} per agent).")
+    table = bm.table_markdown(summ, footer)
+    write_text_atomic(Path(out) / "episodes.csv", bm.rows_csv(rows))
+    write_text_atomic(Path(out) / "table.md", table)
+    figures = bm.plot(rows, summ, Path(out))
+    print(table, end="")
+    print(f"\nwrote {out / 'table.md'}, {out / 'episodes.csv'}, " +
+          ", ".join(str(p) for p in figures))
+    return 0
+
+
 def add_commands(sub: Any) -> None:
     """The learning layer's commands."""
     p = sub.add_parser("demos", help="roll the planner expert and store a Minari dataset",
@@ -142,3 +174,20 @@ def add_commands(sub: Any) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", required=True, metavar="MODEL.zip", help="output model")
     p.set_defaults(func=cmd_bc)
+
+    p = sub.add_parser("benchmark", help="planner vs policies on the same held-out scenarios",
+                       description="Run every agent on the paper scenarios of seeds S..S+N-1 in "
+                       "the env and write DIR/table.md, DIR/episodes.csv and two plots (success "
+                       "vs compute, per-scenario outcomes). Agents: planner[=NAME], random, zero, "
+                       "ppo=ZIP, sac=ZIP, bc=ZIP, her=ZIP (her runs on the goal-conditioned twin "
+                       "of the env).")
+    p.add_argument("--agents", required=True, metavar="A,B,...", help="agents, comma-separated")
+    p.add_argument("--episodes", type=int, required=True, metavar="N", help="scenarios")
+    p.add_argument("--first-seed", type=int, default=100000, metavar="S",
+                   help="first scenario seed (default 100000: never used for demos or training)")
+    p.add_argument("--env", default="mcdpr_gym/MCDPRKinematic-v0", help="env id")
+    p.add_argument("--max-episode-steps", type=int, default=None, metavar="T",
+                   help="override the registered time limit")
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_benchmark)

@@ -78,3 +78,23 @@ def test_train_refuses_bad_input(capsys):
     assert main(["train", "--algo", "ppo", "--env", "nope-v0", "--steps", "64"]) == 2
     assert "no ppo hyperparameters" in capsys.readouterr().err
     assert main(["train", "--algo", "ppo", "--env", KINEMATIC, "--steps", "0"]) == 2
+
+
+def test_benchmark_writes_table_csv_and_plots(dataset, tmp_path, capsys):
+    obs, actions = load_demos(dataset.dataset_id)
+    model = save_bc(train_bc(obs, actions, gym.make(KINEMATIC), epochs=2), tmp_path / "bc")
+    out = tmp_path / "bench"
+    # (the planner agent is the env's expert, tested in tests/planners/test_expert.py)
+    assert main(["benchmark", "--agents", f"zero,random,bc={model}", "--episodes", "1",
+                 "--first-seed", "2", "--max-episode-steps", "40", "--out", str(out),
+                 "--quiet"]) == 0
+    table = (out / "table.md").read_text()
+    for name in ("zero", "random", "bc"):
+        assert f"| {name} | 1 |" in table
+    rows = (out / "episodes.csv").read_text().splitlines()
+    assert len(rows) == 4 and rows[0].startswith("agent,seed,termination")
+    assert (out / "success_vs_compute.png").stat().st_size > 0
+    assert (out / "per_scenario.png").stat().st_size > 0
+    assert main(["benchmark", "--agents", "ppo=missing.zip", "--episodes", "1",
+                 "--out", str(out)]) == 2
+    assert "no model file" in capsys.readouterr().err

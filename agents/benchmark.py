@@ -1,0 +1,252 @@
+"""The planner-vs-policy benchmark: every agent on the same held-out scenarios, in the env.
+
+Agents (``--agents``, comma-separated):
+
+* ``planner`` (or ``planner=NAME``): the planner expert (plans at reset, tracks the plan);
+* ``ppo=MODEL.zip``, ``sac=…``, ``bc=…`` (a PPO/SAC zip from ``mcdpr bc``): SB3 policies,
+  deterministic; ``her=MODEL.zip`` runs on the goal-conditioned twin of the env;
+* ``random``, ``zero``: references (uniform actions; standing still).
+
+Scenarios are the paper scenarios of seeds ``first_seed …`` (default 100000: demonstrations and
+training use other seeds and generator-drawn scenarios). Per episode: outcome, collision, tipping,
+the bases' travelled path length [m], time to goal [s] (successes), average γ = γ_k + γ_s over the
+steps, and wall-clock compute [s] (planning plus every action's inference, not the simulation).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+GOAL_TWIN = {"mcdpr_gym/MCDPR-v0": "mcdpr_gym/MCDPRGoal-v0",
+             "mcdpr_gym/MCDPRKinematic-v0": "mcdpr_gym/MCDPRGoalKinematic-v0"}
+SB3_KINDS = ("ppo", "sac", "bc", "her")
+COLUMNS = ("agent", "seed", "termination", "success", "collision", "tipping", "steps",
+           "sim_time_s", "path_length_m", "gamma_avg", "compute_s")
+
+
+@dataclass(frozen=True)
+class AgentSpec:
+    """One agent of the benchmark: a display ``name``, its ``kind`` and ``arg`` (a planner name
+    or a model path)."""
+
+    name: str
+    kind: str
+    arg: str | None = None
+
+
+def parse_agents(text: str) -> list[AgentSpec]:
+    """``"planner,ppo=run/model.zip,random"`` → specs; ``ValueError`` naming a bad entry."""
+    out = []
+    for item in (t.strip() for t in text.split(",")):
+        kind, _, arg = item.partition("=")
+        if kind == "planner":
+            out.append(AgentSpec(item, "planner", arg or "adaptive-rrt"))
+        elif kind in ("random", "zero") and not arg:
+            out.append(AgentSpec(kind, kind))
+        elif kind in SB3_KINDS and arg:
+            if not Path(arg).exists():
+                raise ValueError(f"--agents {item!r}: no model file {arg}")
+            out.append(AgentSpec(kind, kind, arg))
+        else:
+            raise ValueError(f"--agents {item!r}: expected planner[=NAME], random, zero, or "
+                             f"{'|'.join(SB3_KINDS)}=MODEL.zip")
+    if len({a.name for a in out}) != len(out):
+        raise ValueError(f"--agents {text!r}: an agent appears more than once")
+    return out
+
+
+def _sb3_policy(spec: AgentSpec, env: Any) -> Callable[[Any], np.ndarray]:
+    from stable_baselines3 import PPO, SAC
+
+    for cls in (PPO, SAC):  # a bc zip is a PPO or a SAC model
+        try:
+            model = cls.load(spec.arg, env=env, device="cpu")
+            break
+        except (ValueError, KeyError, TypeError, AttributeError):
+            continue
+    else:
+        raise ValueError(f"--agents {spec.name}={spec.arg}: not a PPO or SAC model file")
+    return lambda obs: model.predict(obs, deterministic=True)[0]
+
+
+def _make(spec: AgentSpec, env_id: str, max_steps: int | None = None
+          ) -> tuple[Any, Callable[[Any], np.ndarray] | None]:
+    """The env of an agent and its policy (None: the env's expert acts)."""
+    import gymnasium as gym
+
+    import mcdpr_gym  # noqa: F401
+
+    limit = {} if max_steps is None else {"max_episode_steps": max_steps}
+    if spec.kind == "planner":
+        return gym.make(env_id, expert=spec.arg, **limit), None
+    if spec.kind == "her":
+        if env_id not in GOAL_TWIN:
+            raise ValueError(f"--env {env_id}: no goal-conditioned twin for her")
+        env = gym.make(GOAL_TWIN[env_id], **limit)
+    else:
+        env = gym.make(env_id, **limit)
+    if spec.kind == "random":
+        rng = np.random.default_rng(0)
+        return env, lambda obs: rng.uniform(-1, 1, 11).astype(np.float32)
+    if spec.kind == "zero":
+        return env, lambda obs: np.zeros(11, dtype=np.float32)
+    return env, _sb3_policy(spec, env)
+
+
+def run_episode(env: Any, policy: Callable[[Any], np.ndarray] | None, seed: int
+                ) -> dict[str, Any]:
+    """One episode on the scenario of ``seed``; the row of :data:`COLUMNS` (without agent)."""
+    from mcdpr_gym.envs.core import COLLISIONS
+
+    t0 = time.perf_counter()
+    obs, _ = env.reset(seed=seed, options={"scenario_seed": seed})
+    compute = time.perf_counter() - t0 if policy is None else 0.0  # the expert plans in reset
+    u = env.unwrapped
+    prev = u.state["bases"][:, :2]
+    path, gammas, steps = 0.0, [], 0
+    while True:
+        t0 = time.perf_counter()
+        a = u.expert_action() if policy is None else policy(obs)
+        compute += time.perf_counter() - t0
+        obs, _, term, trunc, info = env.step(a)
+        steps += 1
+        bases = u.state["bases"][:, :2]
+        path += float(np.linalg.norm(bases - prev, axis=-1).sum())
+        prev = bases
+        gammas.append(info["gamma_k"] + info["gamma_s"])
+        if term or trunc:
+            break
+    end = info["termination"] or "time limit"
+    return {"seed": seed, "termination": end, "success": end == "success",
+            "collision": end in COLLISIONS, "tipping": end == "tipping", "steps": steps,
+            "sim_time_s": u.state["time"], "path_length_m": path,
+            "gamma_avg": float(np.mean(gammas)), "compute_s": compute}
+
+
+def run_benchmark(agents: Sequence[AgentSpec], seeds: Sequence[int], env_id: str,
+                  progress: bool = True, max_steps: int | None = None) -> list[dict[str, Any]]:
+    """Rows for every agent on every seed (``max_steps`` overrides the env's time limit)."""
+    from tqdm import tqdm
+
+    rows = []
+    bar = tqdm(total=len(agents) * len(seeds), desc="benchmark", unit="episode",
+               disable=not progress)
+    for spec in agents:
+        env, policy = _make(spec, env_id, max_steps)
+        for seed in seeds:
+            rows.append({"agent": spec.name, **run_episode(env, policy, int(seed))})
+            bar.update(1)
+        env.close()
+    bar.close()
+    return rows
+
+
+def _mean(values: Sequence[float]) -> float:
+    vals = [v for v in values if math.isfinite(v)]
+    return float(np.mean(vals)) if vals else math.nan
+
+
+def summary(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Per agent: episodes, success / collision / tipping rates [%], mean path length [m] and
+    time to goal [s] over successes, mean γ, mean compute per episode [s]."""
+    out = []
+    for name in dict.fromkeys(r["agent"] for r in rows):
+        mine = [r for r in rows if r["agent"] == name]
+        ok = [r for r in mine if r["success"]]
+        n = len(mine)
+        out.append({"agent": name, "episodes": n,
+                    "success_pct": 100.0 * len(ok) / n,
+                    "collision_pct": 100.0 * sum(r["collision"] for r in mine) / n,
+                    "tipping_pct": 100.0 * sum(r["tipping"] for r in mine) / n,
+                    "path_length_m": _mean([r["path_length_m"] for r in ok]),
+                    "time_to_goal_s": _mean([r["sim_time_s"] for r in ok]),
+                    "gamma_avg": _mean([r["gamma_avg"] for r in mine]),
+                    "compute_s": _mean([r["compute_s"] for r in mine])})
+    return out
+
+
+def _fmt(v: float, spec: str) -> str:
+    return format(v, spec) if math.isfinite(v) else "n/a"
+
+
+def table_markdown(summ: Sequence[dict[str, Any]], footer: str = "") -> str:
+    lines = ["| Agent | Episodes | Success [%] | Collisions [%] | Tipping [%] | Path length [m] "
+             "| Time to goal [s] | Average γ | Compute per episode [s] |",
+             "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    for s in summ:
+        lines.append(f"| {s['agent']} | {s['episodes']} | {s['success_pct']:.0f} "
+                     f"| {s['collision_pct']:.0f} | {s['tipping_pct']:.0f} "
+                     f"| {_fmt(s['path_length_m'], '.2f')} | {_fmt(s['time_to_goal_s'], '.1f')} "
+                     f"| {_fmt(s['gamma_avg'], '.3f')} | {_fmt(s['compute_s'], '.3f')} |")
+    lines.append("")
+    lines.append("Path length and time to goal over successful episodes; γ and compute over all.")
+    if footer:
+        lines += ["", footer]
+    return "\n".join(lines) + "\n"
+
+
+def rows_csv(rows: Sequence[dict[str, Any]]) -> str:
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=COLUMNS, lineterminator="\n")
+    w.writeheader()
+    for r in rows:
+        w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})
+    return buf.getvalue()
+
+
+def plot(rows: Sequence[dict[str, Any]], summ: Sequence[dict[str, Any]], out: Path
+         ) -> list[Path]:
+    """``success_vs_compute.png`` and ``per_scenario.png`` (outcome per agent and seed)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from mcdpr_gym.io import atomic_target
+
+    paths = []
+    fig, ax = plt.subplots(figsize=(5, 3.5))
+    for s in summ:
+        ax.scatter(max(s["compute_s"], 1e-4), s["success_pct"], s=40)
+        ax.annotate(s["agent"], (max(s["compute_s"], 1e-4), s["success_pct"]),
+                    textcoords="offset points", xytext=(4, 4), fontsize=8)
+    ax.set_xscale("log")
+    ax.set(xlabel="compute per episode [s]", ylabel="success [%]", ylim=(-5, 105),
+           title="success vs compute")
+    fig.tight_layout()
+    paths.append(_save(fig, out / "success_vs_compute.png", atomic_target))
+    agents = list(dict.fromkeys(r["agent"] for r in rows))
+    seeds = list(dict.fromkeys(r["seed"] for r in rows))
+    codes = {"success": 0, "tipping": 2, "time limit": 3}
+    grid = np.full((len(agents), len(seeds)), 1.0)  # 1: collision / cable constraint
+    for r in rows:
+        grid[agents.index(r["agent"]), seeds.index(r["seed"])] = codes.get(r["termination"], 1)
+    fig, ax = plt.subplots(figsize=(max(4, 0.3 * len(seeds) + 2), 0.5 * len(agents) + 1.5))
+    cmap = matplotlib.colors.ListedColormap(["#3a9a50", "#d95f3b", "#8e44ad", "#bbbbbb"])
+    ax.imshow(grid, cmap=cmap, vmin=-0.5, vmax=3.5, aspect="auto")
+    ax.set_yticks(range(len(agents)), agents)
+    ax.set_xticks(range(len(seeds)), [str(s) for s in seeds], rotation=90, fontsize=6)
+    ax.set(xlabel="scenario seed", title="outcome: green success, red collision/cable, "
+           "purple tipping, grey time limit")
+    ax.title.set_fontsize(8)
+    fig.tight_layout()
+    paths.append(_save(fig, out / "per_scenario.png", atomic_target))
+    return paths
+
+
+def _save(fig: Any, path: Path, atomic_target: Any) -> Path:
+    import matplotlib.pyplot as plt
+
+    with atomic_target(path) as tmp:
+        fig.savefig(tmp, format="png", dpi=120)
+    plt.close(fig)
+    return path
