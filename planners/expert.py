@@ -34,6 +34,9 @@ SPEED_SHARE = 0.8  # share of each speed limit the retimed reference may use [-]
 ACCEL = (0.2, 0.5, 0.5)  # reference accelerations: bases [m/s²], turns [rad/s²], cube [m/s²]
 K_BASE = 2.0  # position gain of the bases [1/s]
 K_EE = 2.0  # position gain of the end-effector [1/s]
+# planning margins of the expert in PyBullet (chosen on scenarios 0–9), and in the kinematic env
+PHYSICS_MARGINS = {"clearance": 0.08, "wrench_slack": 6.0, "tip_margin": 15.0}  # m, N, N·m
+NO_MARGINS = {"clearance": 0.0, "wrench_slack": 0.0, "tip_margin": 0.0}
 
 
 def _unwrap(theta: np.ndarray) -> np.ndarray:
@@ -149,37 +152,47 @@ class PlannerExpert:
     """Plans with ``planner`` at every reset (``time_limit`` [s]), then tracks the plan.
 
     A plan executed in physics needs room for tracking errors and dynamic loads, which the
-    paper's constraints (strict feasibility) do not leave: the expert plans with the bases
-    ``clearance`` [m] fatter (:func:`margin_preset`), keeps every base ``tip_margin`` [N·m] from
-    tipping (accelerating a base at 0.3 m/s² alone costs 4.3 N·m, and a base near its tipping
-    edge loses traction) and ``wrench_slack`` [N] of wrench capacity at the waypoints (the
-    planner's default is 3 N); the defaults were chosen on scenarios 0–9
-    (``scripts/check_expert.py``). Where the scenario's start or goals are infeasible for the
-    fatter robot it tries half and a quarter of ``clearance``, then none. If planning fails,
-    :attr:`plan` says why (``success = False``) and the expert stands still (zero action).
+    paper's constraints (strict feasibility) do not leave: in PyBullet (by default, see
+    :data:`PHYSICS_MARGINS`; the kinematic backend tracks exactly and gets none) the expert
+    plans with the bases ``clearance`` [m] fatter (:func:`margin_preset`), keeps every base
+    ``tip_margin`` [N·m] from tipping (accelerating a base at 0.3 m/s² alone costs 4.3 N·m, and
+    a base near its tipping edge loses traction) and ``wrench_slack`` [N] of wrench capacity at
+    the waypoints (the planner's default is 3 N). Where the scenario's start or goals are
+    infeasible for the fatter robot it tries half and a quarter of ``clearance``, then none. If
+    planning fails, :attr:`plan` says why (``success = False``) and the expert stands still.
     """
 
     def __init__(self, planner: str = "adaptive-rrt", time_limit: float = 60.0,
-                 clearance: float = 0.08, wrench_slack: float = 6.0, tip_margin: float = 15.0
-                 ) -> None:
+                 clearance: float | None = None, wrench_slack: float | None = None,
+                 tip_margin: float | None = None) -> None:
         if planner not in PLANNERS:
             raise ValueError(f"planner {planner!r}: unknown; expected one of {', '.join(PLANNERS)}")
         for name, value in (("time_limit", time_limit), ("clearance", clearance),
                             ("wrench_slack", wrench_slack), ("tip_margin", tip_margin)):
+            if value is None and name != "time_limit":
+                continue
             if not (isinstance(value, (int, float)) and np.isfinite(value) and value >= 0):
                 raise ValueError(f"{name} = {value!r}: expected a non-negative number")
         self.planner, self.time_limit = planner, float(time_limit)
-        self.clearance, self.wrench_slack = float(clearance), float(wrench_slack)
-        self.tip_margin = float(tip_margin)
+        self.margins = {"clearance": clearance, "wrench_slack": wrench_slack,
+                        "tip_margin": tip_margin}
         self.plan: Plan | None = None
         self.tracker: PlanTracker | None = None
 
-    def reset(self, scenario: Scenario, preset: Preset, config: EnvConfig, seed: int) -> None:
-        slack = (*ROBUST_SLACK[:2], max(ROBUST_SLACK[2], self.wrench_slack))
-        options = PlanOptions(slack=slack, tip_margin=self.tip_margin)
+    def margins_for(self, backend: str) -> dict[str, float]:
+        """The planning margins used in ``backend``: those given, else :data:`PHYSICS_MARGINS`
+        for PyBullet and none for the kinematic backend (it tracks exactly)."""
+        auto = PHYSICS_MARGINS if backend == "bullet" else NO_MARGINS
+        return {k: auto[k] if v is None else float(v) for k, v in self.margins.items()}
+
+    def reset(self, scenario: Scenario, preset: Preset, config: EnvConfig, seed: int,
+              backend: str = "bullet") -> None:
+        m = self.margins_for(backend)
+        slack = (*ROBUST_SLACK[:2], max(ROBUST_SLACK[2], m["wrench_slack"]))
+        options = PlanOptions(slack=slack, tip_margin=m["tip_margin"])
         planning = preset
         for share in (1.0, 0.5, 0.25):  # as fat as the scenario's start and goals allow
-            fat = margin_preset(preset, share * self.clearance)
+            fat = margin_preset(preset, share * m["clearance"])
             if not scenario_problems(scenario, fat):
                 planning = fat
                 break

@@ -1,11 +1,12 @@
 """Experts for the environments, by name, without ``mcdpr_gym`` depending on ``planners``.
 
-An expert is any object with ``reset(scenario, preset, config, seed)`` (called at every env
-reset, it may plan) and ``act(t, state) -> action`` (``t`` [s] since reset, ``state`` the
-backend's state dict; the action in the env's action space). ``planners.expert`` registers one
-expert per planner name of ``mcdpr plan --list-planners`` when it is imported; :func:`make_expert`
-imports it on first use, so ``gym.make(ID, expert="adaptive-rrt")`` just works when the
-``planners`` package is installed, and the arrows still point one way at module level.
+An expert is any object with ``reset(scenario, preset, config, seed, backend)`` (called at every
+env reset, it may plan; ``backend`` is "bullet" or "kinematic") and ``act(t, state) -> action``
+(``t`` [s] since reset, ``state`` the backend's state dict; the action in the env's action
+space). ``planners.expert`` registers one expert per planner name of ``mcdpr plan
+--list-planners`` when it is imported; :func:`make_expert` imports it on first use, so
+``gym.make(ID, expert="adaptive-rrt")`` just works when the ``planners`` package is installed,
+and the arrows still point one way at module level.
 """
 
 from __future__ import annotations
@@ -20,7 +21,8 @@ EXPERT_PROVIDERS = ("planners.expert",)  # modules that register experts when im
 
 
 class Expert(Protocol):
-    def reset(self, scenario: Any, preset: Any, config: Any, seed: int) -> None: ...
+    def reset(self, scenario: Any, preset: Any, config: Any, seed: int,
+              backend: str = "bullet") -> None: ...
 
     def act(self, t: float, state: dict[str, Any]) -> np.ndarray: ...
 

@@ -139,7 +139,7 @@ class MCDPREnv(gym.Env):
         self._distance = float(core.goal_distance(self._state["bases"][:, :2], self._state["ee"],
                                                   self._goals))
         if self._expert is not None:
-            self._expert.reset(scn, preset, self.config, expert_seed)
+            self._expert.reset(scn, preset, self.config, expert_seed, backend=self.backend)
         return self._observation(), self._info("", None)
 
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
