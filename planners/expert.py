@@ -34,9 +34,9 @@ SPEED_SHARE = 0.8  # share of each speed limit the retimed reference may use [-]
 ACCEL = (0.2, 0.5, 0.5)  # reference accelerations: bases [m/s²], turns [rad/s²], cube [m/s²]
 K_BASE = 2.0  # position gain of the bases [1/s]
 K_EE = 2.0  # position gain of the end-effector [1/s]
-# planning margins of the expert in PyBullet, chosen on scenarios 0–9 (scripts/check_expert.py:
-# tip margins of 8, 15, 25 N·m gave 4/6, 7/10 successes and no plans; bases 0.03 or 0.08 m
-# fatter gave 7/10 and 3/10 with longer paths, so no clearance), and in the kinematic env
+# planning margins of the expert in PyBullet, chosen on scenarios 0–9 (scripts/check_expert.py):
+# tip margins of 8 and 15 N·m gave 4/6 and 7/10 successes, 25 no plan for scenario 6; bases
+# 0.03 or 0.08 m fatter gave 7/10 and 3/10 with longer paths, so no clearance. Kinematic: none.
 PHYSICS_MARGINS = {"clearance": 0.0, "wrench_slack": 6.0, "tip_margin": 15.0}  # m, N, N·m
 NO_MARGINS = {"clearance": 0.0, "wrench_slack": 0.0, "tip_margin": 0.0}
 
