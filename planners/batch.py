@@ -191,6 +191,10 @@ class Journal:
                     except (ValueError, KeyError, TypeError):
                         continue
 
+    def typed_rows(self) -> list[dict[str, Any]]:
+        """The recorded rows with NaN back in the float columns (JSON has no NaN)."""
+        return [_from_journal(r) for r in self.rows.values()]
+
     def add(self, spec: RunSpec, row: dict[str, Any]) -> None:
         self.rows[spec] = row
         doc = {"spec": spec.__dict__, "row": {k: _json_value(v) for k, v in row.items()}}
