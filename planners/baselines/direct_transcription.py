@@ -93,6 +93,8 @@ class DirectTranscriptionPlanner(BaseRRT):
             heading = _headings(M, np.asarray(self.checker.scenario.bases_start)[:, 2])
             sol = self._solve_nlp(M, P, T, heading, remaining)
             if sol is None:
+                if time.perf_counter() - t0 >= time_limit:
+                    why = "time limit reached before IPOPT converged"
                 break
             M, P, T, n_it = sol
             iters += n_it
@@ -134,7 +136,9 @@ class DirectTranscriptionPlanner(BaseRRT):
         return M, P, T
 
     def _solve_nlp(self, M0, P0, T0, heading, budget):
-        """One IPOPT solve around the guess; ``(M, P, T, iterations)`` or None."""
+        """One IPOPT solve around the guess; ``(M, P, T, iterations)`` or None. ``budget`` [s]
+        covers building the NLP too (IPOPT gets what is left of it)."""
+        t_build = time.perf_counter()
         ca = casadi_module()
         K = len(M0)
         x = ca.SX.sym("x", K * N_VARS)
@@ -145,6 +149,8 @@ class DirectTranscriptionPlanner(BaseRRT):
         self._boundary(g, m, P)
         cost = 0
         for k in range(K):
+            if time.perf_counter() - t_build > budget:  # building alone can take seconds
+                return None
             end = k in (0, K - 1)  # start and goal are given: no extra margins there
             cost += self._state_constraints(ca, g, m[k], P[k], t[k], heading[k], M0[k], P0[k],
                                             0.0 if end else 1.0)
@@ -153,10 +159,14 @@ class DirectTranscriptionPlanner(BaseRRT):
             if 0 < k < K - 1:
                 self._turn_constraint(ca, g, m[k - 1], m[k], m[k + 1])
         x0 = np.concatenate([M0.reshape(K, 8), P0, T0], axis=1).ravel()
+        left = budget - (time.perf_counter() - t_build)
+        if left <= 0.0:
+            return None
         solver = ca.nlpsol("dt", "ipopt", {"x": x, "f": cost, "g": ca.vertcat(*g.expr)},
                            {"print_time": False, "ipopt": {
                                "print_level": 0, "max_iter": 3000, "sb": "yes",
-                               "max_wall_time": float(max(budget, 1e-3))}})
+                               # creating the solver takes time too: keep a fifth for it
+                               "max_wall_time": float(max(0.8 * left, 1e-3))}})
         res = solver(x0=x0, lbg=np.array(g.lo), ubg=np.array(g.hi))
         stats = solver.stats()
         if not stats.get("success", False):
