@@ -262,3 +262,17 @@ def test_human_render_mode_draws_into_a_matplotlib_window():
         env.step(np.zeros(11, dtype=np.float32))
         assert env.unwrapped._axes_image.get_array().shape == (48, 64, 3)
     env.close()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("env_id", [KINEMATIC, BULLET])
+def test_ten_thousand_random_and_extreme_actions_in_one_env(env_id):
+    env = gym.make(env_id)
+    env.reset(seed=0)
+    rng = np.random.default_rng(2)
+    for _ in range(10_000):
+        obs, reward, term, trunc, _ = env.step(_random_and_extreme(rng, (11,)))
+        assert np.all(np.isfinite(obs)) and np.isfinite(reward)
+        if term or trunc:
+            env.reset()
+    env.close()
