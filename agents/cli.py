@@ -4,41 +4,45 @@ Discovered by :mod:`mcdpr_gym.cli` by name."""
 from __future__ import annotations
 
 import argparse
+import importlib
 from typing import Any
+
+from planners.cli import check_seed, check_writable_dir
+
+
+def _check_episodes(args: argparse.Namespace) -> range:
+    """The scenario seeds of ``--episodes`` and ``--first-seed``; ``ValueError`` when bad."""
+    if args.episodes < 1:
+        raise ValueError(f"--episodes = {args.episodes}: expected an integer >= 1")
+    first = check_seed(args.first_seed, "--first-seed")
+    return range(first, first + args.episodes)
+
+
+def _need_learn_extra(*modules: str) -> None:
+    """``ValueError`` naming the first of ``modules`` (default: SB3 and PyYAML) not installed."""
+    for name in modules or ("stable_baselines3", "yaml"):
+        try:
+            importlib.import_module(name)
+        except ModuleNotFoundError as exc:
+            raise ValueError(f"{exc.name} is not installed; pip install 'mcdpr-gym[learn]' "
+                             "(after pip install torch==2.13.0 for the CPU build)") from None
 
 
 def cmd_demos(args: argparse.Namespace) -> int:
     """Collect expert demonstrations into a Minari dataset."""
-    if args.episodes < 1:
-        raise ValueError(f"--episodes = {args.episodes}: expected an integer >= 1")
-    if args.first_seed < 0:
-        raise ValueError(f"--first-seed = {args.first_seed}: expected a non-negative integer")
+    seeds = _check_episodes(args)
     if "/" not in args.out or "-v" not in args.out.rsplit("/", 1)[-1]:
         raise ValueError(f"--out {args.out!r}: expected a Minari dataset id with a version, "
                          "e.g. mcdpr/paper/expert-v0")
-    try:
-        import minari  # noqa: F401
+    _need_learn_extra("minari", "h5py")
+    from agents.demos import collect_demos
 
-        from agents.demos import collect_demos
-    except ModuleNotFoundError as exc:
-        raise ValueError(f"demos: {exc.name} is not installed; pip install 'mcdpr-gym[learn]'"
-                         ) from None
-    seeds = range(args.first_seed, args.first_seed + args.episodes)
     st = collect_demos(args.out, seeds, env_id=args.env, planner=args.planner,
                        expert_options={"time_limit": args.time_limit}, progress=not args.quiet)
     print(f"mcdpr demos: wrote dataset {st.dataset_id}: {st.episodes} episodes, {st.steps} steps; "
           f"planner found a plan in {st.expert_successes}, goal reached in {st.goal_reached}")
     print(f"  load it with minari.load_dataset({st.dataset_id!r})")
     return 0
-
-
-def _need_learn_extra() -> None:
-    try:
-        import stable_baselines3  # noqa: F401
-        import yaml  # noqa: F401
-    except ModuleNotFoundError as exc:
-        raise ValueError(f"{exc.name} is not installed; pip install 'mcdpr-gym[learn]' (after "
-                         "pip install torch==2.13.0 for the CPU build)") from None
 
 
 def _key_value(text: str) -> tuple[str, Any]:
@@ -94,17 +98,12 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
 
     from agents import benchmark as bm
     from mcdpr_gym.io import write_text_atomic
-    from planners.cli import check_writable_dir
 
-    if args.episodes < 1:
-        raise ValueError(f"--episodes = {args.episodes}: expected an integer >= 1")
-    if args.first_seed < 0:
-        raise ValueError(f"--first-seed = {args.first_seed}: expected a non-negative integer")
+    seeds = list(_check_episodes(args))
     agents = bm.parse_agents(args.agents)
     if any(a.kind in bm.SB3_KINDS for a in agents):
         _need_learn_extra()
     out = check_writable_dir(args.out, "--out")
-    seeds = list(range(args.first_seed, args.first_seed + args.episodes))
     rows = bm.run_benchmark(agents, seeds, args.env, progress=not args.quiet,
                             max_steps=args.max_episode_steps)
     summ = bm.summary(rows)

@@ -41,13 +41,9 @@ PHYSICS_MARGINS = {"clearance": 0.0, "wrench_slack": 6.0, "tip_margin": 15.0}  #
 NO_MARGINS = {"clearance": 0.0, "wrench_slack": 0.0, "tip_margin": 0.0}
 
 
-def _unwrap(theta: np.ndarray) -> np.ndarray:
-    return np.unwrap(theta, axis=0)
-
-
 def _rates(T: np.ndarray, bases: np.ndarray, ee: np.ndarray) -> tuple[np.ndarray, ...]:
-    """Per segment: base speeds ``(K, 4)`` [m/s], turn rates ``(K, 4)`` [rad/s], end-effector
-    velocities ``(K, 3)`` [m/s] for segment durations ``T (K,)`` [s]."""
+    """Per segment: base velocities ``(K, 4, 2)`` [m/s], turn rates ``(K, 4)`` [rad/s],
+    end-effector velocities ``(K, 3)`` [m/s] for segment durations ``T (K,)`` [s]."""
     v = np.diff(bases[..., :2], axis=0) / T[:, None, None]
     w = np.diff(bases[..., 2], axis=0) / T[:, None]
     return v, w, np.diff(ee, axis=0) / T[:, None]
@@ -91,7 +87,7 @@ class PlanTracker:
             raise ValueError("plan.trajectory: expected at least two samples to track")
         self.cfg, self.d = cfg, axle_offset(preset.robot)
         bases = np.asarray(tr["bases"], dtype=float).copy()
-        bases[..., 2] = _unwrap(bases[..., 2])
+        bases[..., 2] = np.unwrap(bases[..., 2], axis=0)
         ee = np.asarray(tr["ee"], dtype=float)
         T = retime(np.diff(t), bases, ee, cfg)
         self.t = np.concatenate([[0.0], np.cumsum(T)])  # the retimed reference's clock [s]

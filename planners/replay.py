@@ -55,7 +55,7 @@ def replay_plan(plan: Plan, backend: str = "bullet", video: str | Path | None = 
                    width=width, height=height)
     try:
         env.reset(seed=0, options={"scenario": plan.scenario})
-        tracker = PlanTracker(plan, env._active, env.config)
+        tracker = PlanTracker(plan, env.active_preset, env.config)
         steps = int(np.ceil((tracker.duration + SETTLE_S) / env.config.control_dt))
         base, ee, frames, end = [], [], [], "time limit"
         for k in tqdm(range(steps), desc="replay", unit="step", disable=not progress):

@@ -22,9 +22,8 @@ import numpy as np
 
 from mcdpr_gym.config import RobotConfig
 from mcdpr_gym.envs.core import EnvConfig, indices
-from mcdpr_gym.model.indices import CableState, cable_state
-from mcdpr_gym.model.statics import closed_form_tensions, ftp_centres, wrench_capacity_margin
-from mcdpr_gym.model.tipping import tipping_moments
+from mcdpr_gym.model.indices import cable_state
+from mcdpr_gym.model.statics import batched_tensions
 from mcdpr_gym.scenario import Scenario
 
 EE_LEAD = 0.2  # the commanded end-effector position stays within this of the cube [m]
@@ -33,18 +32,6 @@ EE_LEAD = 0.2  # the commanded end-effector position stays within this of the cu
 def axle_offset(robot: RobotConfig) -> float:
     """How far [m] the base frame origin (the column) lies ahead of the driven wheels' axle."""
     return float(-np.mean(robot.contacts[1:, 0]))
-
-
-def model_tensions(cs: CableState, robot: RobotConfig) -> tuple[np.ndarray, np.ndarray]:
-    """Tensions ``(..., 8)`` [N] (closed form around the centres of the feasible tension
-    polygons, clipped to the bounds) and whether the state is wrench-feasible with no base
-    tipping (eq. 7; the exact capacity test where the closed form fails), ``(...)``."""
-    t, ok = closed_form_tensions(cs.u, robot, ftp_centres(cs.c0, cs.C, robot))
-    ok = np.array(ok & np.all(tipping_moments(cs.c0, cs.C, t) < 0.0, axis=(-1, -2)))
-    if not np.all(ok):
-        fail = ~ok
-        ok[fail] = wrench_capacity_margin(cs.u[fail], cs.c0[fail], cs.C[fail], robot) > 0.0
-    return np.clip(t, robot.t_min, robot.t_max), ok
 
 
 def unicycle(bases: np.ndarray, speed: np.ndarray, turn: np.ndarray, dt: float, d: float
@@ -90,7 +77,7 @@ class KinematicRobot:
 
     def state(self) -> dict[str, Any]:
         cs = cable_state(self.bases, self.ee, self.robot)
-        tensions, ok = model_tensions(cs, self.robot)
+        tensions, ok = batched_tensions(cs.u, cs.c0, cs.C, self.robot)
         return {"bases": self.bases.copy(), "base_speeds": self.base_speeds.copy(),
                 "ee": self.ee.copy(), "ee_velocity": self.ee_velocity.copy(),
                 "tensions": tensions, "gamma": indices(cs, self.robot), "tipped": ~ok,
@@ -103,9 +90,6 @@ class BulletRobot:
     SETTLE_S = 0.2  # the cube settles on its cables this long at reset [s]
 
     def __init__(self, robot: RobotConfig, cfg: EnvConfig) -> None:
-        from mcdpr_gym.sim.mcdpr import MCDPRSim
-
-        self._sim_cls = MCDPRSim
         self.robot, self.cfg = robot, cfg
         self.sim: Any = None
         self.P_cmd = np.zeros(3)
@@ -113,7 +97,9 @@ class BulletRobot:
     def place(self, scenario: Scenario) -> None:
         """Build ``scenario`` and let the cube settle on its cables."""
         if self.sim is None:
-            self.sim = self._sim_cls(scenario, self.robot, timestep=1.0 / self.cfg.physics_hz)
+            from mcdpr_gym.sim.mcdpr import MCDPRSim
+
+            self.sim = MCDPRSim(scenario, self.robot, timestep=1.0 / self.cfg.physics_hz)
         else:
             self.sim.build(scenario)
         self.P_cmd = np.asarray(scenario.ee_start, dtype=float).copy()

@@ -257,6 +257,11 @@ def is_success(achieved: np.ndarray, desired: np.ndarray, cfg: EnvConfig) -> np.
     return np.all(base < cfg.goal_tolerance, axis=-1) & (ee < cfg.ee_goal_tolerance)
 
 
+def goal_reward(achieved: np.ndarray, desired: np.ndarray, cfg: EnvConfig) -> np.ndarray:
+    """The goal-conditioned envs' sparse reward (float32): 0 where :func:`is_success`, else −1."""
+    return np.where(is_success(achieved, desired, cfg), 0.0, -1.0).astype(np.float32)
+
+
 def ending(margin: dict[str, np.ndarray], tipped: np.ndarray, success: np.ndarray
            ) -> np.ndarray:
     """Why each episode ends, ``(...)`` of str: "" (it goes on), "tipping", a collision name

@@ -208,6 +208,11 @@ class MCDPREnv(gym.Env):
         return np.clip(a, -1.0, 1.0)
 
     @property
+    def active_preset(self) -> Preset:
+        """The preset of the current scenario (its parameter overrides applied)."""
+        return self._active
+
+    @property
     def expert(self) -> Expert | None:
         return self._expert
 
@@ -307,5 +312,4 @@ class MCDPRGoalEnv(MCDPREnv):
         """Sparse goal reward, vectorised over leading axes: 0 where every base is within
         ``goal_tolerance`` of its goal and the cube within ``ee_goal_tolerance``, else −1.
         Needs no ``info`` (HER relabels with empty ones)."""
-        ok = core.is_success(np.asarray(achieved_goal), np.asarray(desired_goal), self.config)
-        return np.where(ok, 0.0, -1.0).astype(np.float32)
+        return core.goal_reward(np.asarray(achieved_goal), np.asarray(desired_goal), self.config)

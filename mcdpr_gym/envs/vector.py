@@ -108,7 +108,8 @@ class MCDPRVectorEnv(VectorEnv):
             self._restart(restart)
         self._steps = np.where(restart, 0, self._steps + 1)
         self._evaluate()
-        success = core.is_success(*self._goal_vectors(), self.config)
+        achieved, desired = self._goal_vectors()
+        success = core.is_success(achieved, desired, self.config)
         end = core.ending(self._margins, self._state["tipped"], success)
         end[restart] = ""
         distance = self._goal_distance()
@@ -117,7 +118,7 @@ class MCDPRVectorEnv(VectorEnv):
         terms = core.reward_terms(progress, self._margins, self._state["gamma"], a, end,
                                   self.config)
         if self.goal_conditioned:
-            reward = self.compute_reward(*self._goal_vectors(), None)
+            reward = self.compute_reward(achieved, desired, None)
         else:
             reward = core.total_reward(terms, self.config).astype(np.float32)
         reward = np.where(restart, 0.0, reward).astype(np.float32)
@@ -131,8 +132,7 @@ class MCDPRVectorEnv(VectorEnv):
     def compute_reward(self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any
                        ) -> np.ndarray:
         """0 where the goals are reached, −1 elsewhere (as the single env)."""
-        ok = core.is_success(np.asarray(achieved_goal), np.asarray(desired_goal), self.config)
-        return np.where(ok, 0.0, -1.0).astype(np.float32)
+        return core.goal_reward(np.asarray(achieved_goal), np.asarray(desired_goal), self.config)
 
     def render(self) -> np.ndarray | None:
         """A top view of env 0."""

@@ -161,6 +161,28 @@ class TensionResult:
     method: np.ndarray  # (...) str: "closed-form", "lp" or "infeasible"
 
 
+def closed_form_upright(u: np.ndarray, c0: np.ndarray, C: np.ndarray, robot: RobotConfig,
+                        min_margin: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """Closed-form tensions around the centres of the feasible tension polygons, batched, and
+    whether they are in equilibrium, within bounds and keep every tipping moment below
+    ``−min_margin`` [N·m] (``(..., 8)``, ``(...)``)."""
+    t, ok = closed_form_tensions(u, robot, ftp_centres(c0, C, robot))
+    return t, ok & np.all(tipping_moments(c0, C, t) < -min_margin, axis=(-1, -2))
+
+
+def batched_tensions(u: np.ndarray, c0: np.ndarray, C: np.ndarray, robot: RobotConfig
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`closed_form_upright`'s tensions clipped to the bounds and the exact eq. 7 verdict
+    (the capacity test of :func:`wrench_capacity_margin` where the closed form fails): no LP,
+    so it stays batched. The tensions of a state feasible only by the LP are not in equilibrium."""
+    t, ok = closed_form_upright(u, c0, C, robot)
+    ok = np.array(ok)
+    if not np.all(ok):
+        fail = ~ok
+        ok[fail] = wrench_capacity_margin(u[fail], c0[fail], C[fail], robot) > 0.0
+    return np.clip(t, robot.t_min, robot.t_max), ok
+
+
 def tension_distribution(u: np.ndarray, c0: np.ndarray, C: np.ndarray,
                          robot: RobotConfig, min_margin: float = 0.0) -> TensionResult:
     """Actual cable tensions: closed form first, the LP where it fails or a base would tip
@@ -173,8 +195,7 @@ def tension_distribution(u: np.ndarray, c0: np.ndarray, C: np.ndarray,
     u2 = np.asarray(u, dtype=float).reshape((-1, 8, 3))
     c02 = np.broadcast_to(c0, lead + (4, 3)).reshape((-1, 4, 3))
     C2 = np.broadcast_to(C, lead + (4, 3, 2)).reshape((-1, 4, 3, 2))
-    t, ok = closed_form_tensions(u2, robot, ftp_centres(c02, C2, robot))
-    ok = ok & np.all(tipping_moments(c02, C2, t) < -min_margin, axis=(-1, -2))
+    t, ok = closed_form_upright(u2, c02, C2, robot, min_margin)
     method = np.where(ok, "closed-form", "lp").astype(object)
     feasible = ok.copy()
     for k in np.flatnonzero(~ok):

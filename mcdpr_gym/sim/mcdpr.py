@@ -113,12 +113,17 @@ class MCDPRSim:
     def cable_points(self) -> tuple[np.ndarray, np.ndarray]:
         """Exit points ``A (8, 3)`` and anchors ``B (8, 3)`` in the world [m], from the bodies'
         actual poses (tilted bases, rotated cube included)."""
+        A, _, B = self._cable_geometry()
+        return A, B
+
+    def _cable_geometry(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``A (8, 3)``, the cube's centre ``P (3,)`` and ``B (8, 3)`` [m]."""
         A = np.empty((8, 3))
         for j in range(4):
             origin, R = self.world.pose_matrix(base_name(j))
             A[2 * j: 2 * j + 2] = origin + np.outer(self._heights, R[:, 2])
         P, R = self.world.pose_matrix("ee")
-        return A, P + self._anchor_offsets @ R.T
+        return A, P, P + self._anchor_offsets @ R.T
 
     # -- actuation ------------------------------------------------------------------------
     def drive(self, speed: np.ndarray, turn: np.ndarray) -> None:
@@ -154,12 +159,12 @@ class MCDPRSim:
         robot = self.robot
         if t_ff is None:
             t_ff = self.feedforward(P_cmd)
-        A, B = self.cable_points()
+        A, P, B = self._cable_geometry()
         vec = A - B
         length = np.sqrt(np.einsum("ij,ij->i", vec, vec))
         u = vec / length[:, None]
         # commanded lengths from the actual exit points (a loaded base leans a little)
-        d = A - (B - self.ee_position() + np.asarray(P_cmd, dtype=float))
+        d = A - (B - P + np.asarray(P_cmd, dtype=float))
         error = length - np.sqrt(np.einsum("ij,ij->i", d, d))
         rate = np.zeros(8) if self._prev_error is None else \
             (error - self._prev_error) / self.world.timestep

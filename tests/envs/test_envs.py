@@ -145,18 +145,26 @@ def test_ten_thousand_random_and_extreme_actions_in_the_vector_env():
     assert ends > 0  # episodes end and autoreset
 
 
-def test_random_and_extreme_actions_in_pybullet_keep_the_state_finite():
-    env = gym.make(BULLET)
+def _extreme_rollout(env_id: str, steps: int, seed: int) -> list[dict]:
+    """``steps`` random and corner actions (resets where episodes end), every observation and
+    reward checked finite; the infos of the steps that ended an episode."""
+    env = gym.make(env_id)
     env.reset(seed=0)
-    rng = np.random.default_rng(1)
-    for _ in range(300):
+    rng = np.random.default_rng(seed)
+    ends = []
+    for _ in range(steps):
         obs, reward, term, trunc, info = env.step(_random_and_extreme(rng, (11,)))
         assert np.all(np.isfinite(obs)) and np.isfinite(reward)
         if term or trunc:
-            assert info["termination"] in ("success", "tipping", "cable_length",
-                                           *core.COLLISIONS)
+            ends.append(info)
             env.reset()
     env.close()
+    return ends
+
+
+def test_random_and_extreme_actions_in_pybullet_keep_the_state_finite():
+    for info in _extreme_rollout(BULLET, 300, seed=1):
+        assert info["termination"] in ("success", "tipping", "cable_length", *core.COLLISIONS)
 
 
 @pytest.mark.parametrize("env_id", [KINEMATIC, BULLET])
@@ -267,12 +275,4 @@ def test_human_render_mode_draws_into_a_matplotlib_window():
 @pytest.mark.slow
 @pytest.mark.parametrize("env_id", [KINEMATIC, BULLET])
 def test_ten_thousand_random_and_extreme_actions_in_one_env(env_id):
-    env = gym.make(env_id)
-    env.reset(seed=0)
-    rng = np.random.default_rng(2)
-    for _ in range(10_000):
-        obs, reward, term, trunc, _ = env.step(_random_and_extreme(rng, (11,)))
-        assert np.all(np.isfinite(obs)) and np.isfinite(reward)
-        if term or trunc:
-            env.reset()
-    env.close()
+    _extreme_rollout(env_id, 10_000, seed=2)
