@@ -11,11 +11,16 @@ Scenarios are the paper scenarios of seeds ``first_seed …`` (default 100000: d
 training use other seeds and generator-drawn scenarios). Per episode: outcome, collision, tipping,
 the bases' travelled path length [m], time to goal [s] (successes), average γ = γ_k + γ_s over the
 steps, and wall-clock compute [s] (planning plus every action's inference, not the simulation).
+
+Episodes run on the execution layer (:mod:`mcdpr_gym.execution`), one task per (agent, seed);
+``DIR/episodes.jsonl`` records each finished episode, so the same command run again resumes. An
+episode that raises is recorded with termination ``error`` and its message; the run goes on.
 """
 
 from __future__ import annotations
 
 import csv
+import functools
 import io
 import math
 import time
@@ -26,11 +31,13 @@ from typing import Any
 
 import numpy as np
 
+from mcdpr_gym.execution import run_journaled
+
 GOAL_TWIN = {"mcdpr_gym/MCDPR-v0": "mcdpr_gym/MCDPRGoal-v0",
              "mcdpr_gym/MCDPRKinematic-v0": "mcdpr_gym/MCDPRGoalKinematic-v0"}
 SB3_KINDS = ("ppo", "sac", "bc", "her")
 COLUMNS = ("agent", "seed", "termination", "success", "collision", "tipping", "steps",
-           "sim_time_s", "path_length_m", "gamma_avg", "compute_s")
+           "sim_time_s", "path_length_m", "gamma_avg", "compute_s", "error")
 
 
 @dataclass(frozen=True)
@@ -79,8 +86,11 @@ def _sb3_policy(spec: AgentSpec, env: Any) -> Callable[[Any], np.ndarray]:
 
 
 def _make(spec: AgentSpec, env_id: str, max_steps: int | None = None
-          ) -> tuple[Any, Callable[[Any], np.ndarray] | None]:
-    """The env of an agent and its policy (None: the env's expert acts)."""
+          ) -> tuple[Any, Callable[[int], Callable[[Any], np.ndarray]] | None]:
+    """The env of an agent and its policy maker: ``policy_for(seed)`` gives the episode of
+    ``seed`` its policy (the ``random`` agent draws from a generator seeded by the scenario
+    seed, so an episode does not depend on which episodes ran before it). None: the env's
+    expert acts."""
     import gymnasium as gym
 
     import mcdpr_gym  # noqa: F401
@@ -95,11 +105,14 @@ def _make(spec: AgentSpec, env_id: str, max_steps: int | None = None
     else:
         env = gym.make(env_id, **limit)
     if spec.kind == "random":
-        rng = np.random.default_rng(0)
-        return env, lambda obs: rng.uniform(-1, 1, 11).astype(np.float32)
+        def random_policy(seed: int) -> Callable[[Any], np.ndarray]:
+            rng = np.random.default_rng(seed)
+            return lambda obs: rng.uniform(-1, 1, 11).astype(np.float32)
+        return env, random_policy
     if spec.kind == "zero":
-        return env, lambda obs: np.zeros(11, dtype=np.float32)
-    return env, _sb3_policy(spec, env)
+        return env, lambda seed: lambda obs: np.zeros(11, dtype=np.float32)
+    policy = _sb3_policy(spec, env)
+    return env, lambda seed: policy
 
 
 def run_episode(env: Any, policy: Callable[[Any], np.ndarray] | None, seed: int
@@ -129,25 +142,60 @@ def run_episode(env: Any, policy: Callable[[Any], np.ndarray] | None, seed: int
     return {"seed": seed, "termination": end, "success": end == "success",
             "collision": end in COLLISIONS, "tipping": end == "tipping", "steps": steps,
             "sim_time_s": u.state["time"], "path_length_m": path,
-            "gamma_avg": float(np.mean(gammas)), "compute_s": compute}
+            "gamma_avg": float(np.mean(gammas)), "compute_s": compute, "error": ""}
+
+
+@dataclass(frozen=True)
+class EpisodeTask:
+    """One benchmark episode: an agent on the scenario of one seed (picklable)."""
+
+    agent: AgentSpec
+    seed: int
+    env_id: str
+    max_steps: int | None = None
+
+    @property
+    def spec(self) -> dict[str, Any]:
+        """The task's identity in the journal."""
+        return {"agent": self.agent.name, "kind": self.agent.kind, "arg": self.agent.arg,
+                "seed": self.seed, "env_id": self.env_id, "max_steps": self.max_steps}
+
+
+@functools.lru_cache(maxsize=4)
+def _agent(agent: AgentSpec, env_id: str, max_steps: int | None) -> tuple[Any, Any]:
+    """The env and policy maker a worker reuses for every episode of one agent."""
+    return _make(agent, env_id, max_steps)
+
+
+def run_task(task: EpisodeTask) -> dict[str, Any]:
+    """A worker's task: one episode, its row of :data:`COLUMNS`."""
+    env, policy_for = _agent(task.agent, task.env_id, task.max_steps)
+    policy = None if policy_for is None else policy_for(task.seed)
+    return {"agent": task.agent.name, **run_episode(env, policy, task.seed)}
+
+
+def error_row(task: EpisodeTask, message: str) -> dict[str, Any]:
+    """The row of an episode that raised: termination ``error``, the message in ``error``."""
+    return {"agent": task.agent.name, "seed": task.seed, "termination": "error",
+            "success": False, "collision": False, "tipping": False, "steps": 0,
+            "sim_time_s": math.nan, "path_length_m": math.nan, "gamma_avg": math.nan,
+            "compute_s": math.nan, "error": message}
 
 
 def run_benchmark(agents: Sequence[AgentSpec], seeds: Sequence[int], env_id: str,
-                  progress: bool = True, max_steps: int | None = None) -> list[dict[str, Any]]:
-    """Rows for every agent on every seed (``max_steps`` overrides the env's time limit)."""
-    from tqdm import tqdm
-
-    rows = []
-    bar = tqdm(total=len(agents) * len(seeds), desc="benchmark", unit="episode",
-               disable=not progress)
-    for spec in agents:
-        env, policy = _make(spec, env_id, max_steps)
-        for seed in seeds:
-            rows.append({"agent": spec.name, **run_episode(env, policy, int(seed))})
-            bar.update(1)
-        env.close()
-    bar.close()
-    return rows
+                  progress: bool = True, max_steps: int | None = None,
+                  journal: str | Path | None = None, backend: str = "local",
+                  jobs: int | None = 1, ray_address: str | None = None,
+                  chunk_size: int | None = None) -> list[dict[str, Any]]:
+    """Rows for every agent on every seed, agent-major (``max_steps`` overrides the env's time
+    limit). Episodes run on the execution layer (:func:`mcdpr_gym.execution.run_tasks`);
+    with a ``journal`` file, episodes already recorded there are not run again."""
+    tasks = [EpisodeTask(a, int(s), env_id, max_steps) for a in agents for s in seeds]
+    rows = run_journaled(run_task, tasks, [t.spec for t in tasks],
+                         lambda i, msg: error_row(tasks[i], msg), journal=journal,
+                         desc="benchmark", unit="episode", progress=progress, backend=backend,
+                         jobs=jobs, ray_address=ray_address, chunk_size=chunk_size)
+    return [{k: (math.nan if v is None else v) for k, v in r.items()} for r in rows]
 
 
 def _mean(values: Sequence[float]) -> float:

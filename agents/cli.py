@@ -7,7 +7,19 @@ import argparse
 import importlib
 from typing import Any
 
-from planners.cli import check_seed, check_writable_dir
+from planners.cli import (
+    add_execution_args,
+    check_execution_args,
+    check_seed,
+    check_writable_dir,
+    execution_label,
+)
+
+
+def _execution(args: argparse.Namespace) -> dict[str, Any]:
+    """The execution-layer keyword arguments of a command's flags."""
+    return {"backend": args.backend, "jobs": args.jobs, "ray_address": args.ray_address,
+            "chunk_size": args.chunk_size}
 
 
 def _check_episodes(args: argparse.Namespace) -> range:
@@ -34,13 +46,19 @@ def cmd_demos(args: argparse.Namespace) -> int:
     if "/" not in args.out or "-v" not in args.out.rsplit("/", 1)[-1]:
         raise ValueError(f"--out {args.out!r}: expected a Minari dataset id with a version, "
                          "e.g. mcdpr/paper/expert-v0")
+    check_execution_args(args)
     _need_learn_extra("minari", "h5py")
-    from agents.demos import collect_demos
+    from agents.demos import collect_demos, default_work_dir
 
+    work = check_writable_dir(args.work or str(default_work_dir(args.out)), "--work")
     st = collect_demos(args.out, seeds, env_id=args.env, planner=args.planner,
-                       expert_options={"time_limit": args.time_limit}, progress=not args.quiet)
+                       expert_options={"time_limit": args.time_limit}, progress=not args.quiet,
+                       work_dir=work, **_execution(args))
     print(f"mcdpr demos: wrote dataset {st.dataset_id}: {st.episodes} episodes, {st.steps} steps; "
           f"planner found a plan in {st.expert_successes}, goal reached in {st.goal_reached}")
+    for seed, error in st.errors.items():
+        print(f"  scenario {seed}: raised, not in the dataset: {error}")
+    print(f"  episode files and journal in {st.work_dir} ({execution_label(args)})")
     print(f"  load it with minari.load_dataset({st.dataset_id!r})")
     return 0
 
@@ -101,14 +119,16 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
 
     seeds = list(_check_episodes(args))
     agents = bm.parse_agents(args.agents)
+    check_execution_args(args)
     if any(a.kind in bm.SB3_KINDS for a in agents):
         _need_learn_extra()
     out = check_writable_dir(args.out, "--out")
     rows = bm.run_benchmark(agents, seeds, args.env, progress=not args.quiet,
-                            max_steps=args.max_episode_steps)
+                            max_steps=args.max_episode_steps, journal=out / "episodes.jsonl",
+                            **_execution(args))
     summ = bm.summary(rows)
     footer = (f"{args.env}, paper scenarios of seeds {seeds[0]}–{seeds[-1]} "
-              f"({len(seeds)} per agent).")
+              f"({len(seeds)} per agent), {execution_label(args)}.")
     table = bm.table_markdown(summ, footer)
     write_text_atomic(Path(out) / "episodes.csv", bm.rows_csv(rows))
     write_text_atomic(Path(out) / "table.md", table)
@@ -125,7 +145,8 @@ def add_commands(sub: Any) -> None:
                        description="Roll the planner expert in an env on the paper scenarios of "
                        "seeds S..S+N-1 and store the episodes as a Minari dataset (offline, under "
                        "$MINARI_DATASETS_PATH). Episodes whose planner found no plan are kept "
-                       "and flagged (infos['expert_success']).")
+                       "and flagged (infos['expert_success']). Each finished episode is saved "
+                       "in --work at once; the same command run again resumes.")
     p.add_argument("--episodes", type=int, required=True, metavar="N", help="episodes")
     p.add_argument("--out", required=True, metavar="DATASET_ID",
                    help="Minari dataset id, e.g. mcdpr/paper/expert-v0 (must not exist)")
@@ -134,7 +155,11 @@ def add_commands(sub: Any) -> None:
                    help="env id (default: the kinematic env; mcdpr_gym/MCDPR-v0 for PyBullet)")
     p.add_argument("--planner", default="adaptive-rrt", help="the expert's planner")
     p.add_argument("--time-limit", type=float, default=60.0, help="planning budget [s]")
+    p.add_argument("--work", default=None, metavar="DIR",
+                   help="episode files and journal, for resuming (default: "
+                   "runs/demos/<DATASET_ID with / as __>)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_execution_args(p)
     p.set_defaults(func=cmd_demos)
 
     p = sub.add_parser("train", help="train PPO, SAC or SAC+HER (stable-baselines3)",
@@ -187,6 +212,8 @@ def add_commands(sub: Any) -> None:
     p.add_argument("--env", default="mcdpr_gym/MCDPRKinematic-v0", help="env id")
     p.add_argument("--max-episode-steps", type=int, default=None, metavar="T",
                    help="override the registered time limit")
-    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder (its "
+                   "episodes.jsonl records finished episodes: the same command resumes)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_execution_args(p)
     p.set_defaults(func=cmd_benchmark)

@@ -8,16 +8,29 @@ expert and follows ``env.unwrapped.expert_action()`` to the end. Per step the in
 ``scenario_seed`` (constant over the episode): failed expert episodes are kept and flagged, not
 dropped. Datasets live under ``$MINARI_DATASETS_PATH`` (Minari's default otherwise) and are created
 and loaded offline.
+
+Episodes run on the execution layer (:mod:`mcdpr_gym.execution`: local processes or Ray), one
+task per scenario seed. Each finished episode is saved at once as ``WORK/episodes/SEED.npz`` and
+recorded in ``WORK/demos.jsonl``; the same command run again skips the recorded seeds, and the
+dataset is written from the episode files, in seed order, once every seed is done. ``WORK``
+defaults to ``runs/demos/<dataset id with / as __>``. A scenario whose episode raised is
+reported (and recorded) with its error; the dataset is written without it.
 """
 
 from __future__ import annotations
 
+import functools
+import json
 import warnings
 from collections.abc import Iterable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from mcdpr_gym.execution import run_journaled
+from mcdpr_gym.io import atomic_target
 
 DEFAULT_ENV = "mcdpr_gym/MCDPRKinematic-v0"
 
@@ -27,19 +40,47 @@ class DemoStats:
     """What a demonstration run produced."""
 
     dataset_id: str
-    episodes: int
+    episodes: int  # episodes in the dataset
     expert_successes: int  # episodes whose planner found a plan
     goal_reached: int  # episodes that ended in success
     steps: int
+    errors: dict[int, str] = field(default_factory=dict)  # scenario seed → error of its episode
+    work_dir: str = ""  # the episode files and the journal
 
 
-def _episode(env: Any, seed: int) -> tuple[Any, bool, bool]:
-    """One expert episode on the scenario of ``seed`` as a Minari ``EpisodeBuffer``."""
-    from minari.data_collector import EpisodeBuffer
+@dataclass(frozen=True)
+class DemoTask:
+    """One expert episode: the scenario seed, the env and the expert (all picklable)."""
 
+    seed: int
+    env_id: str
+    planner: str
+    options_json: str  # the expert's options as sorted JSON (hashable, for the env cache)
+    work_dir: str
+
+    @property
+    def spec(self) -> dict[str, Any]:
+        """The task's identity in the journal (the work folder is not part of it)."""
+        return {"seed": self.seed, "env_id": self.env_id, "planner": self.planner,
+                "expert_options": json.loads(self.options_json)}
+
+
+@functools.lru_cache(maxsize=4)
+def _expert_env(env_id: str, planner: str, options_json: str) -> Any:
+    """The env a worker reuses for every episode of one (env, expert)."""
+    import gymnasium as gym
+
+    import mcdpr_gym  # noqa: F401  (registers the envs)
+
+    return gym.make(env_id, expert=planner, expert_options=json.loads(options_json))
+
+
+def _episode(env: Any, seed: int) -> dict[str, Any]:
+    """One expert episode on the scenario of ``seed``: the arrays of a Minari episode
+    (``observations``, ``actions``, ``rewards``, ``terminations``, ``truncations`` and
+    ``info.<key>``) and whether the expert planned / reached the goal."""
     obs, _ = env.reset(seed=seed, options={"scenario_seed": seed})
-    expert = env.unwrapped.expert
-    plan = expert.plan
+    plan = env.unwrapped.expert.plan
     meta = {"expert_success": bool(plan.success),
             "plan_time_s": float(plan.timing.get("planning_time_s", np.nan)),
             "plan_nodes": int(plan.stats.get("nodes") or 0), "scenario_seed": int(seed)}
@@ -59,23 +100,56 @@ def _episode(env: Any, seed: int) -> tuple[Any, bool, bool]:
                 truncs[-1] = True
             break
     n = len(observations)
-    infos = {k: np.full(n, v) for k, v in meta.items()}
-    buf = EpisodeBuffer(id=None, seed=int(seed), observations=np.stack(observations),
-                        actions=np.stack(actions), rewards=rewards, terminations=terms,
-                        truncations=truncs, infos=infos)
-    return buf, bool(plan.success), reached
+    arrays = {"observations": np.stack(observations), "actions": np.stack(actions),
+              "rewards": np.asarray(rewards), "terminations": np.asarray(terms),
+              "truncations": np.asarray(truncs)}
+    arrays.update({f"info.{k}": np.full(n, v) for k, v in meta.items()})
+    return {"arrays": arrays, "expert_success": bool(plan.success), "reached": bool(reached)}
+
+
+def episode_path(work_dir: str | Path, seed: int) -> Path:
+    """Where the episode of ``seed`` is saved."""
+    return Path(work_dir) / "episodes" / f"{seed}.npz"
+
+
+def run_demo(task: DemoTask) -> dict[str, Any]:
+    """A worker's task: roll the expert on one scenario, save the episode file (atomically) and
+    return its journal row."""
+    env = _expert_env(task.env_id, task.planner, task.options_json)
+    ep = _episode(env, task.seed)
+    with atomic_target(episode_path(task.work_dir, task.seed)) as tmp, open(tmp, "wb") as fh:
+        np.savez_compressed(fh, **ep["arrays"])
+    return {"seed": task.seed, "expert_success": ep["expert_success"], "reached": ep["reached"],
+            "steps": len(ep["arrays"]["actions"]), "error": ""}
+
+
+def load_episode(path: str | Path, seed: int) -> Any:
+    """The Minari ``EpisodeBuffer`` of a saved episode file."""
+    from minari.data_collector import EpisodeBuffer
+
+    with np.load(path) as z:
+        infos = {k[len("info."):]: z[k] for k in z.files if k.startswith("info.")}
+        return EpisodeBuffer(id=None, seed=int(seed), observations=z["observations"],
+                             actions=z["actions"], rewards=z["rewards"].tolist(),
+                             terminations=z["terminations"].tolist(),
+                             truncations=z["truncations"].tolist(), infos=infos)
+
+
+def default_work_dir(dataset_id: str) -> Path:
+    """``runs/demos/<dataset id with / as __>``."""
+    return Path("runs") / "demos" / dataset_id.replace("/", "__")
 
 
 def collect_demos(dataset_id: str, seeds: Iterable[int], env_id: str = DEFAULT_ENV,
                   planner: str = "adaptive-rrt", expert_options: dict[str, Any] | None = None,
-                  progress: bool = True) -> DemoStats:
+                  progress: bool = True, work_dir: str | Path | None = None,
+                  backend: str = "local", jobs: int | None = 1, ray_address: str | None = None,
+                  chunk_size: int | None = None) -> DemoStats:
     """Roll the ``planner`` expert on the scenarios of ``seeds`` in ``env_id`` and write the
-    Minari dataset ``dataset_id`` (e.g. ``mcdpr/paper/expert-v0``; an existing id is refused)."""
-    import gymnasium as gym
+    Minari dataset ``dataset_id`` (e.g. ``mcdpr/paper/expert-v0``; an existing id is refused).
+    Resumable through ``work_dir``; the backend arguments are those of
+    :func:`mcdpr_gym.execution.run_tasks`."""
     import minari
-    from tqdm import tqdm
-
-    import mcdpr_gym  # noqa: F401  (registers the envs)
 
     if dataset_id in minari.list_local_datasets():
         raise ValueError(f"dataset {dataset_id!r}: already exists; delete it first "
@@ -83,13 +157,20 @@ def collect_demos(dataset_id: str, seeds: Iterable[int], env_id: str = DEFAULT_E
     seeds = [int(s) for s in seeds]
     if not seeds:
         raise ValueError("seeds: expected at least one scenario seed")
-    env = gym.make(env_id, expert=planner, expert_options=expert_options or {})
-    buffers, planned, reached = [], 0, 0
-    for seed in tqdm(seeds, desc="demos", unit="episode", disable=not progress):
-        buf, ok, done = _episode(env, seed)
-        buffers.append(buf)
-        planned += ok
-        reached += done
+    work = Path(work_dir) if work_dir is not None else default_work_dir(dataset_id)
+    options = json.dumps(expert_options or {}, sort_keys=True)
+    tasks = [DemoTask(s, env_id, planner, options, str(work)) for s in seeds]
+    rows = run_journaled(
+        run_demo, tasks, [t.spec for t in tasks],
+        lambda i, msg: {"seed": seeds[i], "expert_success": False, "reached": False,
+                        "steps": 0, "error": msg},
+        journal=work / "demos.jsonl", desc="demos", unit="episode", progress=progress,
+        backend=backend, jobs=jobs, ray_address=ray_address, chunk_size=chunk_size)
+    ok = [r for r in rows if not r["error"]]
+    if not ok:
+        raise ValueError(f"demos: every episode raised, no dataset written; first error: "
+                         f"{rows[0]['error']}")
+    buffers = [load_episode(episode_path(work, r["seed"]), r["seed"]) for r in ok]
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message=".*author_email.*")
         minari.create_dataset_from_buffers(
@@ -97,9 +178,9 @@ def collect_demos(dataset_id: str, seeds: Iterable[int], env_id: str = DEFAULT_E
             algorithm_name=f"{planner}-expert", author="mcdpr-gym (agents.demos)",
             code_permalink="agents/demos.py",
             description=f"The {planner} planner expert in {env_id} on paper scenarios "
-                        f"{seeds[0]}..{seeds[-1]} ({len(seeds)} episodes); infos flag episodes "
+                        f"{seeds[0]}..{seeds[-1]} ({len(ok)} episodes); infos flag episodes "
                         "without a plan (expert_success = False).",
             data_format="hdf5")
-    env.close()
-    return DemoStats(dataset_id, len(seeds), planned, reached,
-                     sum(len(b.rewards) for b in buffers))
+    return DemoStats(dataset_id, len(ok), sum(r["expert_success"] for r in ok),
+                     sum(r["reached"] for r in ok), sum(r["steps"] for r in ok),
+                     {r["seed"]: r["error"] for r in rows if r["error"]}, str(work))

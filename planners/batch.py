@@ -2,11 +2,12 @@
 
 :func:`run_one` plans one ``(planner, seed)`` pair and returns its row; it is a top-level function
 of a module without heavy top-level imports, so it works in ``spawn`` worker processes.
-:func:`run_batch` runs all pairs, in-process (``jobs = 1``) or in a process pool whose workers are
-single-threaded (``OMP_NUM_THREADS`` etc. = 1 in their environment before NumPy is imported).
-A run that raises is recorded as failed with the exception text; the batch goes on.
-With a ``journal`` file every finished row is appended to it at once (one JSON line, flushed), and
-runs already in it are not run again: a killed batch resumes where it stopped.
+:func:`run_batch` runs all pairs on the execution layer (:mod:`mcdpr_gym.execution`): in-process,
+in a local pool of single-threaded processes, or as Ray tasks. A run that raises is recorded as
+failed with the exception text; the batch goes on. With a ``journal`` file every finished row is
+appended to it at once (one JSON line, fsync-ed), and runs already in it are not run again: a
+killed batch resumes where it stopped. Every run's seed is its scenario's seed, so rows do not
+depend on the backend or the number of workers (planning times aside).
 
 The aggregation is pure: :func:`summarize` (rows → one :class:`PlannerSummary` per planner),
 :func:`pair_ratios` (summaries → ratios between planners of the same batch) and
@@ -18,21 +19,18 @@ Units: CPU and wall times in seconds, path lengths in metres, success rates in p
 
 from __future__ import annotations
 
-import contextlib
 import csv
 import io
-import json
 import math
 import os
 import platform
 import statistics
-import sys
 import time
-from collections.abc import Callable, Iterable, Iterator, Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+from mcdpr_gym.execution import Journal, one_line, run_journaled
 
 COLUMNS = ("planner", "seed", "success", "planning_time_s", "wall_time_s", "gamma_avg",
            "path_length", "nodes", "collision_checks", "iterations", "waypoints", "duration_s",
@@ -55,38 +53,11 @@ class RunSpec:
 
 # -- running ------------------------------------------------------------------------------
 
-def single_thread_env() -> None:
-    """Pool initializer: one BLAS/OpenMP thread per worker (effective before NumPy's import)."""
-    for name in THREAD_VARS:
-        os.environ[name] = "1"
-
-
-@contextlib.contextmanager
-def single_threaded_children() -> Iterator[None]:
-    """Set :data:`THREAD_VARS` to 1 in this process's environment while the block runs, so that
-    worker processes started in it inherit them before they import NumPy; restored after."""
-    saved = {name: os.environ.get(name) for name in THREAD_VARS}
-    single_thread_env()
-    try:
-        yield
-    finally:
-        for name, value in saved.items():
-            if value is None:
-                os.environ.pop(name, None)
-            else:
-                os.environ[name] = value
-
-
-def _one_line(text: str) -> str:
-    """``text`` with its line breaks replaced by spaces (one CSV cell, one log line)."""
-    return " ".join(str(text).split())
-
-
 def failed_row(spec: RunSpec, message: str) -> dict[str, Any]:
     """The row of a run that produced no plan at all (it raised, or its worker died)."""
     row: dict[str, Any] = dict.fromkeys(COLUMNS)
     row.update({"planner": spec.planner, "seed": spec.seed, "success": False,
-                "message": _one_line(message)})
+                "message": one_line(message)})
     for key in FLOAT_COLUMNS:
         row[key] = NAN
     return row
@@ -105,7 +76,7 @@ def plan_row(spec: RunSpec, plan: Any, cpu_s: float, wall_s: float) -> dict[str,
         "nodes": stats.get("nodes"), "collision_checks": stats.get("collision_checks"),
         "iterations": stats.get("iterations"), "waypoints": n_way,
         "duration_s": plan.duration if len(plan.trajectory["t"]) else NAN,
-        "message": _one_line(plan.message),
+        "message": one_line(plan.message),
     }
 
 
@@ -126,125 +97,32 @@ def run_one(spec: RunSpec) -> dict[str, Any]:
     return plan_row(spec, plan, cpu_s, wall_s)
 
 
-class _TextProgress:
-    """Fallback progress report on stderr when tqdm is not installed: one line per run."""
+def run_batch(specs: Sequence[RunSpec], jobs: int | None = 1, progress: bool = True,
+              journal: str | os.PathLike[str] | None = None, backend: str = "local",
+              ray_address: str | None = None, chunk_size: int | None = None
+              ) -> list[dict[str, Any]]:
+    """Rows of all ``specs``, in the order of ``specs`` whatever the backend and ``jobs`` (≥ 1;
+    1 = in-process on the local backend, None = every CPU available).
 
-    def __init__(self, total: int) -> None:
-        self.total, self.n = total, 0
-
-    def update(self, k: int = 1) -> None:
-        self.n += k
-        print(f"batch: {self.n}/{self.total} runs", file=sys.stderr, flush=True)
-
-    def close(self) -> None:
-        """Nothing to release."""
-
-
-def progress_bar(total: int) -> Any:
-    """A tqdm bar on stderr (or a plain-text fallback) counting ``total`` runs."""
-    try:
-        from tqdm import tqdm
-    except ModuleNotFoundError:
-        return _TextProgress(total)
-    return tqdm(total=total, file=sys.stderr, unit="run", desc="batch", dynamic_ncols=True)
-
-
-def _run_pool(specs: Sequence[RunSpec], jobs: int,
-              done: Callable[[RunSpec, dict[str, Any]], None]) -> None:
-    """Run ``specs`` in a ``spawn`` process pool of ``jobs`` single-threaded workers, handing
-    each row to ``done`` as it finishes."""
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor, as_completed
-
-    with single_threaded_children():
-        pool = ProcessPoolExecutor(max_workers=min(jobs, len(specs)),
-                                   mp_context=multiprocessing.get_context("spawn"),
-                                   initializer=single_thread_env)
-        try:
-            futures = {pool.submit(run_one, spec): spec for spec in specs}
-            for fut in as_completed(futures):
-                spec = futures[fut]
-                try:
-                    row = fut.result()
-                except Exception as exc:  # the worker died, or the row did not come back
-                    row = failed_row(spec, f"{type(exc).__name__}: {exc}")
-                done(spec, row)
-        except BaseException:
-            pool.shutdown(wait=False, cancel_futures=True)
-            raise
-        pool.shutdown()
-
-
-class Journal:
-    """Finished rows of a batch, one JSON line each (``{"spec": …, "row": …}``), appended and
-    flushed as they come; a truncated last line (a killed run) is ignored on reading."""
-
-    def __init__(self, path: str | os.PathLike[str]) -> None:
-        self.path = os.fspath(path)
-        self.rows: dict[RunSpec, dict[str, Any]] = {}
-        if os.path.exists(self.path):
-            with open(self.path, encoding="utf-8") as fh:
-                for line in fh:
-                    try:
-                        doc = json.loads(line)
-                        self.rows[RunSpec(**doc["spec"])] = doc["row"]
-                    except (ValueError, KeyError, TypeError):
-                        continue
-
-    def typed_rows(self) -> list[dict[str, Any]]:
-        """The recorded rows with NaN back in the float columns (JSON has no NaN)."""
-        return [_from_journal(r) for r in self.rows.values()]
-
-    def add(self, spec: RunSpec, row: dict[str, Any]) -> None:
-        self.rows[spec] = row
-        doc = {"spec": spec.__dict__, "row": {k: _json_value(v) for k, v in row.items()}}
-        with open(self.path, "a", encoding="utf-8") as fh:
-            fh.write(json.dumps(doc, allow_nan=False) + "\n")
-            fh.flush()
-            os.fsync(fh.fileno())
-
-
-def _json_value(value: Any) -> Any:
-    return None if isinstance(value, float) and not math.isfinite(value) else value
-
-
-def _from_journal(row: dict[str, Any]) -> dict[str, Any]:
-    return {k: (NAN if v is None and k in FLOAT_COLUMNS else v) for k, v in row.items()}
-
-
-def run_batch(specs: Sequence[RunSpec], jobs: int = 1,
-              progress: Callable[[int], Any] | None = progress_bar,
-              journal: str | os.PathLike[str] | None = None) -> list[dict[str, Any]]:
-    """Rows of all ``specs``, in the order of ``specs`` whatever ``jobs`` (≥ 1; 1 = in-process).
-
-    ``progress(total)`` makes an object with ``update(k)`` and ``close()``; ``None`` for none.
-    ``journal``: a file that records every finished row at once; specs already in it are not
-    run again (their recorded rows are returned).
+    ``progress``: a progress bar on stderr. ``journal``: a file that records every finished row
+    at once; specs already in it are not run again (their recorded rows are returned). The
+    backend arguments are those of :func:`mcdpr_gym.execution.run_tasks`.
     """
-    if jobs < 1:
-        raise ValueError(f"jobs = {jobs!r}: expected an integer ≥ 1")
-    book = Journal(journal) if journal is not None else None
-    done_rows = {s: _from_journal(book.rows[s]) for s in specs if book and s in book.rows}
-    todo = [s for s in specs if s not in done_rows]
-    bar = progress(len(todo)) if progress else None
+    rows = run_journaled(run_one, list(specs), [s.__dict__ for s in specs],
+                         lambda i, msg: failed_row(specs[i], msg), journal=journal,
+                         desc="batch", unit="run", progress=progress, backend=backend,
+                         jobs=jobs, ray_address=ray_address, chunk_size=chunk_size)
+    return [from_journal(r) for r in rows]
 
-    def done(spec: RunSpec, row: dict[str, Any]) -> None:
-        done_rows[spec] = row
-        if book is not None:
-            book.add(spec, row)
-        if bar is not None:
-            bar.update(1)
 
-    try:
-        if jobs == 1 or len(todo) <= 1:
-            for spec in todo:
-                done(spec, run_one(spec))
-        else:
-            _run_pool(todo, jobs, done)
-    finally:
-        if bar is not None:
-            bar.close()
-    return [done_rows[s] for s in specs]
+def read_journal(path: str | os.PathLike[str]) -> list[dict[str, Any]]:
+    """The typed rows recorded in a batch's ``runs.jsonl`` (NaN back in the float columns)."""
+    return [from_journal(r) for r in Journal(path).rows.values()]
+
+
+def from_journal(row: dict[str, Any]) -> dict[str, Any]:
+    """A row as recorded in a journal (NaN stored as null) with NaN back in the float columns."""
+    return {k: (NAN if v is None and k in FLOAT_COLUMNS else v) for k, v in row.items()}
 
 
 # -- rows and files -----------------------------------------------------------------------
@@ -396,12 +274,13 @@ def _num(value: float, fmt: str) -> str:
     return format(value, fmt) if math.isfinite(value) else "n/a"
 
 
-def machine_line(runs: int, time_limit: float, first_seed: int = 0, jobs: int = 1) -> str:
-    """The line under the tables: processor, CPU count, N, seeds, time limit [s] and jobs."""
+def machine_line(runs: int, time_limit: float, first_seed: int = 0,
+                 workers: str = "1 worker") -> str:
+    """The line under the tables: processor, CPU count, N, seeds, time limit [s], workers."""
     cpu = platform.processor() or platform.machine() or "unknown processor"
     return (f"Machine: {cpu}, {os.cpu_count()} CPUs (os.cpu_count()). N = {runs} scenarios per "
             f"planner (seeds {first_seed}–{first_seed + runs - 1}), time limit {time_limit:g} s, "
-            f"{jobs} job(s), each run single-threaded; CPU time from time.process_time().")
+            f"{workers}, each run single-threaded; CPU time from time.process_time().")
 
 
 def table_markdown(summaries: Sequence[PlannerSummary], ratios: Sequence[PairRatio],

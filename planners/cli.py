@@ -182,6 +182,42 @@ def check_output_file(path: str, flag: str) -> Path:
     return out
 
 
+def add_execution_args(p: argparse.ArgumentParser) -> None:
+    """``--backend``, ``--jobs``, ``--ray-address`` and ``--chunk-size`` (docs/scaling.md)."""
+    g = p.add_argument_group("execution (see docs/scaling.md)")
+    g.add_argument("--backend", choices=("local", "ray"), default="local",
+                   help="local: a process pool on this machine (default); ray: Ray tasks, "
+                   "on a local Ray or the cluster of --ray-address (pip install 'mcdpr-gym[ray]')")
+    g.add_argument("--jobs", type=int, default=None, metavar="J",
+                   help="workers (default: every CPU available; 1 = in this process). With "
+                   "--backend ray: the CPUs of the local Ray it starts")
+    g.add_argument("--ray-address", default=None, metavar="ADDR",
+                   help="connect to this Ray cluster (e.g. auto, or ray://head:10001) "
+                   "instead of starting a local one")
+    g.add_argument("--chunk-size", type=int, default=None, metavar="K",
+                   help="tasks per worker job (default: 1 locally; on Ray about 8 chunks per "
+                   "CPU, at most 16 tasks each)")
+
+
+def check_execution_args(args: argparse.Namespace) -> None:
+    """``ValueError`` naming the flag for bad execution flags (or Ray missing)."""
+    from mcdpr_gym.execution import check_backend
+
+    check_backend(args.backend, args.jobs, args.ray_address)
+    if args.chunk_size is not None and args.chunk_size < 1:
+        raise ValueError(f"--chunk-size = {args.chunk_size}: expected an integer ≥ 1")
+
+
+def execution_label(args: argparse.Namespace) -> str:
+    """``"2 local worker(s)"``, ``"ray at ADDR"``, … for the footer of a table."""
+    from mcdpr_gym.execution import available_cpus
+
+    if args.backend == "ray" and args.ray_address:
+        return f"Ray cluster at {args.ray_address}"
+    jobs = args.jobs or available_cpus()
+    return f"{jobs} {'Ray' if args.backend == 'ray' else 'local'} worker(s)"
+
+
 def _check_batch_args(args: argparse.Namespace) -> list[str]:
     """The planner names of a ``batch`` call; ``ValueError`` for any bad flag (the output
     locations included, so that a long batch cannot fail at the end)."""
@@ -189,8 +225,7 @@ def _check_batch_args(args: argparse.Namespace) -> list[str]:
 
     if args.runs < 1:
         raise ValueError(f"--runs = {args.runs}: expected an integer ≥ 1")
-    if args.jobs < 1:
-        raise ValueError(f"--jobs = {args.jobs}: expected an integer ≥ 1")
+    check_execution_args(args)
     check_seed(args.first_seed, "--first-seed")
     check_time_limit(args.time_limit)
     get_preset(args.preset)
@@ -215,10 +250,12 @@ def cmd_batch(args: argparse.Namespace) -> int:
     # seed-major: a batch stopped early still has every planner on the same seeds
     specs = [batch.RunSpec(p, s, args.time_limit, args.preset) for s in seeds for p in planners]
     out = Path(args.out)
-    rows = batch.run_batch(specs, jobs=args.jobs, journal=out / JOURNAL)
+    rows = batch.run_batch(specs, jobs=args.jobs, journal=out / JOURNAL, backend=args.backend,
+                           ray_address=args.ray_address, chunk_size=args.chunk_size)
     csv_path = write_text_atomic(out / "runs.csv", batch.rows_to_csv(rows))
     summaries = batch.summarize(rows, planners)
-    footer = batch.machine_line(args.runs, args.time_limit, args.first_seed, args.jobs)
+    footer = batch.machine_line(args.runs, args.time_limit, args.first_seed,
+                                execution_label(args))
     table = batch.table_markdown(summaries, batch.pair_ratios(summaries), footer)
     md_path = write_text_atomic(out / "table.md", table)
     print(table, end="")
@@ -273,15 +310,14 @@ def _add_plot(sub: Any) -> None:
 def _add_batch(sub: Any) -> None:
     p = sub.add_parser("batch", help="the paper's batch evaluation (Table 2)",
                        description="Run every planner on the same N seeded scenarios (seeds "
-                       "S0..S0+N-1), one single-threaded worker process per run, and write "
+                       "S0..S0+N-1), each run single-threaded, on a local process pool or Ray "
+                       "(--backend), and write "
                        "DIR/runs.csv and DIR/table.md. Each finished run is recorded in "
                        "DIR/runs.jsonl at once; the same command run again skips the runs "
                        "recorded there, so an interrupted batch resumes.")
     p.add_argument("--runs", type=int, required=True, metavar="N", help="scenarios per planner")
     p.add_argument("--planners", required=True, metavar="A,B,...",
                    help="comma-separated planner names")
-    p.add_argument("--jobs", type=int, default=1, metavar="J",
-                   help="worker processes (default: 1 = in-process, no pool)")
     p.add_argument("--time-limit", type=float, default=DEFAULT_TIME_LIMIT, metavar="S",
                    help=f"planning budget per run [s] (default: {DEFAULT_TIME_LIMIT:g})")
     p.add_argument("--first-seed", type=int, default=0, metavar="S0",
@@ -290,6 +326,7 @@ def _add_batch(sub: Any) -> None:
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
     p.add_argument("--arena-db", metavar="FILE.db", help="also write the runs as a Planner Arena "
                    "(OMPL benchmark) database")
+    add_execution_args(p)
     p.set_defaults(func=cmd_batch)
 
 

@@ -7,6 +7,7 @@ which every planner has finished, with the ratios of the first planner against t
 from __future__ import annotations
 
 import argparse
+import json
 from collections import Counter
 
 from planners import batch
@@ -16,15 +17,17 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("journal", help="a batch's runs.jsonl")
     args = ap.parse_args()
-    book = batch.Journal(args.journal)
-    rows = book.typed_rows()
+    from mcdpr_gym.execution import Journal
+
+    book = Journal(args.journal)
+    rows = batch.read_journal(args.journal)
     planners = list(dict.fromkeys(r["planner"] for r in rows))
     count = Counter(r["seed"] for r in rows)
     seeds = sorted(s for s, n in count.items() if n == len(planners))
     rows = [r for r in rows if r["seed"] in seeds]
     summaries = batch.summarize(rows, planners)
     ratios = [r for r in batch.pair_ratios(summaries) if r.a == planners[0]]
-    limits = {spec.time_limit for spec in book.rows}
+    limits = {json.loads(key)["time_limit"] for key in book.rows}
     footer = (f"{len(seeds)} scenarios on which all {len(planners)} planners finished (seeds "
               f"{seeds[0]}–{seeds[-1]}), time limit {', '.join(f'{t:g}' for t in limits)} s.")
     print(batch.table_markdown(summaries, ratios, footer), end="")

@@ -23,7 +23,8 @@ def dataset(tmp_path_factory):
     import os
 
     os.environ["MINARI_DATASETS_PATH"] = str(tmp_path_factory.mktemp("minari"))
-    stats = collect_demos("mcdpr/test/expert-v0", [2, 8], progress=False)
+    stats = collect_demos("mcdpr/test/expert-v0", [2, 8], progress=False,
+                          work_dir=tmp_path_factory.mktemp("demo-work"))
     return stats
 
 
@@ -98,3 +99,25 @@ def test_benchmark_writes_table_csv_and_plots(dataset, tmp_path, capsys):
     assert main(["benchmark", "--agents", "ppo=missing.zip", "--episodes", "1",
                  "--out", str(out)]) == 2
     assert "no model file" in capsys.readouterr().err
+
+
+def test_demos_do_not_depend_on_workers_and_resume_from_the_work_folder(dataset, tmp_path):
+    work = tmp_path / "work"
+    again = collect_demos("mcdpr/test/expert-v1", [2, 8], progress=False, work_dir=work, jobs=2)
+    assert (again.episodes, again.steps, again.errors) == (2, dataset.steps, {})
+    first, second = (list(minari.load_dataset(d).iterate_episodes())
+                     for d in (dataset.dataset_id, again.dataset_id))
+    for a, b in zip(first, second, strict=True):
+        np.testing.assert_array_equal(a.observations, b.observations)
+        np.testing.assert_array_equal(a.actions, b.actions)
+    files = sorted(p.name for p in (work / "episodes").iterdir())
+    assert files == ["2.npz", "8.npz"] and len((work / "demos.jsonl").read_text().splitlines()) == 2
+    import agents.demos as demos_module
+
+    real = demos_module.run_demo
+    demos_module.run_demo = lambda task: pytest.fail(f"seed {task.seed} planned again")
+    try:  # every seed is recorded: the dataset is rebuilt from the episode files alone
+        resumed = collect_demos("mcdpr/test/expert-v2", [2, 8], progress=False, work_dir=work)
+    finally:
+        demos_module.run_demo = real
+    assert resumed.steps == dataset.steps

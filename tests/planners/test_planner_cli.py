@@ -16,16 +16,15 @@ import time
 
 import pytest
 
+from mcdpr_gym.execution import THREAD_VARS, single_threaded_children
 from planners.batch import (
     COLUMNS,
-    THREAD_VARS,
     RunSpec,
     pair_ratios,
     parse_row,
     rows_to_csv,
     run_batch,
     run_one,
-    single_threaded_children,
     summarize,
     table_markdown,
 )
@@ -216,7 +215,7 @@ def test_a_raising_run_is_recorded_as_failed():
     row = run_one(RunSpec("no-such-planner", 0, 1.0))
     assert row["success"] is False and "no-such-planner" in row["message"]
     assert math.isnan(row["planning_time_s"])
-    rows = run_batch([RunSpec("x", 0, 1.0), RunSpec("y", 0, 1.0)], jobs=1, progress=None)
+    rows = run_batch([RunSpec("x", 0, 1.0), RunSpec("y", 0, 1.0)], jobs=1, progress=False)
     assert [r["planner"] for r in rows] == ["x", "y"]
     assert all(not r["success"] and "ValueError" in r["message"] for r in rows)
 
@@ -298,7 +297,7 @@ def test_csv_round_trip():
 def test_batch_journal_resumes_without_running_recorded_runs_again(tmp_path):
     journal = tmp_path / "runs.jsonl"
     specs = [RunSpec("no-such-planner", s, 1.0) for s in range(3)]
-    first = run_batch(specs[:2], jobs=1, progress=None, journal=journal)
+    first = run_batch(specs[:2], jobs=1, progress=False, journal=journal)
     with open(journal, "a", encoding="utf-8") as fh:
         fh.write('{"spec": {"planner": "no-such-pl')  # a run killed while writing its line
     calls = []
@@ -307,7 +306,7 @@ def test_batch_journal_resumes_without_running_recorded_runs_again(tmp_path):
     real = batch_module.run_one
     batch_module.run_one = lambda spec: calls.append(spec) or real(spec)
     try:
-        rows = run_batch(specs, jobs=1, progress=None, journal=journal)
+        rows = run_batch(specs, jobs=1, progress=False, journal=journal)
     finally:
         batch_module.run_one = real
     assert calls == [specs[2]]  # only the missing run

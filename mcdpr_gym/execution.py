@@ -1,0 +1,305 @@
+"""One execution layer for the long commands: ``mcdpr batch``, ``demos`` and ``benchmark``.
+
+:func:`run_tasks` maps a function over independent tasks and yields ``(index, result)`` pairs as
+the tasks finish, on one of two backends:
+
+* ``local`` (default): ``jobs`` single-threaded worker processes (``spawn``) of a
+  :class:`~concurrent.futures.ProcessPoolExecutor`, ``jobs`` = the CPUs this process may use by
+  default; ``jobs = 1`` runs the tasks in this process, one after the other.
+* ``ray``: one Ray task per chunk of tasks (``num_cpus = 1`` each), on a local Ray instance of
+  ``jobs`` CPUs, or on the cluster at ``ray_address`` (``"auto"``: the one this machine belongs
+  to). Chunks come back as they finish (``ray.wait``), so a long run streams its results.
+
+A task that raises does not stop the run: its result is a :class:`TaskError` with the exception's
+type and text. Results never depend on the backend, the number of workers or the chunking: every
+task carries its own seed (one scenario seed per task), and workers are single-threaded
+(:data:`THREAD_VARS` = 1 before NumPy is imported).
+
+:class:`Journal` is the resume record shared by the commands: one JSON line per finished task,
+appended and fsync-ed as results arrive; a command run again skips the tasks recorded there.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import math
+import os
+import sys
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+BACKENDS = ("local", "ray")
+THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+@dataclass(frozen=True)
+class TaskError:
+    """The result of a task that raised: ``"TypeName: message"`` on one line."""
+
+    message: str
+
+
+def available_cpus() -> int:
+    """CPUs this process may run on (its affinity mask where the OS has one)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # macOS, Windows
+        return os.cpu_count() or 1
+
+
+def check_backend(backend: str, jobs: int | None, ray_address: str | None = None) -> None:
+    """``ValueError`` naming the flag for an unknown backend, ``jobs < 1``, an address without
+    Ray, or a Ray backend without the ``ray`` package."""
+    if backend not in BACKENDS:
+        raise ValueError(f"--backend {backend!r}: expected one of {', '.join(BACKENDS)}")
+    if jobs is not None and jobs < 1:
+        raise ValueError(f"--jobs = {jobs}: expected an integer ≥ 1")
+    if ray_address is not None and backend != "ray":
+        raise ValueError("--ray-address: only with --backend ray")
+    if backend == "ray":
+        try:
+            import ray  # noqa: F401
+        except ModuleNotFoundError:
+            raise ValueError("--backend ray: the ray package is not installed; "
+                             "pip install 'mcdpr-gym[ray]'") from None
+
+
+def single_thread_env() -> None:
+    """One BLAS/OpenMP thread in this process (effective before NumPy's import)."""
+    for name in THREAD_VARS:
+        os.environ[name] = "1"
+
+
+@contextlib.contextmanager
+def single_threaded_children() -> Iterator[None]:
+    """Set :data:`THREAD_VARS` to 1 in this process's environment while the block runs, so that
+    worker processes started in it inherit them before they import NumPy; restored after."""
+    saved = {name: os.environ.get(name) for name in THREAD_VARS}
+    single_thread_env()
+    try:
+        yield
+    finally:
+        for name, value in saved.items():
+            if value is None:
+                os.environ.pop(name, None)
+            else:
+                os.environ[name] = value
+
+
+def one_line(text: str) -> str:
+    """``text`` with its line breaks replaced by spaces (one CSV cell, one log line)."""
+    return " ".join(str(text).split())
+
+
+def guarded(fn: Callable[[Any], Any], task: Any) -> Any:
+    """``fn(task)``, or a :class:`TaskError` if it raised."""
+    try:
+        return fn(task)
+    except Exception as exc:
+        return TaskError(one_line(f"{type(exc).__name__}: {exc}"))
+
+
+def run_chunk(fn: Callable[[Any], Any], chunk: Sequence[tuple[int, Any]]
+              ) -> list[tuple[int, Any]]:
+    """``(index, guarded(fn, task))`` for every ``(index, task)`` of ``chunk`` (a worker's job)."""
+    return [(i, guarded(fn, task)) for i, task in chunk]
+
+
+def chunks(tasks: Sequence[Any], size: int) -> list[list[tuple[int, Any]]]:
+    """``tasks`` with their indices, in consecutive chunks of ``size`` (≥ 1)."""
+    indexed = list(enumerate(tasks))
+    return [indexed[k:k + size] for k in range(0, len(indexed), size)]
+
+
+def default_chunk_size(n_tasks: int, workers: int) -> int:
+    """About eight chunks per worker, at most 16 tasks each (small chunks lose little when a
+    run is killed; larger ones amortise Ray's per-task overhead on long runs)."""
+    return max(1, min(16, math.ceil(n_tasks / (8 * max(1, workers)))))
+
+
+def run_tasks(fn: Callable[[Any], Any], tasks: Sequence[Any], backend: str = "local",
+              jobs: int | None = None, ray_address: str | None = None,
+              chunk_size: int | None = None) -> Iterator[tuple[int, Any]]:
+    """Yield ``(index, fn(tasks[index]))`` — a :class:`TaskError` for a task that raised — as the
+    tasks finish (any order). ``fn`` and the tasks must be picklable (a module-level function,
+    plain data). ``jobs``: workers (default: the CPUs available; ignored with ``ray_address``,
+    where the cluster decides). ``chunk_size``: tasks per worker job (default 1 locally,
+    :func:`default_chunk_size` on Ray)."""
+    check_backend(backend, jobs, ray_address)
+    if not tasks:
+        return
+    if backend == "ray":
+        yield from _run_ray(fn, tasks, jobs, ray_address, chunk_size)
+        return
+    jobs = jobs or available_cpus()
+    if jobs == 1 or len(tasks) == 1:
+        for i, task in enumerate(tasks):
+            yield i, guarded(fn, task)
+        return
+    yield from _run_pool(fn, tasks, jobs, chunk_size or 1)
+
+
+def _run_pool(fn: Callable[[Any], Any], tasks: Sequence[Any], jobs: int, size: int
+              ) -> Iterator[tuple[int, Any]]:
+    """The local backend: a ``spawn`` pool of ``jobs`` single-threaded processes. A worker that
+    dies (a crash, not an exception) fails the tasks of its chunk and of every chunk not yet
+    finished, each with the pool's error."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    with single_threaded_children():
+        pool = ProcessPoolExecutor(max_workers=min(jobs, len(tasks)),
+                                   mp_context=multiprocessing.get_context("spawn"),
+                                   initializer=single_thread_env)
+        try:
+            futures = {pool.submit(run_chunk, fn, c): c for c in chunks(tasks, size)}
+            for fut in as_completed(futures):
+                try:
+                    yield from fut.result()
+                except Exception as exc:  # the worker died, or its result did not come back
+                    err = TaskError(one_line(f"{type(exc).__name__}: {exc}"))
+                    yield from ((i, err) for i, _ in futures[fut])
+        finally:
+            pool.shutdown(wait=False, cancel_futures=True)
+
+
+def _run_ray(fn: Callable[[Any], Any], tasks: Sequence[Any], jobs: int | None,
+             address: str | None, size: int | None) -> Iterator[tuple[int, Any]]:
+    """The Ray backend: one task per chunk, results streamed back with ``ray.wait``. A Ray it
+    started itself is shut down at the end; one already initialised is left running."""
+    import ray
+
+    started = not ray.is_initialized()
+    if started:
+        kwargs: dict[str, Any] = {"address": address} if address else {
+            "num_cpus": jobs or available_cpus(), "include_dashboard": False}
+        ray.init(**kwargs, log_to_driver=False, configure_logging=False,
+                 runtime_env={"env_vars": dict.fromkeys(THREAD_VARS, "1")})
+    pending: dict[Any, list[tuple[int, Any]]] = {}
+    try:
+        workers = int(ray.cluster_resources().get("CPU", 1))
+        remote = ray.remote(num_cpus=1, max_retries=0)(run_chunk)
+        fn_ref = ray.put(fn)
+        for c in chunks(tasks, size or default_chunk_size(len(tasks), workers)):
+            pending[remote.remote(fn_ref, c)] = c
+        while pending:
+            ready, _ = ray.wait(list(pending), num_returns=1)
+            for ref in ready:
+                chunk = pending.pop(ref)
+                try:
+                    yield from ray.get(ref)
+                except Exception as exc:  # the worker process died (RayTaskError is caught in it)
+                    err = TaskError(one_line(f"{type(exc).__name__}: {exc}"))
+                    yield from ((i, err) for i, _ in chunk)
+    finally:
+        for ref in pending:  # a run stopped early: drop what has not finished
+            ray.cancel(ref, force=True)
+        if started:
+            ray.shutdown()
+
+
+# -- progress and resume ------------------------------------------------------------------
+
+class _TextProgress:
+    """Fallback progress report on stderr when tqdm is not installed: one line per task."""
+
+    def __init__(self, total: int, desc: str) -> None:
+        self.total, self.n, self.desc = total, 0, desc
+
+    def update(self, k: int = 1) -> None:
+        self.n += k
+        print(f"{self.desc}: {self.n}/{self.total}", file=sys.stderr, flush=True)
+
+    def close(self) -> None:
+        """Nothing to release."""
+
+
+def progress_bar(total: int, desc: str = "batch", unit: str = "run",
+                 disable: bool = False) -> Any:
+    """A tqdm bar on stderr (or a plain-text fallback) counting ``total`` tasks."""
+    try:
+        from tqdm import tqdm
+    except ModuleNotFoundError:
+        return _TextProgress(total, desc)
+    return tqdm(total=total, file=sys.stderr, unit=unit, desc=desc, dynamic_ncols=True,
+                disable=disable)
+
+
+def spec_key(spec: dict[str, Any]) -> str:
+    """The canonical text of a task's spec (sorted JSON), the journal's key."""
+    return json.dumps(spec, sort_keys=True, allow_nan=False)
+
+
+def json_value(value: Any) -> Any:
+    """``value`` as JSON can hold it: NaN and infinities become None."""
+    return None if isinstance(value, float) and not math.isfinite(value) else value
+
+
+class Journal:
+    """Finished tasks of a run, one JSON line each (``{"spec": {...}, "row": {...}}``), appended
+    and fsync-ed as they come; a truncated last line (a killed run) is ignored on reading. Specs
+    are plain JSON dicts; NaN values are stored as null."""
+
+    def __init__(self, path: str | os.PathLike[str]) -> None:
+        self.path = os.fspath(path)
+        self.rows: dict[str, dict[str, Any]] = {}
+        if os.path.exists(self.path):
+            with open(self.path, encoding="utf-8") as fh:
+                for line in fh:
+                    try:
+                        doc = json.loads(line)
+                        self.rows[spec_key(doc["spec"])] = doc["row"]
+                    except (ValueError, KeyError, TypeError):
+                        continue
+
+    def __contains__(self, spec: dict[str, Any]) -> bool:
+        return spec_key(spec) in self.rows
+
+    def get(self, spec: dict[str, Any]) -> dict[str, Any]:
+        """The recorded row of ``spec`` (``KeyError`` if none)."""
+        return self.rows[spec_key(spec)]
+
+    def add(self, spec: dict[str, Any], row: dict[str, Any]) -> None:
+        """Record ``row`` as the result of ``spec``, on disk at once."""
+        clean = {k: json_value(v) for k, v in row.items()}
+        self.rows[spec_key(spec)] = clean
+        os.makedirs(os.path.dirname(os.path.abspath(self.path)), exist_ok=True)
+        with open(self.path, "a", encoding="utf-8") as fh:
+            fh.write(json.dumps({"spec": spec, "row": clean}, allow_nan=False) + "\n")
+            fh.flush()
+            os.fsync(fh.fileno())
+
+
+def run_journaled(fn: Callable[[Any], Any], tasks: Sequence[Any], specs: Sequence[dict[str, Any]],
+                  failed: Callable[[int, str], dict[str, Any]],
+                  journal: str | os.PathLike[str] | None = None, desc: str = "batch",
+                  unit: str = "run", progress: bool = True, backend: str = "local",
+                  jobs: int | None = None, ray_address: str | None = None,
+                  chunk_size: int | None = None) -> list[dict[str, Any]]:
+    """Rows of all ``tasks`` (``fn(task)`` is a row dict), in the order of ``tasks``.
+
+    ``specs[i]`` is the JSON identity of ``tasks[i]`` in the ``journal`` file: tasks already
+    recorded there are not run again and their recorded rows are returned (NaN as None); every
+    new row is recorded as soon as it arrives. A task that raised gets ``failed(i, message)``.
+    The backend arguments are those of :func:`run_tasks`."""
+    if len(specs) != len(tasks):
+        raise ValueError(f"specs: {len(specs)} for {len(tasks)} tasks, expected one per task")
+    book = Journal(journal) if journal is not None else None
+    rows: list[dict[str, Any] | None] = [
+        book.get(s) if book is not None and s in book else None for s in specs]
+    todo = [i for i, r in enumerate(rows) if r is None]
+    bar = progress_bar(len(todo), desc, unit, disable=not progress)
+    try:
+        for k, result in run_tasks(fn, [tasks[i] for i in todo], backend, jobs, ray_address,
+                                   chunk_size):
+            i = todo[k]
+            row = failed(i, result.message) if isinstance(result, TaskError) else result
+            rows[i] = row
+            if book is not None:
+                book.add(specs[i], row)
+            bar.update(1)
+    finally:
+        bar.close()
+    return rows  # type: ignore[return-value]  (every slot is filled)
