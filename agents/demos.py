@@ -10,8 +10,9 @@ dropped. Datasets live under ``$MINARI_DATASETS_PATH`` (Minari's default otherwi
 and loaded offline.
 
 Episodes run on the execution layer (:mod:`mcdpr_gym.execution`: local processes or Ray), one
-task per scenario seed. Each finished episode is saved at once as ``WORK/episodes/SEED.npz`` and
-recorded in ``WORK/demos.jsonl``; the same command run again skips the recorded seeds, and the
+task per scenario seed. Each finished episode comes back to this process, is saved at once as
+``WORK/episodes/SEED.npz`` and recorded in ``WORK/demos.jsonl`` (so on a cluster nothing needs a
+shared file system); the same command run again skips the recorded seeds, and the
 dataset is written from the episode files, in seed order, once every seed is done. ``WORK``
 defaults to ``runs/demos/<dataset id with / as __>``. A scenario whose episode raised is
 reported (and recorded) with its error; the dataset is written without it.
@@ -30,7 +31,7 @@ from typing import Any
 import numpy as np
 
 from mcdpr_gym.execution import run_journaled
-from mcdpr_gym.io import atomic_target
+from mcdpr_gym.io import write_npz_atomic
 
 DEFAULT_ENV = "mcdpr_gym/MCDPRKinematic-v0"
 
@@ -56,11 +57,10 @@ class DemoTask:
     env_id: str
     planner: str
     options_json: str  # the expert's options as sorted JSON (hashable, for the env cache)
-    work_dir: str
 
     @property
     def spec(self) -> dict[str, Any]:
-        """The task's identity in the journal (the work folder is not part of it)."""
+        """The task's identity in the journal."""
         return {"seed": self.seed, "env_id": self.env_id, "planner": self.planner,
                 "expert_options": json.loads(self.options_json)}
 
@@ -113,14 +113,19 @@ def episode_path(work_dir: str | Path, seed: int) -> Path:
 
 
 def run_demo(task: DemoTask) -> dict[str, Any]:
-    """A worker's task: roll the expert on one scenario, save the episode file (atomically) and
-    return its journal row."""
+    """A worker's task: roll the expert on one scenario; the episode's arrays and its row."""
     env = _expert_env(task.env_id, task.planner, task.options_json)
     ep = _episode(env, task.seed)
-    with atomic_target(episode_path(task.work_dir, task.seed)) as tmp, open(tmp, "wb") as fh:
-        np.savez_compressed(fh, **ep["arrays"])
     return {"seed": task.seed, "expert_success": ep["expert_success"], "reached": ep["reached"],
-            "steps": len(ep["arrays"]["actions"]), "error": ""}
+            "steps": len(ep["arrays"]["actions"]), "error": "", "arrays": ep["arrays"]}
+
+
+def save_episode(work_dir: str | Path, result: dict[str, Any]) -> dict[str, Any]:
+    """Write the arrays of a :func:`run_demo` result to its episode file (atomically, in the
+    driver's work folder, wherever the worker ran); the row without them."""
+    row = {k: v for k, v in result.items() if k != "arrays"}
+    write_npz_atomic(episode_path(work_dir, row["seed"]), result["arrays"])
+    return row
 
 
 def load_episode(path: str | Path, seed: int) -> Any:
@@ -159,13 +164,14 @@ def collect_demos(dataset_id: str, seeds: Iterable[int], env_id: str = DEFAULT_E
         raise ValueError("seeds: expected at least one scenario seed")
     work = Path(work_dir) if work_dir is not None else default_work_dir(dataset_id)
     options = json.dumps(expert_options or {}, sort_keys=True)
-    tasks = [DemoTask(s, env_id, planner, options, str(work)) for s in seeds]
+    tasks = [DemoTask(s, env_id, planner, options) for s in seeds]
     rows = run_journaled(
         run_demo, tasks, [t.spec for t in tasks],
         lambda i, msg: {"seed": seeds[i], "expert_success": False, "reached": False,
                         "steps": 0, "error": msg},
         journal=work / "demos.jsonl", desc="demos", unit="episode", progress=progress,
-        backend=backend, jobs=jobs, ray_address=ray_address, chunk_size=chunk_size)
+        backend=backend, jobs=jobs, ray_address=ray_address, chunk_size=chunk_size,
+        arrived=lambda i, result: save_episode(work, result))
     ok = [r for r in rows if not r["error"]]
     if not ok:
         raise ValueError(f"demos: every episode raised, no dataset written; first error: "

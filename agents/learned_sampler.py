@@ -16,6 +16,7 @@ configurations ``(4, 2)`` of successful expert plans, conditioned on the scenari
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -93,11 +94,13 @@ class CVAE:
     def save(self, path: str | Path) -> Path:
         import torch
 
+        from mcdpr_gym.io import atomic_target
+
         path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        torch.save({"cond_dim": self.cond_dim, "hidden": self.hidden, "latent": self.latent,
-                    "encoder": self.encoder.state_dict(),
-                    "decoder": self.decoder.state_dict()}, path)
+        with atomic_target(path) as tmp:
+            torch.save({"cond_dim": self.cond_dim, "hidden": self.hidden, "latent": self.latent,
+                        "encoder": self.encoder.state_dict(),
+                        "decoder": self.decoder.state_dict()}, tmp)
         return path
 
     @classmethod
@@ -170,3 +173,109 @@ class LearnedSampler:
             pick = self.pool()[rng.integers(POOL)]
             return np.clip(pick, ctx.lower, ctx.upper)
         return self.fallback.sample(rng, ctx)
+
+
+# -- training data on the execution layer ---------------------------------------------------
+
+@dataclass(frozen=True)
+class PlanTask:
+    """One training plan: the adaptive planner on the paper scenario of ``seed``."""
+
+    seed: int
+    time_limit: float  # planning budget [s]
+
+    @property
+    def spec(self) -> dict[str, Any]:
+        """The task's identity in the journal."""
+        return {"seed": self.seed, "time_limit": self.time_limit}
+
+
+def run_plan_task(task: PlanTask) -> dict[str, Any]:
+    """A worker's task: plan one scenario; the row and, for a successful plan, its samples."""
+    from mcdpr_gym.scenario import scenario_from_seed
+    from planners.collaborative import plan_scenario
+
+    plan = plan_scenario(scenario_from_seed(task.seed), seed=task.seed,
+                         time_limit=task.time_limit)
+    row: dict[str, Any] = {"seed": task.seed, "success": bool(plan.success), "error": ""}
+    if plan.success:
+        x, c = plan_samples(plan)
+        row["arrays"] = {"x": x, "c": c}
+    return row
+
+
+def collect_plan_samples(seeds: list[int], work_dir: str | Path, time_limit: float = 10.0,
+                         progress: bool = True, **execution: Any
+                         ) -> tuple[np.ndarray, np.ndarray, int]:
+    """The CVAE's training data from adaptive plans of ``seeds``: ``(x, c, successful plans)``.
+    Plans run on the execution layer (``execution``: the backend arguments of
+    :func:`mcdpr_gym.execution.run_tasks`); each successful plan's samples are saved as
+    ``WORK/plans/SEED.npz`` and every run recorded in ``WORK/plans.jsonl``, so a second call with
+    the same ``work_dir`` plans nothing again."""
+    from mcdpr_gym.execution import run_journaled
+    from mcdpr_gym.io import write_npz_atomic
+
+    work = Path(work_dir)
+
+    def arrived(i: int, result: dict[str, Any]) -> dict[str, Any]:
+        arrays = result.pop("arrays", None)
+        if arrays is not None:
+            write_npz_atomic(work / "plans" / f"{result['seed']}.npz", arrays)
+        return result
+
+    tasks = [PlanTask(int(s), float(time_limit)) for s in seeds]
+    rows = run_journaled(run_plan_task, tasks, [t.spec for t in tasks],
+                         lambda i, msg: {"seed": tasks[i].seed, "success": False, "error": msg},
+                         journal=work / "plans.jsonl", desc="training plans", unit="plan",
+                         progress=progress, arrived=arrived, **execution)
+    xs, cs = [], []
+    for r in rows:
+        if r["success"]:
+            with np.load(work / "plans" / f"{r['seed']}.npz") as z:
+                xs.append(z["x"])
+                cs.append(z["c"])
+    if not xs:
+        raise ValueError(f"seeds {seeds[0]}..{seeds[-1]}: no successful plan to train on")
+    return np.concatenate(xs), np.concatenate(cs), len(xs)
+
+
+@dataclass(frozen=True)
+class EvalTask:
+    """One held-out run: the planner with the CVAE at ``model_path`` mixed in with ``lam``
+    (``lam = 0``: the plain adaptive planner) on the paper scenario of ``seed``."""
+
+    seed: int
+    lam: float
+    model_path: str
+    time_limit: float  # planning budget [s]
+
+    @property
+    def spec(self) -> dict[str, Any]:
+        """The task's identity in the journal."""
+        return {"seed": self.seed, "lam": self.lam, "model": self.model_path,
+                "time_limit": self.time_limit}
+
+
+@functools.lru_cache(maxsize=2)
+def _cached_model(path: str) -> CVAE:
+    return CVAE.load(path)
+
+
+def run_eval_task(task: EvalTask) -> dict[str, Any]:
+    """A worker's task: plan one held-out scenario; success, whole-plan CPU time [s] (model
+    loading excluded, the decoder's pool included), RRT time [s], base checks and nodes."""
+    import time
+
+    from mcdpr_gym.scenario import scenario_from_seed
+    from planners.collaborative import plan_scenario
+
+    scn = scenario_from_seed(task.seed)
+    sampler = (LearnedSampler(_cached_model(task.model_path), scn, lam=task.lam)
+               if task.lam > 0 else None)
+    cpu0 = time.process_time()
+    plan = plan_scenario(scn, seed=task.seed, time_limit=task.time_limit, sampler=sampler)
+    return {"seed": task.seed, "lam": task.lam, "success": bool(plan.success),
+            "cpu_s": time.process_time() - cpu0,
+            "rrt_s": float(plan.timing.get("rrt_s", np.nan)),
+            "checks": int(plan.stats.get("base_checks", 0) or 0),
+            "nodes": int(plan.stats.get("nodes", 0) or 0), "error": ""}

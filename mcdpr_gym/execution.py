@@ -165,6 +165,19 @@ def _run_pool(fn: Callable[[Any], Any], tasks: Sequence[Any], jobs: int, size: i
             pool.shutdown(wait=False, cancel_futures=True)
 
 
+def ray_init_kwargs(jobs: int | None = None, address: str | None = None) -> dict[str, Any]:
+    """``ray.init`` arguments: the cluster at ``address``, or a local Ray of ``jobs`` CPUs (default:
+    those available) without dashboard whose workers run at niceness 0 (Ray's default, 15, makes
+    them yield to any other process: on a shared machine a planner with a wall-clock budget would
+    then plan less on Ray than on the local backend). Workers are single-threaded."""
+    runtime_env = {"env_vars": dict.fromkeys(THREAD_VARS, "1")}
+    common = {"log_to_driver": False, "configure_logging": False, "runtime_env": runtime_env}
+    if address:
+        return {"address": address, **common}
+    return {"num_cpus": jobs or available_cpus(), "include_dashboard": False,
+            "_system_config": {"worker_niceness": 0}, **common}
+
+
 def _run_ray(fn: Callable[[Any], Any], tasks: Sequence[Any], jobs: int | None,
              address: str | None, size: int | None) -> Iterator[tuple[int, Any]]:
     """The Ray backend: one task per chunk, results streamed back with ``ray.wait``. A Ray it
@@ -173,10 +186,7 @@ def _run_ray(fn: Callable[[Any], Any], tasks: Sequence[Any], jobs: int | None,
 
     started = not ray.is_initialized()
     if started:
-        kwargs: dict[str, Any] = {"address": address} if address else {
-            "num_cpus": jobs or available_cpus(), "include_dashboard": False}
-        ray.init(**kwargs, log_to_driver=False, configure_logging=False,
-                 runtime_env={"env_vars": dict.fromkeys(THREAD_VARS, "1")})
+        ray.init(**ray_init_kwargs(jobs, address))
     pending: dict[Any, list[tuple[int, Any]]] = {}
     try:
         workers = int(ray.cluster_resources().get("CPU", 1))
@@ -277,8 +287,13 @@ def run_journaled(fn: Callable[[Any], Any], tasks: Sequence[Any], specs: Sequenc
                   journal: str | os.PathLike[str] | None = None, desc: str = "batch",
                   unit: str = "run", progress: bool = True, backend: str = "local",
                   jobs: int | None = None, ray_address: str | None = None,
-                  chunk_size: int | None = None) -> list[dict[str, Any]]:
-    """Rows of all ``tasks`` (``fn(task)`` is a row dict), in the order of ``tasks``.
+                  chunk_size: int | None = None,
+                  arrived: Callable[[int, Any], dict[str, Any]] | None = None
+                  ) -> list[dict[str, Any]]:
+    """Rows of all ``tasks``, in the order of ``tasks``: ``fn(task)`` is the row dict, or, with
+    ``arrived``, what ``arrived(i, result)`` makes of it in this process before it is recorded
+    (e.g. saving the bulky part of a result to a file here, where the output is, rather than on
+    a worker's machine).
 
     ``specs[i]`` is the JSON identity of ``tasks[i]`` in the ``journal`` file: tasks already
     recorded there are not run again and their recorded rows are returned (NaN as None); every
@@ -295,7 +310,10 @@ def run_journaled(fn: Callable[[Any], Any], tasks: Sequence[Any], specs: Sequenc
         for k, result in run_tasks(fn, [tasks[i] for i in todo], backend, jobs, ray_address,
                                    chunk_size):
             i = todo[k]
-            row = failed(i, result.message) if isinstance(result, TaskError) else result
+            if isinstance(result, TaskError):
+                row = failed(i, result.message)
+            else:
+                row = arrived(i, result) if arrived is not None else result
             rows[i] = row
             if book is not None:
                 book.add(specs[i], row)

@@ -53,6 +53,15 @@ def write_text_atomic(path: str | os.PathLike[str], text: str) -> Path:
     return Path(path)
 
 
+def write_npz_atomic(path: str | os.PathLike[str], arrays: dict[str, Any]) -> Path:
+    """Write ``arrays`` (name → array) as a compressed ``.npz`` file, atomically."""
+    import numpy as np
+
+    with atomic_target(path) as tmp, open(tmp, "wb") as fh:
+        np.savez_compressed(fh, **arrays)
+    return Path(path)
+
+
 def write_json_atomic(path: str | os.PathLike[str], obj: Any) -> Path:
     """Write ``obj`` as strict JSON to ``path`` atomically (non-finite floats become null)."""
     return write_text_atomic(path, json.dumps(_clean(obj), indent=1, allow_nan=False) + "\n")

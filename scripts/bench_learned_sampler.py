@@ -7,21 +7,23 @@
    runs medians of the RRT's collision checks (base checks), nodes, RRT time and whole-plan CPU
    time (the decoder's inference, one batched pass per plan, included), with ratios to λ = 0.
 
-    python scripts/bench_learned_sampler.py --train-seeds 0-99 --test-seeds 100000-100019
+Plans run on the execution layer (``--backend local|ray``, ``--jobs``; docs/scaling.md) and are
+recorded in ``--work``: the same command run again plans nothing it has already planned.
+
+    python scripts/bench_learned_sampler.py --train-seeds 0-999 --test-seeds 100000-100049 \\
+        --work runs/sampler --jobs 2
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import statistics
 import time
+from pathlib import Path
 
-import numpy as np
-from tqdm import tqdm
-
-from agents.learned_sampler import LearnedSampler, plan_samples, train_cvae
-from mcdpr_gym.scenario import scenario_from_seed
-from planners.collaborative import plan_scenario
+from agents.learned_sampler import EvalTask, collect_plan_samples, run_eval_task, train_cvae
+from mcdpr_gym.execution import run_journaled
 
 
 def seeds_arg(text: str) -> list[int]:
@@ -36,48 +38,47 @@ def main() -> None:
     ap.add_argument("--lambdas", default="0,0.25,0.5,0.75")
     ap.add_argument("--time-limit", type=float, default=10.0, help="planning budget [s]")
     ap.add_argument("--epochs", type=int, default=200)
-    ap.add_argument("--save", default=None, metavar="MODEL.pt", help="keep the trained CVAE")
+    ap.add_argument("--work", type=Path, default=Path("runs/sampler"),
+                    help="plans, journals and the trained CVAE (model.pt)")
+    ap.add_argument("--backend", choices=("local", "ray"), default="local")
+    ap.add_argument("--jobs", type=int, default=None, help="workers (default: all CPUs)")
     args = ap.parse_args()
-    xs, cs = [], []
-    for seed in tqdm(seeds_arg(args.train_seeds), desc="training plans"):
-        plan = plan_scenario(scenario_from_seed(seed), seed=seed, time_limit=args.time_limit)
-        if plan.success:
-            x, c = plan_samples(plan)
-            xs.append(x)
-            cs.append(c)
+    ex = {"backend": args.backend, "jobs": args.jobs}
+    x, c, n_plans = collect_plan_samples(seeds_arg(args.train_seeds), args.work / "train",
+                                         args.time_limit, **ex)
     t0 = time.perf_counter()
-    model, losses = train_cvae(np.concatenate(xs), np.concatenate(cs), epochs=args.epochs)
-    print(f"CVAE: {len(xs)} training plans, {sum(len(x) for x in xs)} configurations, loss "
-          f"{losses[0]:.4f} -> {losses[-1]:.4f}, {time.perf_counter() - t0:.1f} s")
-    if args.save:
-        model.save(args.save)
+    model, losses = train_cvae(x, c, epochs=args.epochs)
+    model_path = model.save(args.work / "model.pt")
+    print(f"CVAE: {n_plans} training plans, {len(x)} configurations, loss "
+          f"{losses[0]:.4f} -> {losses[-1]:.4f}, {time.perf_counter() - t0:.1f} s; {model_path}")
     lambdas = [float(v) for v in args.lambdas.split(",")]
-    rows: dict[float, list[dict]] = {lam: [] for lam in lambdas}
-    for seed in tqdm(seeds_arg(args.test_seeds), desc="held-out scenarios"):
-        scn = scenario_from_seed(seed)
-        for lam in lambdas:
-            sampler = LearnedSampler(model, scn, lam=lam) if lam > 0 else None
-            cpu0 = time.process_time()
-            plan = plan_scenario(scn, seed=seed, time_limit=args.time_limit, sampler=sampler)
-            rows[lam].append({"success": plan.success, "cpu_s": time.process_time() - cpu0,
-                              "rrt_s": plan.timing.get("rrt_s", np.nan),
-                              "checks": plan.stats.get("base_checks", 0),
-                              "nodes": plan.stats.get("nodes", 0)})
-    base = {k: statistics.median(r[k] for r in rows[lambdas[0]])
-            for k in ("cpu_s", "rrt_s", "checks", "nodes")}
-    print(f"\n{len(seeds_arg(args.test_seeds))} held-out scenarios, time limit "
+    test = seeds_arg(args.test_seeds)
+    tasks = [EvalTask(s, lam, str(model_path), args.time_limit) for s in test for lam in lambdas]
+    rows = run_journaled(run_eval_task, tasks, [t.spec for t in tasks],
+                         lambda i, msg: {"seed": tasks[i].seed, "lam": tasks[i].lam,
+                                         "success": False, "cpu_s": math.nan, "error": msg},
+                         journal=args.work / "eval.jsonl", desc="held-out plans", unit="plan",
+                         **ex)
+    by_lam = {lam: [r for r in rows if r["lam"] == lam] for lam in lambdas}
+    keys = ("cpu_s", "rrt_s", "checks", "nodes")
+
+    def med(rs: list[dict], k: str) -> float:
+        vals = [r[k] for r in rs if r.get(k) is not None and math.isfinite(r[k])]
+        return statistics.median(vals) if vals else math.nan
+
+    base = {k: med(by_lam[lambdas[0]], k) for k in keys}
+    print(f"\n{len(test)} held-out scenarios (seeds {test[0]}–{test[-1]}), time limit "
           f"{args.time_limit:g} s; medians over all runs; ratio = λ / λ={lambdas[0]:g}")
     print("| λ | success [%] | base checks | nodes | RRT time [s] | CPU time [s] | checks ratio "
           "| CPU ratio |")
     print("|---:|---:|---:|---:|---:|---:|---:|---:|")
     for lam in lambdas:
-        r = rows[lam]
-        med = {k: statistics.median(x[k] for x in r) for k in ("cpu_s", "rrt_s", "checks",
-                                                                "nodes")}
+        r = by_lam[lam]
+        m = {k: med(r, k) for k in keys}
         ok = 100.0 * sum(x["success"] for x in r) / len(r)
-        print(f"| {lam:g} | {ok:.0f} | {med['checks']:.0f} | {med['nodes']:.0f} "
-              f"| {med['rrt_s']:.2f} | {med['cpu_s']:.2f} | {med['checks'] / base['checks']:.2f} "
-              f"| {med['cpu_s'] / base['cpu_s']:.2f} |")
+        print(f"| {lam:g} | {ok:.0f} | {m['checks']:.0f} | {m['nodes']:.0f} "
+              f"| {m['rrt_s']:.2f} | {m['cpu_s']:.2f} | {m['checks'] / base['checks']:.2f} "
+              f"| {m['cpu_s'] / base['cpu_s']:.2f} |")
 
 
 if __name__ == "__main__":

@@ -33,9 +33,7 @@ def untimed(rows):
 @pytest.fixture(scope="module")
 def ray_cluster():
     ray = pytest.importorskip("ray", reason="the ray extra is not installed")
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False,
-             configure_logging=False, runtime_env={"env_vars": dict.fromkeys(
-                 execution.THREAD_VARS, "1")})
+    ray.init(**execution.ray_init_kwargs(jobs=2))
     yield ray
     ray.shutdown()
 
@@ -142,9 +140,24 @@ def read_csv(path):
         return [{k: v for k, v in r.items() if k not in TIMING} for r in csv.DictReader(fh)]
 
 
-def test_a_killed_benchmark_resumes_to_the_same_episodes(tmp_path):
-    full = mcdpr(*BENCH, "--jobs", "1", "--out", str(tmp_path / "full"))
-    assert full.returncode == 0, full.stderr
+@pytest.fixture(scope="module")
+def full_benchmark(tmp_path_factory):
+    """episodes.csv of an uninterrupted benchmark, in this process's one worker."""
+    out = tmp_path_factory.mktemp("full")
+    r = mcdpr(*BENCH, "--jobs", "1", "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    return out / "episodes.csv"
+
+
+def test_the_same_benchmark_command_on_ray_gives_the_same_episodes(full_benchmark, tmp_path):
+    pytest.importorskip("ray", reason="the ray extra is not installed")
+    r = mcdpr(*BENCH, "--backend", "ray", "--jobs", "2", "--out", str(tmp_path))
+    assert r.returncode == 0, r.stderr
+    assert "2 Ray worker(s)" in (tmp_path / "table.md").read_text(encoding="utf-8")
+    assert read_csv(tmp_path / "episodes.csv") == read_csv(full_benchmark)
+
+
+def test_a_killed_benchmark_resumes_to_the_same_episodes(full_benchmark, tmp_path):
     out = tmp_path / "killed"
     proc = subprocess.Popen([sys.executable, "-m", "mcdpr_gym.cli", *BENCH, "--jobs", "1",
                              "--out", str(out)], stdout=subprocess.DEVNULL,
@@ -162,7 +175,7 @@ def test_a_killed_benchmark_resumes_to_the_same_episodes(tmp_path):
     assert not (out / "table.md").exists()
     again = mcdpr(*BENCH, "--jobs", "2", "--out", str(out))
     assert again.returncode == 0, again.stderr
-    assert read_csv(out / "episodes.csv") == read_csv(tmp_path / "full" / "episodes.csv")
+    assert read_csv(out / "episodes.csv") == read_csv(full_benchmark)
     assert len({json.dumps(json.loads(line)["spec"], sort_keys=True)
                 for line in journal.read_text(encoding="utf-8").splitlines()}) == 8
 

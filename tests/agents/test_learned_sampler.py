@@ -13,6 +13,7 @@ pytest.importorskip("torch")
 from agents.learned_sampler import (
     CVAE,
     LearnedSampler,
+    collect_plan_samples,
     condition,
     plan_samples,
     train_cvae,
@@ -25,17 +26,34 @@ from recheck import recheck_plan
 
 
 @pytest.fixture(scope="module")
-def model():
-    xs, cs = [], []
-    for seed in (2, 8, 9):
-        plan = plan_scenario(scenario_from_seed(seed), seed=seed, time_limit=20.0)
-        assert plan.success
-        x, c = plan_samples(plan)
-        xs.append(x)
-        cs.append(c)
-    m, losses = train_cvae(np.concatenate(xs), np.concatenate(cs), epochs=60, seed=0)
+def training(tmp_path_factory):
+    work = tmp_path_factory.mktemp("sampler")
+    x, c, n = collect_plan_samples([2, 8, 9], work, time_limit=20.0, progress=False, jobs=1)
+    assert n == 3
+    return work, x, c
+
+
+@pytest.fixture(scope="module")
+def model(training):
+    _, x, c = training
+    m, losses = train_cvae(x, c, epochs=60, seed=0)
     assert losses[-1] < 0.5 * losses[0]
     return m
+
+
+def test_training_plans_are_saved_and_not_planned_again(training, monkeypatch):
+    import agents.learned_sampler as ls
+
+    work, x, c = training
+    plan = plan_scenario(scenario_from_seed(8), seed=8, time_limit=20.0)
+    x8, _ = plan_samples(plan)
+    with np.load(work / "plans" / "8.npz") as z:
+        np.testing.assert_array_equal(z["x"], x8)  # the plan's waypoints, as planned alone
+    monkeypatch.setattr(ls, "run_plan_task", lambda task: pytest.fail("planned again"))
+    x2, c2, n = collect_plan_samples([2, 8, 9], work, time_limit=20.0, progress=False, jobs=1)
+    np.testing.assert_array_equal(x2, x)
+    np.testing.assert_array_equal(c2, c)
+    assert n == 3
 
 
 def test_condition_and_samples_are_normalised():
