@@ -22,6 +22,7 @@ appended and fsync-ed as results arrive; a command run again skips the tasks rec
 from __future__ import annotations
 
 import contextlib
+import itertools
 import json
 import math
 import os
@@ -31,6 +32,7 @@ from dataclasses import dataclass
 from typing import Any
 
 BACKENDS = ("local", "ray")
+IN_FLIGHT = 4  # Ray chunks submitted ahead per CPU of the cluster [-]
 THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
 
@@ -180,8 +182,10 @@ def ray_init_kwargs(jobs: int | None = None, address: str | None = None) -> dict
 
 def _run_ray(fn: Callable[[Any], Any], tasks: Sequence[Any], jobs: int | None,
              address: str | None, size: int | None) -> Iterator[tuple[int, Any]]:
-    """The Ray backend: one task per chunk, results streamed back with ``ray.wait``. A Ray it
-    started itself is shut down at the end; one already initialised is left running."""
+    """The Ray backend: one task per chunk, at most :data:`IN_FLIGHT` chunks per CPU submitted at
+    a time (the next goes out as one comes back, so ``ray.wait`` looks at a short list however
+    many tasks there are), results streamed back in the order they finish. A Ray it started
+    itself is shut down at the end; one already initialised is left running."""
     import ray
 
     started = not ray.is_initialized()
@@ -189,15 +193,21 @@ def _run_ray(fn: Callable[[Any], Any], tasks: Sequence[Any], jobs: int | None,
         ray.init(**ray_init_kwargs(jobs, address))
     pending: dict[Any, list[tuple[int, Any]]] = {}
     try:
-        workers = int(ray.cluster_resources().get("CPU", 1))
+        workers = max(1, int(ray.cluster_resources().get("CPU", 1)))
         remote = ray.remote(num_cpus=1, max_retries=0)(run_chunk)
         fn_ref = ray.put(fn)
-        for c in chunks(tasks, size or default_chunk_size(len(tasks), workers)):
-            pending[remote.remote(fn_ref, c)] = c
+        todo = iter(chunks(tasks, size or default_chunk_size(len(tasks), workers)))
+
+        def submit(k: int) -> None:
+            for c in itertools.islice(todo, k):
+                pending[remote.remote(fn_ref, c)] = c
+
+        submit(IN_FLIGHT * workers)
         while pending:
             ready, _ = ray.wait(list(pending), num_returns=1)
             for ref in ready:
                 chunk = pending.pop(ref)
+                submit(1)
                 try:
                     yield from ray.get(ref)
                 except Exception as exc:  # the worker process died (RayTaskError is caught in it)

@@ -59,6 +59,8 @@ def test_ray_backend_records_a_raising_task_and_goes_on(ray_cluster):
     assert [out[i] for i in (0, 2, 3, 4)] == [2.0, 3.0, 4.0, 5.0]
     assert out[1] == TaskError("ValueError: math domain error")
     assert ray_cluster.is_initialized()  # a Ray the caller started is left running
+    many = dict(run_tasks(abs, list(range(-40, 0)), "ray", chunk_size=1))  # > IN_FLIGHT · CPUs
+    assert many == {i: 40 - i for i in range(40)}
 
 
 @pytest.mark.parametrize("backend,jobs,address,needle", [
