@@ -10,7 +10,8 @@ killed batch resumes where it stopped. Every run's seed is its scenario's seed, 
 depend on the backend or the number of workers (planning times aside).
 
 The aggregation is pure: :func:`summarize` (rows → one :class:`PlannerSummary` per planner),
-:func:`pair_ratios` (summaries → ratios between planners of the same batch) and
+:func:`pair_ratios` (summaries → ratios between planners of the same batch),
+:func:`common_success_ratios` (rows → ratios over the scenarios two planners both solved) and
 :func:`table_markdown` (→ the Markdown tables). Rows are plain dicts with the keys of
 :data:`COLUMNS`; :func:`parse_row` turns a row read back from ``runs.csv`` into such a dict.
 
@@ -269,6 +270,41 @@ def pair_ratios(summaries: Sequence[PlannerSummary]) -> list[PairRatio]:
     return out
 
 
+@dataclass(frozen=True)
+class CommonRatio:
+    """Ratios ``a / b`` over the scenarios (seeds) that both planners solved [-]: a fairer
+    comparison of time, γ and path length when one planner fails often (its failures cost the
+    whole budget, and its successes are the easy scenarios)."""
+
+    a: str
+    b: str
+    scenarios: int  # seeds solved by both
+    time_mean: float
+    gamma: float
+    path_length: float
+
+
+def common_success_ratios(rows: Iterable[dict[str, Any]], first: str,
+                          others: Sequence[str]) -> list[CommonRatio]:
+    """``first`` against each of ``others`` on the seeds both solved (NaN where there are none)."""
+    solved: dict[str, dict[int, dict[str, Any]]] = {}
+    for r in rows:
+        if r.get("success"):
+            solved.setdefault(r["planner"], {})[r["seed"]] = r
+    mine = solved.get(first, {})
+    out = []
+    for other in others:
+        theirs = solved.get(other, {})
+        seeds = sorted(set(mine) & set(theirs))
+
+        def ratio(key: str, seeds: list[int] = seeds, theirs: dict = theirs) -> float:
+            return _ratio(mean(mine[s][key] for s in seeds), mean(theirs[s][key] for s in seeds))
+
+        out.append(CommonRatio(first, other, len(seeds), ratio("planning_time_s"),
+                               ratio("gamma_avg"), ratio("path_length")))
+    return out
+
+
 def _num(value: float, fmt: str) -> str:
     """``value`` formatted with ``fmt``, ``n/a`` when NaN."""
     return format(value, fmt) if math.isfinite(value) else "n/a"
@@ -284,8 +320,9 @@ def machine_line(runs: int, time_limit: float, first_seed: int = 0,
 
 
 def table_markdown(summaries: Sequence[PlannerSummary], ratios: Sequence[PairRatio],
-                   footer: str = "") -> str:
-    """Table 2 as Markdown (one row per planner), the table of ratios, then ``footer``."""
+                   footer: str = "", common: Sequence[CommonRatio] = ()) -> str:
+    """Table 2 as Markdown (one row per planner), the table of ratios, the ratios over the
+    scenarios both planners solved (``common``), then ``footer``."""
     lines = ["| Planner | CPU time mean [s] | CPU time median [s] | Success rate [%] | "
              "Average γ | Path length mean [m] | Nodes mean | Collision checks mean |",
              "|---|---:|---:|---:|---:|---:|---:|---:|"]
@@ -303,6 +340,13 @@ def table_markdown(summaries: Sequence[PlannerSummary], ratios: Sequence[PairRat
         for r in ratios:
             lines.append(f"| {r.a} / {r.b} | {_num(r.time_mean, '.3f')} "
                          f"| {_num(r.time_median, '.3f')} | {_num(r.gamma, '.3f')} |")
+    if common:
+        lines += ["", "On the scenarios both planners solved:", "",
+                  "| Ratio | Scenarios | CPU time mean ratio | γ ratio | Path length ratio |",
+                  "|---|---:|---:|---:|---:|"]
+        for c in common:
+            lines.append(f"| {c.a} / {c.b} | {c.scenarios} | {_num(c.time_mean, '.3f')} "
+                         f"| {_num(c.gamma, '.3f')} | {_num(c.path_length, '.3f')} |")
     if footer:
         lines += ["", footer]
     return "\n".join(lines) + "\n"

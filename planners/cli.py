@@ -256,7 +256,9 @@ def cmd_batch(args: argparse.Namespace) -> int:
     summaries = batch.summarize(rows, planners)
     footer = batch.machine_line(args.runs, args.time_limit, args.first_seed,
                                 execution_label(args))
-    table = batch.table_markdown(summaries, batch.pair_ratios(summaries), footer)
+    ratios = [r for r in batch.pair_ratios(summaries) if r.a == planners[0]]
+    common = batch.common_success_ratios(rows, planners[0], planners[1:])
+    table = batch.table_markdown(summaries, ratios, footer, common)
     md_path = write_text_atomic(out / "table.md", table)
     print(table, end="")
     print(f"\nwrote {csv_path} and {md_path}")

@@ -30,7 +30,8 @@ def main() -> None:
     limits = {json.loads(key)["time_limit"] for key in book.rows}
     footer = (f"{len(seeds)} scenarios on which all {len(planners)} planners finished (seeds "
               f"{seeds[0]}–{seeds[-1]}), time limit {', '.join(f'{t:g}' for t in limits)} s.")
-    print(batch.table_markdown(summaries, ratios, footer), end="")
+    common = batch.common_success_ratios(rows, planners[0], planners[1:])
+    print(batch.table_markdown(summaries, ratios, footer, common), end="")
 
 
 if __name__ == "__main__":

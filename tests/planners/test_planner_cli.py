@@ -20,6 +20,7 @@ from mcdpr_gym.execution import THREAD_VARS, single_threaded_children
 from planners.batch import (
     COLUMNS,
     RunSpec,
+    common_success_ratios,
     pair_ratios,
     parse_row,
     rows_to_csv,
@@ -272,6 +273,19 @@ def test_pair_ratios_and_table():
     assert "| a | 3.000 | 2.000 | 66.7 | 1.300 | 12.00 | 20.0 | 300 |" in table
     assert "| a / b | 0.409 | 0.250 | 1.300 |" in table
     assert table.rstrip().endswith("Machine: test")
+
+
+def test_common_success_ratios_use_only_seeds_both_solved():
+    rows = HAND_ROWS + [_row("b", 1, True, 8.0, gamma=2.0, length=7.0)]  # b solves seed 1 too
+    (c,) = common_success_ratios(rows, "a", ["b"])
+    # a solved seeds 0 and 1, b seeds 0 and 1 (the second row of b for seed 1 wins)
+    assert (c.a, c.b, c.scenarios) == ("a", "b", 2)
+    assert c.time_mean == pytest.approx(1.5 / 6.0)
+    assert c.gamma == pytest.approx(1.3 / 1.5) and c.path_length == pytest.approx(12.0 / 9.5)
+    (none,) = common_success_ratios(HAND_ROWS, "a", ["c"])
+    assert none.scenarios == 0 and math.isnan(none.time_mean)
+    table = table_markdown(summarize(rows, ["a", "b"]), [], common=[c])
+    assert "| a / b | 2 | 0.250 | 0.867 | 1.263 |" in table
 
 
 def test_no_successes_give_nan_and_ratios_stay_defined():
