@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 
 from mcdpr_gym.execution import run_journaled
+from mcdpr_gym.io import file_digest
 
 GOAL_TWIN = {"mcdpr_gym/MCDPR-v0": "mcdpr_gym/MCDPRGoal-v0",
              "mcdpr_gym/MCDPRKinematic-v0": "mcdpr_gym/MCDPRGoalKinematic-v0"}
@@ -48,6 +49,7 @@ class AgentSpec:
     name: str
     kind: str
     arg: str | None = None
+    digest: str | None = None  # of the model file (journal identity: a retrained model reruns)
 
 
 def parse_agents(text: str) -> list[AgentSpec]:
@@ -60,9 +62,9 @@ def parse_agents(text: str) -> list[AgentSpec]:
         elif kind in ("random", "zero") and not arg:
             out.append(AgentSpec(kind, kind))
         elif kind in SB3_KINDS and arg:
-            if not Path(arg).exists():
+            if not Path(arg).is_file():
                 raise ValueError(f"--agents {item!r}: no model file {arg}")
-            out.append(AgentSpec(kind, kind, arg))
+            out.append(AgentSpec(kind, kind, arg, file_digest(arg)))
         else:
             raise ValueError(f"--agents {item!r}: expected planner[=NAME], random, zero, or "
                              f"{'|'.join(SB3_KINDS)}=MODEL.zip")
@@ -158,7 +160,8 @@ class EpisodeTask:
     def spec(self) -> dict[str, Any]:
         """The task's identity in the journal."""
         return {"agent": self.agent.name, "kind": self.agent.kind, "arg": self.agent.arg,
-                "seed": self.seed, "env_id": self.env_id, "max_steps": self.max_steps}
+                "digest": self.agent.digest, "seed": self.seed, "env_id": self.env_id,
+                "max_steps": self.max_steps}
 
 
 @functools.lru_cache(maxsize=4)

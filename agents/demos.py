@@ -11,8 +11,8 @@ and loaded offline.
 
 Episodes run on the execution layer (:mod:`mcdpr_gym.execution`: local processes or Ray), one
 task per scenario seed. Each finished episode comes back to this process, is saved at once as
-``WORK/episodes/SEED.npz`` and recorded in ``WORK/demos.jsonl`` (so on a cluster nothing needs a
-shared file system); the same command run again skips the recorded seeds, and the
+``WORK/episodes/SEED-DIGEST.npz`` and recorded in ``WORK/demos.jsonl`` (workers write no
+files); the same command run again skips the recorded seeds, and the
 dataset is written from the episode files, in seed order, once every seed is done. ``WORK``
 defaults to ``runs/demos/<dataset id with / as __>``. A scenario whose episode raised is
 reported (and recorded) with its error; the dataset is written without it.
@@ -30,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from mcdpr_gym.execution import run_journaled
+from mcdpr_gym.execution import run_journaled, spec_digest
 from mcdpr_gym.io import write_npz_atomic
 
 DEFAULT_ENV = "mcdpr_gym/MCDPRKinematic-v0"
@@ -107,9 +107,10 @@ def _episode(env: Any, seed: int) -> dict[str, Any]:
     return {"arrays": arrays, "expert_success": bool(plan.success), "reached": bool(reached)}
 
 
-def episode_path(work_dir: str | Path, seed: int) -> Path:
-    """Where the episode of ``seed`` is saved."""
-    return Path(work_dir) / "episodes" / f"{seed}.npz"
+def episode_path(work_dir: str | Path, task: DemoTask) -> Path:
+    """Where the episode of ``task`` is saved: ``episodes/SEED-DIGEST.npz`` (the digest of the
+    task's spec, so that other envs or experts in the same folder never share a file)."""
+    return Path(work_dir) / "episodes" / f"{task.seed}-{spec_digest(task.spec)}.npz"
 
 
 def run_demo(task: DemoTask) -> dict[str, Any]:
@@ -120,11 +121,12 @@ def run_demo(task: DemoTask) -> dict[str, Any]:
             "steps": len(ep["arrays"]["actions"]), "error": "", "arrays": ep["arrays"]}
 
 
-def save_episode(work_dir: str | Path, result: dict[str, Any]) -> dict[str, Any]:
+def save_episode(work_dir: str | Path, task: DemoTask, result: dict[str, Any]
+                 ) -> dict[str, Any]:
     """Write the arrays of a :func:`run_demo` result to its episode file (atomically, in the
     driver's work folder, wherever the worker ran); the row without them."""
     row = {k: v for k, v in result.items() if k != "arrays"}
-    write_npz_atomic(episode_path(work_dir, row["seed"]), result["arrays"])
+    write_npz_atomic(episode_path(work_dir, task), result["arrays"])
     return row
 
 
@@ -171,12 +173,12 @@ def collect_demos(dataset_id: str, seeds: Iterable[int], env_id: str = DEFAULT_E
                         "steps": 0, "error": msg},
         journal=work / "demos.jsonl", desc="demos", unit="episode", progress=progress,
         backend=backend, jobs=jobs, ray_address=ray_address, chunk_size=chunk_size,
-        arrived=lambda i, result: save_episode(work, result))
-    ok = [r for r in rows if not r["error"]]
+        arrived=lambda i, result: save_episode(work, tasks[i], result))
+    ok = [(t, r) for t, r in zip(tasks, rows, strict=True) if not r["error"]]
     if not ok:
         raise ValueError(f"demos: every episode raised, no dataset written; first error: "
                          f"{rows[0]['error']}")
-    buffers = [load_episode(episode_path(work, r["seed"]), r["seed"]) for r in ok]
+    buffers = [load_episode(episode_path(work, t), t.seed) for t, _ in ok]
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message=".*author_email.*")
         minari.create_dataset_from_buffers(
@@ -187,6 +189,6 @@ def collect_demos(dataset_id: str, seeds: Iterable[int], env_id: str = DEFAULT_E
                         f"{seeds[0]}..{seeds[-1]} ({len(ok)} episodes); infos flag episodes "
                         "without a plan (expert_success = False).",
             data_format="hdf5")
-    return DemoStats(dataset_id, len(ok), sum(r["expert_success"] for r in ok),
-                     sum(r["reached"] for r in ok), sum(r["steps"] for r in ok),
+    return DemoStats(dataset_id, len(ok), sum(r["expert_success"] for _, r in ok),
+                     sum(r["reached"] for _, r in ok), sum(r["steps"] for _, r in ok),
                      {r["seed"]: r["error"] for r in rows if r["error"]}, str(work))

@@ -210,28 +210,29 @@ def collect_plan_samples(seeds: list[int], work_dir: str | Path, time_limit: flo
     """The CVAE's training data from adaptive plans of ``seeds``: ``(x, c, successful plans)``.
     Plans run on the execution layer (``execution``: the backend arguments of
     :func:`mcdpr_gym.execution.run_tasks`); each successful plan's samples are saved as
-    ``WORK/plans/SEED.npz`` and every run recorded in ``WORK/plans.jsonl``, so a second call with
-    the same ``work_dir`` plans nothing again."""
-    from mcdpr_gym.execution import run_journaled
+    ``WORK/plans/SEED-DIGEST.npz`` (the digest of the task's spec) and every run recorded in
+    ``WORK/plans.jsonl``, so a second call with the same ``work_dir`` plans nothing again."""
+    from mcdpr_gym.execution import run_journaled, spec_digest
     from mcdpr_gym.io import write_npz_atomic
 
     work = Path(work_dir)
+    tasks = [PlanTask(int(s), float(time_limit)) for s in seeds]
+    files = [work / "plans" / f"{t.seed}-{spec_digest(t.spec)}.npz" for t in tasks]
 
     def arrived(i: int, result: dict[str, Any]) -> dict[str, Any]:
         arrays = result.pop("arrays", None)
         if arrays is not None:
-            write_npz_atomic(work / "plans" / f"{result['seed']}.npz", arrays)
+            write_npz_atomic(files[i], arrays)
         return result
 
-    tasks = [PlanTask(int(s), float(time_limit)) for s in seeds]
     rows = run_journaled(run_plan_task, tasks, [t.spec for t in tasks],
                          lambda i, msg: {"seed": tasks[i].seed, "success": False, "error": msg},
                          journal=work / "plans.jsonl", desc="training plans", unit="plan",
                          progress=progress, arrived=arrived, **execution)
     xs, cs = [], []
-    for r in rows:
+    for path, r in zip(files, rows, strict=True):
         if r["success"]:
-            with np.load(work / "plans" / f"{r['seed']}.npz") as z:
+            with np.load(path) as z:
                 xs.append(z["x"])
                 cs.append(z["c"])
     if not xs:
@@ -246,18 +247,21 @@ class EvalTask:
 
     seed: int
     lam: float
-    model_path: str
+    model_path: str  # read by the worker: a path every worker can open
     time_limit: float  # planning budget [s]
+    model_digest: str = ""  # of the model file (mcdpr_gym.io.file_digest): a new model reruns
 
     @property
     def spec(self) -> dict[str, Any]:
         """The task's identity in the journal."""
-        return {"seed": self.seed, "lam": self.lam, "model": self.model_path,
+        return {"seed": self.seed, "lam": self.lam, "model": self.model_digest,
                 "time_limit": self.time_limit}
 
 
 @functools.lru_cache(maxsize=2)
-def _cached_model(path: str) -> CVAE:
+def _cached_model(path: str, digest: str) -> CVAE:
+    """The CVAE a worker reuses for every run with one model file (``digest`` in the key, so
+    that a model saved again at the same path is loaded again)."""
     return CVAE.load(path)
 
 
@@ -270,7 +274,7 @@ def run_eval_task(task: EvalTask) -> dict[str, Any]:
     from planners.collaborative import plan_scenario
 
     scn = scenario_from_seed(task.seed)
-    sampler = (LearnedSampler(_cached_model(task.model_path), scn, lam=task.lam)
+    sampler = (LearnedSampler(_cached_model(task.model_path, task.model_digest), scn, lam=task.lam)
                if task.lam > 0 else None)
     cpu0 = time.process_time()
     plan = plan_scenario(scn, seed=task.seed, time_limit=task.time_limit, sampler=sampler)

@@ -38,9 +38,18 @@ THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
 @dataclass(frozen=True)
 class TaskError:
-    """The result of a task that raised: ``"TypeName: message"`` on one line."""
+    """The result of a task that raised: ``"TypeName: message"`` on one line. ``retry``: the
+    task itself did not fail, its worker or the backend did (a crashed process, a lost Ray
+    node); such results are not recorded in a journal, so running the command again retries
+    them."""
 
     message: str
+    retry: bool = False
+
+
+def _infrastructure_error(exc: BaseException) -> TaskError:
+    """The :class:`TaskError` of tasks whose worker or backend failed (retried on resume)."""
+    return TaskError(one_line(f"{type(exc).__name__}: {exc}"), retry=True)
 
 
 def available_cpus() -> int:
@@ -51,13 +60,16 @@ def available_cpus() -> int:
         return os.cpu_count() or 1
 
 
-def check_backend(backend: str, jobs: int | None, ray_address: str | None = None) -> None:
-    """``ValueError`` naming the flag for an unknown backend, ``jobs < 1``, an address without
-    Ray, or a Ray backend without the ``ray`` package."""
+def check_backend(backend: str, jobs: int | None, ray_address: str | None = None,
+                  chunk_size: int | None = None) -> None:
+    """``ValueError`` naming the flag for an unknown backend, ``jobs < 1``, ``chunk_size < 1``,
+    an address without Ray, or a Ray backend without the ``ray`` package."""
     if backend not in BACKENDS:
         raise ValueError(f"--backend {backend!r}: expected one of {', '.join(BACKENDS)}")
     if jobs is not None and jobs < 1:
         raise ValueError(f"--jobs = {jobs}: expected an integer ≥ 1")
+    if chunk_size is not None and chunk_size < 1:
+        raise ValueError(f"--chunk-size = {chunk_size}: expected an integer ≥ 1")
     if ray_address is not None and backend != "ray":
         raise ValueError("--ray-address: only with --backend ray")
     if backend == "ray":
@@ -127,16 +139,18 @@ def run_tasks(fn: Callable[[Any], Any], tasks: Sequence[Any], backend: str = "lo
     """Yield ``(index, fn(tasks[index]))`` — a :class:`TaskError` for a task that raised — as the
     tasks finish (any order). ``fn`` and the tasks must be picklable (a module-level function,
     plain data). ``jobs``: workers (default: the CPUs available; ignored with ``ray_address``,
-    where the cluster decides). ``chunk_size``: tasks per worker job (default 1 locally,
+    where the cluster decides); ``jobs = 1`` on the local backend runs the tasks in this process,
+    with this process's thread settings (set ``OMP_NUM_THREADS=1`` etc. for single-threaded
+    runs there). ``chunk_size``: tasks per worker job (default 1 locally,
     :func:`default_chunk_size` on Ray)."""
-    check_backend(backend, jobs, ray_address)
+    check_backend(backend, jobs, ray_address, chunk_size)
     if not tasks:
         return
     if backend == "ray":
         yield from _run_ray(fn, tasks, jobs, ray_address, chunk_size)
         return
     jobs = jobs or available_cpus()
-    if jobs == 1 or len(tasks) == 1:
+    if jobs == 1:  # in this process, with its thread settings
         for i, task in enumerate(tasks):
             yield i, guarded(fn, task)
         return
@@ -161,7 +175,7 @@ def _run_pool(fn: Callable[[Any], Any], tasks: Sequence[Any], jobs: int, size: i
                 try:
                     yield from fut.result()
                 except Exception as exc:  # the worker died, or its result did not come back
-                    err = TaskError(one_line(f"{type(exc).__name__}: {exc}"))
+                    err = _infrastructure_error(exc)
                     yield from ((i, err) for i, _ in futures[fut])
         finally:
             pool.shutdown(wait=False, cancel_futures=True)
@@ -180,6 +194,39 @@ def ray_init_kwargs(jobs: int | None = None, address: str | None = None) -> dict
             "_system_config": {"worker_niceness": 0}, **common}
 
 
+def start_ray(jobs: int | None = None, address: str | None = None) -> bool:
+    """Start (or connect to) Ray unless it is running; True if this call started it.
+    ``ValueError`` naming the flag when Ray does not start."""
+    import ray
+
+    if ray.is_initialized():
+        return False
+    try:
+        ray.init(**ray_init_kwargs(jobs, address))
+    except Exception as exc:  # no cluster there, a version mismatch, no room for a local Ray
+        where = f"--ray-address {address}" if address else "--backend ray"
+        raise ValueError(f"{where}: Ray did not start ({one_line(str(exc))})") from None
+    return True
+
+
+@contextlib.contextmanager
+def backend_session(backend: str, jobs: int | None = None, address: str | None = None
+                    ) -> Iterator[None]:
+    """Ray started (or connected to) for the block, then shut down if the block started it;
+    nothing for the local backend. Lets a command fail on a bad address before it prints."""
+    if backend != "ray":
+        yield
+        return
+    import ray
+
+    started = start_ray(jobs, address)
+    try:
+        yield
+    finally:
+        if started:
+            ray.shutdown()
+
+
 def _run_ray(fn: Callable[[Any], Any], tasks: Sequence[Any], jobs: int | None,
              address: str | None, size: int | None) -> Iterator[tuple[int, Any]]:
     """The Ray backend: one task per chunk, at most :data:`IN_FLIGHT` chunks per CPU submitted at
@@ -188,9 +235,7 @@ def _run_ray(fn: Callable[[Any], Any], tasks: Sequence[Any], jobs: int | None,
     itself is shut down at the end; one already initialised is left running."""
     import ray
 
-    started = not ray.is_initialized()
-    if started:
-        ray.init(**ray_init_kwargs(jobs, address))
+    started = start_ray(jobs, address)
     pending: dict[Any, list[tuple[int, Any]]] = {}
     try:
         workers = max(1, int(ray.cluster_resources().get("CPU", 1)))
@@ -211,7 +256,7 @@ def _run_ray(fn: Callable[[Any], Any], tasks: Sequence[Any], jobs: int | None,
                 try:
                     yield from ray.get(ref)
                 except Exception as exc:  # the worker process died (RayTaskError is caught in it)
-                    err = TaskError(one_line(f"{type(exc).__name__}: {exc}"))
+                    err = _infrastructure_error(exc)
                     yield from ((i, err) for i, _ in chunk)
     finally:
         for ref in pending:  # a run stopped early: drop what has not finished
@@ -252,6 +297,14 @@ def spec_key(spec: dict[str, Any]) -> str:
     return json.dumps(spec, sort_keys=True, allow_nan=False)
 
 
+def spec_digest(spec: dict[str, Any]) -> str:
+    """12 hex digits identifying a spec: the suffix of the files a task leaves beside the journal,
+    so that runs of other settings in the same folder never share a file."""
+    import hashlib
+
+    return hashlib.sha256(spec_key(spec).encode()).hexdigest()[:12]
+
+
 def json_value(value: Any) -> Any:
     """``value`` as JSON can hold it: NaN and infinities become None."""
     return None if isinstance(value, float) and not math.isfinite(value) else value
@@ -265,7 +318,13 @@ class Journal:
     def __init__(self, path: str | os.PathLike[str]) -> None:
         self.path = os.fspath(path)
         self.rows: dict[str, dict[str, Any]] = {}
+        self._cut = False  # the file ends in a line cut by a kill: start on a new line
         if os.path.exists(self.path):
+            with open(self.path, "rb") as fh:
+                fh.seek(0, os.SEEK_END)
+                if fh.tell():
+                    fh.seek(-1, os.SEEK_END)
+                    self._cut = fh.read(1) != b"\n"
             with open(self.path, encoding="utf-8") as fh:
                 for line in fh:
                     try:
@@ -287,6 +346,9 @@ class Journal:
         self.rows[spec_key(spec)] = clean
         os.makedirs(os.path.dirname(os.path.abspath(self.path)), exist_ok=True)
         with open(self.path, "a", encoding="utf-8") as fh:
+            if self._cut:
+                fh.write("\n")
+                self._cut = False
             fh.write(json.dumps({"spec": spec, "row": clean}, allow_nan=False) + "\n")
             fh.flush()
             os.fsync(fh.fileno())
@@ -307,27 +369,38 @@ def run_journaled(fn: Callable[[Any], Any], tasks: Sequence[Any], specs: Sequenc
 
     ``specs[i]`` is the JSON identity of ``tasks[i]`` in the ``journal`` file: tasks already
     recorded there are not run again and their recorded rows are returned (NaN as None); every
-    new row is recorded as soon as it arrives. A task that raised gets ``failed(i, message)``.
+    new row is recorded as soon as it arrives. A task that raised gets ``failed(i, message)``;
+    one whose worker or backend failed too, but it is not recorded (the next run retries it).
     The backend arguments are those of :func:`run_tasks`."""
     if len(specs) != len(tasks):
         raise ValueError(f"specs: {len(specs)} for {len(tasks)} tasks, expected one per task")
+    check_backend(backend, jobs, ray_address, chunk_size)
     book = Journal(journal) if journal is not None else None
     rows: list[dict[str, Any] | None] = [
         book.get(s) if book is not None and s in book else None for s in specs]
     todo = [i for i, r in enumerate(rows) if r is None]
-    bar = progress_bar(len(todo), desc, unit, disable=not progress)
+    with backend_session(backend if todo else "local", jobs, ray_address):
+        _collect(fn, tasks, specs, todo, rows, failed, book, arrived,
+                 progress_bar(len(todo), desc, unit, disable=not progress),
+                 backend=backend, jobs=jobs, ray_address=ray_address, chunk_size=chunk_size)
+    return rows  # type: ignore[return-value]  (every slot is filled)
+
+
+def _collect(fn: Callable[[Any], Any], tasks: Sequence[Any], specs: Sequence[dict[str, Any]],
+             todo: list[int], rows: list[Any], failed: Callable[[int, str], dict[str, Any]],
+             book: Journal | None, arrived: Callable[[int, Any], dict[str, Any]] | None,
+             bar: Any, **execution: Any) -> None:
+    """Run the ``todo`` tasks, fill their ``rows`` and record them (see :func:`run_journaled`)."""
     try:
-        for k, result in run_tasks(fn, [tasks[i] for i in todo], backend, jobs, ray_address,
-                                   chunk_size):
+        for k, result in run_tasks(fn, [tasks[i] for i in todo], **execution):
             i = todo[k]
             if isinstance(result, TaskError):
                 row = failed(i, result.message)
             else:
                 row = arrived(i, result) if arrived is not None else result
             rows[i] = row
-            if book is not None:
+            if book is not None and not getattr(result, "retry", False):
                 book.add(specs[i], row)
             bar.update(1)
     finally:
         bar.close()
-    return rows  # type: ignore[return-value]  (every slot is filled)

@@ -53,12 +53,29 @@ def write_text_atomic(path: str | os.PathLike[str], text: str) -> Path:
     return Path(path)
 
 
+def file_digest(path: str | os.PathLike[str]) -> str:
+    """The first 16 hex digits of the SHA-256 of a file's bytes (``ValueError`` naming the file
+    when it cannot be read): the identity of a model file in a resume journal."""
+    import hashlib
+
+    h = hashlib.sha256()
+    try:
+        with open(path, "rb") as fh:
+            for block in iter(lambda: fh.read(1 << 20), b""):
+                h.update(block)
+    except OSError as exc:
+        raise ValueError(f"{path}: cannot read ({exc.strerror or exc})") from None
+    return h.hexdigest()[:16]
+
+
 def write_npz_atomic(path: str | os.PathLike[str], arrays: dict[str, Any]) -> Path:
     """Write ``arrays`` (name → array) as a compressed ``.npz`` file, atomically."""
     import numpy as np
 
     with atomic_target(path) as tmp, open(tmp, "wb") as fh:
         np.savez_compressed(fh, **arrays)
+        fh.flush()
+        os.fsync(fh.fileno())
     return Path(path)
 
 

@@ -51,6 +51,10 @@ class RunSpec:
     time_limit: float  # planner budget [s]
     preset: str = "paper"
 
+    def __post_init__(self) -> None:  # one journal key for 10 and 10.0
+        object.__setattr__(self, "seed", int(self.seed))
+        object.__setattr__(self, "time_limit", float(self.time_limit))
+
 
 # -- running ------------------------------------------------------------------------------
 
@@ -316,7 +320,7 @@ def machine_line(runs: int, time_limit: float, first_seed: int = 0,
     cpu = platform.processor() or platform.machine() or "unknown processor"
     return (f"Machine: {cpu}, {os.cpu_count()} CPUs (os.cpu_count()). N = {runs} scenarios per "
             f"planner (seeds {first_seed}–{first_seed + runs - 1}), time limit {time_limit:g} s, "
-            f"{workers}, each run single-threaded; CPU time from time.process_time().")
+            f"{workers}; CPU time from time.process_time() (every thread of the run).")
 
 
 def table_markdown(summaries: Sequence[PlannerSummary], ratios: Sequence[PairRatio],

@@ -203,9 +203,7 @@ def check_execution_args(args: argparse.Namespace) -> None:
     """``ValueError`` naming the flag for bad execution flags (or Ray missing)."""
     from mcdpr_gym.execution import check_backend
 
-    check_backend(args.backend, args.jobs, args.ray_address)
-    if args.chunk_size is not None and args.chunk_size < 1:
-        raise ValueError(f"--chunk-size = {args.chunk_size}: expected an integer ≥ 1")
+    check_backend(args.backend, args.jobs, args.ray_address, args.chunk_size)
 
 
 def execution_label(args: argparse.Namespace) -> str:
@@ -215,6 +213,8 @@ def execution_label(args: argparse.Namespace) -> str:
     if args.backend == "ray" and args.ray_address:
         return f"Ray cluster at {args.ray_address}"
     jobs = args.jobs or available_cpus()
+    if args.backend == "local" and jobs == 1:
+        return "1 worker (in-process)"
     return f"{jobs} {'Ray' if args.backend == 'ray' else 'local'} worker(s)"
 
 

@@ -24,6 +24,7 @@ from pathlib import Path
 
 from agents.learned_sampler import EvalTask, collect_plan_samples, run_eval_task, train_cvae
 from mcdpr_gym.execution import run_journaled
+from mcdpr_gym.io import file_digest
 
 
 def seeds_arg(text: str) -> list[int]:
@@ -53,7 +54,9 @@ def main() -> None:
           f"{losses[0]:.4f} -> {losses[-1]:.4f}, {time.perf_counter() - t0:.1f} s; {model_path}")
     lambdas = [float(v) for v in args.lambdas.split(",")]
     test = seeds_arg(args.test_seeds)
-    tasks = [EvalTask(s, lam, str(model_path), args.time_limit) for s in test for lam in lambdas]
+    digest = file_digest(model_path)
+    tasks = [EvalTask(s, lam, str(model_path), args.time_limit, digest)
+             for s in test for lam in lambdas]
     rows = run_journaled(run_eval_task, tasks, [t.spec for t in tasks],
                          lambda i, msg: {"seed": tasks[i].seed, "lam": tasks[i].lam,
                                          "success": False, "cpu_s": math.nan, "error": msg},

@@ -63,14 +63,24 @@ def test_ray_backend_records_a_raising_task_and_goes_on(ray_cluster):
     assert many == {i: 40 - i for i in range(40)}
 
 
-@pytest.mark.parametrize("backend,jobs,address,needle", [
-    ("dask", None, None, "--backend 'dask'"),
-    ("local", 0, None, "--jobs = 0"),
-    ("local", 2, "auto", "--ray-address: only with --backend ray"),
+@pytest.mark.parametrize("backend,jobs,address,chunk,needle", [
+    ("dask", None, None, None, "--backend 'dask'"),
+    ("local", 0, None, None, "--jobs = 0"),
+    ("local", 2, None, -1, "--chunk-size = -1"),
+    ("local", 2, "auto", None, "--ray-address: only with --backend ray"),
 ])
-def test_bad_execution_arguments_name_the_flag(backend, jobs, address, needle):
+def test_bad_execution_arguments_name_the_flag(backend, jobs, address, chunk, needle):
     with pytest.raises(ValueError, match=re.escape(needle)):
-        list(run_tasks(abs, [1], backend, jobs=jobs, ray_address=address))
+        list(run_tasks(abs, [1], backend, jobs=jobs, ray_address=address, chunk_size=chunk))
+
+
+def test_a_crashed_worker_is_not_recorded_so_the_next_run_retries(tmp_path):
+    journal = tmp_path / "j.jsonl"
+    rows = execution.run_journaled(os._exit, [3, 3], [{"seed": 0}, {"seed": 1}],
+                                   lambda i, msg: {"seed": i, "error": msg}, journal=journal,
+                                   progress=False, jobs=2)
+    assert all("BrokenProcessPool" in r["error"] for r in rows)  # the process died: os._exit
+    assert not journal.exists() or Journal(journal).rows == {}
 
 
 def test_journal_skips_a_truncated_line_and_keeps_nan_as_null(tmp_path):
@@ -81,6 +91,9 @@ def test_journal_skips_a_truncated_line_and_keeps_nan_as_null(tmp_path):
     book = Journal(path)
     assert {"seed": 1} in book and {"seed": 2} not in book
     assert book.get({"seed": 1}) == {"x": None, "y": 2}
+    book.add({"seed": 2}, {"x": 1.0})  # starts on a line of its own
+    again = Journal(path)
+    assert again.get({"seed": 2}) == {"x": 1.0} and len(again.rows) == 2
 
 
 # -- mcdpr batch: same rows on every backend ------------------------------------------------

@@ -41,13 +41,26 @@ def model(training):
     return m
 
 
+def test_a_held_out_run_with_and_without_the_model(model, tmp_path):
+    from agents.learned_sampler import EvalTask, run_eval_task
+    from mcdpr_gym.io import file_digest
+
+    path = model.save(tmp_path / "cvae.pt")
+    plain = run_eval_task(EvalTask(2, 0.0, str(path), 20.0, file_digest(path)))
+    mixed = run_eval_task(EvalTask(2, 0.5, str(path), 20.0, file_digest(path)))
+    alone = plan_scenario(scenario_from_seed(2), seed=2, time_limit=20.0)
+    assert plain["success"] and plain["nodes"] == alone.stats["nodes"]  # λ = 0: the planner
+    assert mixed["checks"] > 0 and mixed["cpu_s"] > 0 and mixed["error"] == ""
+
+
 def test_training_plans_are_saved_and_not_planned_again(training, monkeypatch):
     import agents.learned_sampler as ls
 
     work, x, c = training
     plan = plan_scenario(scenario_from_seed(8), seed=8, time_limit=20.0)
     x8, _ = plan_samples(plan)
-    with np.load(work / "plans" / "8.npz") as z:
+    (path,) = (work / "plans").glob("8-*.npz")
+    with np.load(path) as z:
         np.testing.assert_array_equal(z["x"], x8)  # the plan's waypoints, as planned alone
     monkeypatch.setattr(ls, "run_plan_task", lambda task: pytest.fail("planned again"))
     x2, c2, n = collect_plan_samples([2, 8, 9], work, time_limit=20.0, progress=False, jobs=1)

@@ -110,8 +110,8 @@ def test_demos_do_not_depend_on_workers_and_resume_from_the_work_folder(dataset,
     for a, b in zip(first, second, strict=True):
         np.testing.assert_array_equal(a.observations, b.observations)
         np.testing.assert_array_equal(a.actions, b.actions)
-    files = sorted(p.name for p in (work / "episodes").iterdir())
-    assert files == ["2.npz", "8.npz"] and len((work / "demos.jsonl").read_text().splitlines()) == 2
+    files = sorted(p.name.split("-")[0] for p in (work / "episodes").iterdir())
+    assert files == ["2", "8"] and len((work / "demos.jsonl").read_text().splitlines()) == 2
     import agents.demos as demos_module
 
     real = demos_module.run_demo

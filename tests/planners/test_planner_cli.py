@@ -200,6 +200,19 @@ def test_batch_bad_input_exits_2(tmp_path, args, needle):
     assert not (tmp_path / "b").exists()
 
 
+@pytest.mark.parametrize("flags,needle", [
+    (("--chunk-size", "0"), "--chunk-size"),
+    (("--ray-address", "auto"), "--ray-address: only with --backend ray"),
+    (("--backend", "ray", "--ray-address", "auto"), "--ray-address auto: Ray did not start"),
+])
+def test_bad_execution_flags_exit_2_with_one_line(tmp_path, flags, needle):
+    if "ray" in flags:
+        pytest.importorskip("ray", reason="the ray extra is not installed")
+    line = one_line_error(mcdpr("batch", "--runs", "1", "--planners", "adaptive-rrt", *flags,
+                                "--out", str(tmp_path / "b"), "--time-limit", "1"))
+    assert needle in line
+
+
 def test_batch_output_locations_are_checked_before_running(tmp_path):
     blocker = tmp_path / "file"
     blocker.write_text("x", encoding="utf-8")
