@@ -277,7 +277,7 @@ def plot(rows: Sequence[dict[str, Any]], summ: Sequence[dict[str, Any]], out: Pa
     paths.append(_save(fig, out / "success_vs_compute.png", atomic_target))
     agents = list(dict.fromkeys(r["agent"] for r in rows))
     seeds = list(dict.fromkeys(r["seed"] for r in rows))
-    codes = {"success": 0, "tipping": 2, "time limit": 3}
+    codes = {"success": 0, "tipping": 2, "time limit": 3, "error": 3}
     grid = np.full((len(agents), len(seeds)), 1.0)  # 1: collision / cable constraint
     for r in rows:
         grid[agents.index(r["agent"]), seeds.index(r["seed"])] = codes.get(r["termination"], 1)
@@ -287,7 +287,7 @@ def plot(rows: Sequence[dict[str, Any]], summ: Sequence[dict[str, Any]], out: Pa
     ax.set_yticks(range(len(agents)), agents)
     ax.set_xticks(range(len(seeds)), [str(s) for s in seeds], rotation=90, fontsize=6)
     ax.set(xlabel="scenario seed", title="outcome: green success, red collision/cable, "
-           "purple tipping, grey time limit")
+           "purple tipping, grey time limit (or error)")
     ax.title.set_fontsize(8)
     fig.tight_layout()
     paths.append(_save(fig, out / "per_scenario.png", atomic_target))
