@@ -187,17 +187,17 @@ def error_row(task: EpisodeTask, message: str) -> dict[str, Any]:
 
 def run_benchmark(agents: Sequence[AgentSpec], seeds: Sequence[int], env_id: str,
                   progress: bool = True, max_steps: int | None = None,
-                  journal: str | Path | None = None, backend: str = "local",
-                  jobs: int | None = 1, ray_address: str | None = None,
-                  chunk_size: int | None = None) -> list[dict[str, Any]]:
+                  journal: str | Path | None = None, jobs: int | None = 1,
+                  **execution: Any) -> list[dict[str, Any]]:
     """Rows for every agent on every seed, agent-major (``max_steps`` overrides the env's time
-    limit). Episodes run on the execution layer (:func:`mcdpr_gym.execution.run_tasks`);
-    with a ``journal`` file, episodes already recorded there are not run again."""
+    limit). Episodes run on the execution layer (``jobs`` and ``execution``: the arguments of
+    :func:`mcdpr_gym.execution.run_tasks`); with a ``journal`` file, episodes already recorded
+    there are not run again."""
     tasks = [EpisodeTask(a, int(s), env_id, max_steps) for a in agents for s in seeds]
     rows = run_journaled(run_task, tasks, [t.spec for t in tasks],
                          lambda i, msg: error_row(tasks[i], msg), journal=journal,
-                         desc="benchmark", unit="episode", progress=progress, backend=backend,
-                         jobs=jobs, ray_address=ray_address, chunk_size=chunk_size)
+                         desc="benchmark", unit="episode", progress=progress, jobs=jobs,
+                         **execution)
     return [{k: (math.nan if v is None else v) for k, v in r.items()} for r in rows]
 
 

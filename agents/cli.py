@@ -12,14 +12,9 @@ from planners.cli import (
     check_execution_args,
     check_seed,
     check_writable_dir,
+    execution_kwargs,
     execution_label,
 )
-
-
-def _execution(args: argparse.Namespace) -> dict[str, Any]:
-    """The execution-layer keyword arguments of a command's flags."""
-    return {"backend": args.backend, "jobs": args.jobs, "ray_address": args.ray_address,
-            "chunk_size": args.chunk_size}
 
 
 def _check_episodes(args: argparse.Namespace) -> range:
@@ -53,7 +48,7 @@ def cmd_demos(args: argparse.Namespace) -> int:
     work = check_writable_dir(args.work or str(default_work_dir(args.out)), "--work")
     st = collect_demos(args.out, seeds, env_id=args.env, planner=args.planner,
                        expert_options={"time_limit": args.time_limit}, progress=not args.quiet,
-                       work_dir=work, **_execution(args))
+                       work_dir=work, **execution_kwargs(args))
     print(f"mcdpr demos: wrote dataset {st.dataset_id}: {st.episodes} episodes, {st.steps} steps; "
           f"planner found a plan in {st.expert_successes}, goal reached in {st.goal_reached}")
     for seed, error in st.errors.items():
@@ -125,7 +120,7 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
     out = check_writable_dir(args.out, "--out")
     rows = bm.run_benchmark(agents, seeds, args.env, progress=not args.quiet,
                             max_steps=args.max_episode_steps, journal=out / "episodes.jsonl",
-                            **_execution(args))
+                            **execution_kwargs(args))
     summ = bm.summary(rows)
     footer = (f"{args.env}, paper scenarios of seeds {seeds[0]}–{seeds[-1]} "
               f"({len(seeds)} per agent), {execution_label(args)}.")

@@ -150,12 +150,11 @@ def default_work_dir(dataset_id: str) -> Path:
 def collect_demos(dataset_id: str, seeds: Iterable[int], env_id: str = DEFAULT_ENV,
                   planner: str = "adaptive-rrt", expert_options: dict[str, Any] | None = None,
                   progress: bool = True, work_dir: str | Path | None = None,
-                  backend: str = "local", jobs: int | None = 1, ray_address: str | None = None,
-                  chunk_size: int | None = None) -> DemoStats:
+                  jobs: int | None = 1, **execution: Any) -> DemoStats:
     """Roll the ``planner`` expert on the scenarios of ``seeds`` in ``env_id`` and write the
     Minari dataset ``dataset_id`` (e.g. ``mcdpr/paper/expert-v0``; an existing id is refused).
-    Resumable through ``work_dir``; the backend arguments are those of
-    :func:`mcdpr_gym.execution.run_tasks`."""
+    Resumable through ``work_dir``; ``jobs`` and ``execution`` (``backend``, ``ray_address``,
+    ``chunk_size``) are those of :func:`mcdpr_gym.execution.run_tasks`."""
     import minari
 
     if dataset_id in minari.list_local_datasets():
@@ -172,8 +171,7 @@ def collect_demos(dataset_id: str, seeds: Iterable[int], env_id: str = DEFAULT_E
         lambda i, msg: {"seed": seeds[i], "expert_success": False, "reached": False,
                         "steps": 0, "error": msg},
         journal=work / "demos.jsonl", desc="demos", unit="episode", progress=progress,
-        backend=backend, jobs=jobs, ray_address=ray_address, chunk_size=chunk_size,
-        arrived=lambda i, result: save_episode(work, tasks[i], result))
+        jobs=jobs, arrived=lambda i, result: save_episode(work, tasks[i], result), **execution)
     ok = [(t, r) for t, r in zip(tasks, rows, strict=True) if not r["error"]]
     if not ok:
         raise ValueError(f"demos: every episode raised, no dataset written; first error: "

@@ -103,20 +103,19 @@ def run_one(spec: RunSpec) -> dict[str, Any]:
 
 
 def run_batch(specs: Sequence[RunSpec], jobs: int | None = 1, progress: bool = True,
-              journal: str | os.PathLike[str] | None = None, backend: str = "local",
-              ray_address: str | None = None, chunk_size: int | None = None
+              journal: str | os.PathLike[str] | None = None, **execution: Any
               ) -> list[dict[str, Any]]:
     """Rows of all ``specs``, in the order of ``specs`` whatever the backend and ``jobs`` (≥ 1;
     1 = in-process on the local backend, None = every CPU available).
 
     ``progress``: a progress bar on stderr. ``journal``: a file that records every finished row
-    at once; specs already in it are not run again (their recorded rows are returned). The
-    backend arguments are those of :func:`mcdpr_gym.execution.run_tasks`.
+    at once; specs already in it are not run again (their recorded rows are returned).
+    ``execution``: ``backend``, ``ray_address``, ``chunk_size`` of
+    :func:`mcdpr_gym.execution.run_tasks`.
     """
     rows = run_journaled(run_one, list(specs), [s.__dict__ for s in specs],
                          lambda i, msg: failed_row(specs[i], msg), journal=journal,
-                         desc="batch", unit="run", progress=progress, backend=backend,
-                         jobs=jobs, ray_address=ray_address, chunk_size=chunk_size)
+                         desc="batch", unit="run", progress=progress, jobs=jobs, **execution)
     return [from_journal(r) for r in rows]
 
 

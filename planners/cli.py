@@ -206,6 +206,12 @@ def check_execution_args(args: argparse.Namespace) -> None:
     check_backend(args.backend, args.jobs, args.ray_address, args.chunk_size)
 
 
+def execution_kwargs(args: argparse.Namespace) -> dict[str, Any]:
+    """The execution-layer keyword arguments of a command's execution flags."""
+    return {"backend": args.backend, "jobs": args.jobs, "ray_address": args.ray_address,
+            "chunk_size": args.chunk_size}
+
+
 def execution_label(args: argparse.Namespace) -> str:
     """``"2 local worker(s)"``, ``"ray at ADDR"``, … for the footer of a table."""
     from mcdpr_gym.execution import available_cpus
@@ -250,8 +256,7 @@ def cmd_batch(args: argparse.Namespace) -> int:
     # seed-major: a batch stopped early still has every planner on the same seeds
     specs = [batch.RunSpec(p, s, args.time_limit, args.preset) for s in seeds for p in planners]
     out = Path(args.out)
-    rows = batch.run_batch(specs, jobs=args.jobs, journal=out / JOURNAL, backend=args.backend,
-                           ray_address=args.ray_address, chunk_size=args.chunk_size)
+    rows = batch.run_batch(specs, journal=out / JOURNAL, **execution_kwargs(args))
     csv_path = write_text_atomic(out / "runs.csv", batch.rows_to_csv(rows))
     summaries = batch.summarize(rows, planners)
     footer = batch.machine_line(args.runs, args.time_limit, args.first_seed,
