@@ -24,7 +24,7 @@ from pathlib import Path
 
 from agents.learned_sampler import EvalTask, collect_plan_samples, run_eval_task, train_cvae
 from mcdpr_gym.execution import run_journaled
-from mcdpr_gym.io import file_digest
+from mcdpr_gym.io import atomic_target, file_digest
 
 
 def seeds_arg(text: str) -> list[int]:
@@ -41,17 +41,26 @@ def main() -> None:
     ap.add_argument("--epochs", type=int, default=200)
     ap.add_argument("--work", type=Path, default=Path("runs/sampler"),
                     help="plans, journals and the trained CVAE (model.pt)")
+    ap.add_argument("--model", type=Path, default=None,
+                    help="evaluate this saved CVAE (e.g. checkpoints/sampler_cvae.pt) instead of "
+                         "planning --train-seeds and training one")
     ap.add_argument("--backend", choices=("local", "ray"), default="local")
     ap.add_argument("--jobs", type=int, default=None, help="workers (default: all CPUs)")
     args = ap.parse_args()
     ex = {"backend": args.backend, "jobs": args.jobs}
-    x, c, n_plans = collect_plan_samples(seeds_arg(args.train_seeds), args.work / "train",
-                                         args.time_limit, **ex)
-    t0 = time.perf_counter()
-    model, losses = train_cvae(x, c, epochs=args.epochs)
-    model_path = model.save(args.work / "model.pt")
-    print(f"CVAE: {n_plans} training plans, {len(x)} configurations, loss "
-          f"{losses[0]:.4f} -> {losses[-1]:.4f}, {time.perf_counter() - t0:.1f} s; {model_path}")
+    if args.model is not None:
+        if not args.model.is_file():
+            ap.error(f"--model {args.model}: no such file")
+        model_path = args.model
+    else:
+        x, c, n_plans = collect_plan_samples(seeds_arg(args.train_seeds), args.work / "train",
+                                             args.time_limit, **ex)
+        t0 = time.perf_counter()
+        model, losses = train_cvae(x, c, epochs=args.epochs)
+        model_path = model.save(args.work / "model.pt")
+        print(f"CVAE: {n_plans} training plans, {len(x)} configurations, loss "
+              f"{losses[0]:.4f} -> {losses[-1]:.4f}, {time.perf_counter() - t0:.1f} s; "
+              f"{model_path}")
     lambdas = [float(v) for v in args.lambdas.split(",")]
     test = seeds_arg(args.test_seeds)
     digest = file_digest(model_path)
@@ -70,19 +79,33 @@ def main() -> None:
         return statistics.median(vals) if vals else math.nan
 
     base = {k: med(by_lam[lambdas[0]], k) for k in keys}
-    print(f"\n{len(test)} held-out scenarios (seeds {test[0]}–{test[-1]}), time limit "
-          f"{args.time_limit:g} s; medians over all runs; ratio = λ / λ={lambdas[0]:g}")
-    print("| λ | success [%] | base checks | nodes | RRT time [s] | CPU time [s] | checks ratio "
-          "| CPU ratio |")
-    print("|---:|---:|---:|---:|---:|---:|---:|---:|")
+    solved0 = {r["seed"] for r in by_lam[lambdas[0]] if r["success"]}
+    lines = [f"{len(test)} held-out scenarios (seeds {test[0]}–{test[-1]}), time limit "
+             f"{args.time_limit:g} s; model {model_path} (sha256 {digest[:12]}). Medians over all "
+             f"runs (a failed run counts its whole budget); ratio = λ / λ={lambdas[0]:g}; "
+             f"'both solved': median of the per-scenario ratios over the scenarios solved at "
+             f"λ and at λ={lambdas[0]:g} (n of them).", "",
+             "| λ | success [%] | base checks | nodes | RRT time [s] | CPU time [s] "
+             "| checks ratio | CPU ratio | both solved: checks ratio | CPU ratio | n |",
+             "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    ref = {r["seed"]: r for r in by_lam[lambdas[0]]}
     for lam in lambdas:
         r = by_lam[lam]
         m = {k: med(r, k) for k in keys}
         ok = 100.0 * sum(x["success"] for x in r) / len(r)
-        print(f"| {lam:g} | {ok:.0f} | {m['checks']:.0f} | {m['nodes']:.0f} "
-              f"| {m['rrt_s']:.2f} | {m['cpu_s']:.2f} | {m['checks'] / base['checks']:.2f} "
-              f"| {m['cpu_s'] / base['cpu_s']:.2f} |")
-
+        both = [x for x in r if x["success"] and x["seed"] in solved0]
+        ratio = {k: statistics.median(q) if (q := [x[k] / ref[x["seed"]][k] for x in both
+                                                    if ref[x["seed"]][k] > 0]) else math.nan
+                 for k in ("checks", "cpu_s")}
+        lines.append(f"| {lam:g} | {ok:.0f} | {m['checks']:.0f} | {m['nodes']:.0f} "
+                     f"| {m['rrt_s']:.2f} | {m['cpu_s']:.2f} | {m['checks'] / base['checks']:.2f} "
+                     f"| {m['cpu_s'] / base['cpu_s']:.2f} | {ratio['checks']:.2f} "
+                     f"| {ratio['cpu_s']:.2f} | {len(both)} |")
+    text = "\n".join(lines) + "\n"
+    print("\n" + text, end="")
+    with atomic_target(args.work / "table.md") as tmp:
+        Path(tmp).write_text(text)
+    print(f"written {args.work / 'table.md'}")
 
 if __name__ == "__main__":
     main()
