@@ -28,6 +28,12 @@ from planners.samplers import AdaptiveSampler, SamplingContext
 
 POOL = 512  # decoder samples drawn per plan [-]
 LATENT = 4  # latent dimension [-]
+# KL weight [-]. The reconstruction MSE of arena-normalised coordinates is ~0.02 at the start
+# of training, so a weight of 0.05 (our first choice) made one nat of KL cost more than any
+# reconstruction gain: the posterior collapsed (encoder mean 0 for every sample) and the decoder
+# drew the plan's mean configuration, inside an obstacle on most scenarios. 1e-3 keeps the
+# latent in use (chosen on training scenarios with scripts/check_learned_sampler.py).
+BETA = 1e-3
 
 
 def _scale(scn: Scenario) -> tuple[np.ndarray, np.ndarray]:
@@ -115,9 +121,10 @@ class CVAE:
 
 
 def train_cvae(x: np.ndarray, c: np.ndarray, epochs: int = 200, batch_size: int = 256,
-               lr: float = 1e-3, beta: float = 0.05, seed: int = 0) -> tuple[CVAE, list[float]]:
+               lr: float = 1e-3, beta: float = BETA, seed: int = 0) -> tuple[CVAE, list[float]]:
     """Fit a :class:`CVAE` to samples ``x (N, 8)`` with conditions ``c (N, C)``; the mean loss
-    per epoch."""
+    per epoch. ``beta`` weighs the KL term against the reconstruction MSE of normalised
+    coordinates (see :data:`BETA`)."""
     import torch
 
     if len(x) != len(c) or len(x) == 0:

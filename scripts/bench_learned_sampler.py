@@ -22,7 +22,7 @@ import statistics
 import time
 from pathlib import Path
 
-from agents.learned_sampler import EvalTask, collect_plan_samples, run_eval_task, train_cvae
+from agents.learned_sampler import BETA, EvalTask, collect_plan_samples, run_eval_task, train_cvae
 from mcdpr_gym.execution import run_journaled
 from mcdpr_gym.io import atomic_target, file_digest
 
@@ -39,6 +39,7 @@ def main() -> None:
     ap.add_argument("--lambdas", default="0,0.25,0.5,0.75")
     ap.add_argument("--time-limit", type=float, default=10.0, help="planning budget [s]")
     ap.add_argument("--epochs", type=int, default=200)
+    ap.add_argument("--beta", type=float, default=BETA, help="the CVAE's KL weight")
     ap.add_argument("--work", type=Path, default=Path("runs/sampler"),
                     help="plans, journals and the trained CVAE (model.pt)")
     ap.add_argument("--model", type=Path, default=None,
@@ -56,7 +57,7 @@ def main() -> None:
         x, c, n_plans = collect_plan_samples(seeds_arg(args.train_seeds), args.work / "train",
                                              args.time_limit, **ex)
         t0 = time.perf_counter()
-        model, losses = train_cvae(x, c, epochs=args.epochs)
+        model, losses = train_cvae(x, c, epochs=args.epochs, beta=args.beta)
         model_path = model.save(args.work / "model.pt")
         print(f"CVAE: {n_plans} training plans, {len(x)} configurations, loss "
               f"{losses[0]:.4f} -> {losses[-1]:.4f}, {time.perf_counter() - t0:.1f} s; "

@@ -105,3 +105,18 @@ def test_model_round_trips_and_bad_lambda_is_refused(model, tmp_path):
     np.testing.assert_array_equal(model.sample(c, 16, seed=1), again.sample(c, 16, seed=1))
     with pytest.raises(ValueError, match="lam"):
         LearnedSampler(model, scenario_from_seed(6), lam=1.5)
+
+
+def test_the_latent_is_used_samples_spread_along_the_data():
+    """Configurations along one segment, one condition: a collapsed posterior would decode every
+    sample to the segment's midpoint (the plan's mean configuration, inside an obstacle on most
+    paper scenarios); the trained decoder must spread its samples along the segment."""
+    rng = np.random.default_rng(0)
+    a, b = rng.uniform(0.2, 0.4, 8), rng.uniform(0.6, 0.8, 8)
+    t = rng.uniform(0.0, 1.0, 2000)
+    x = (a + t[:, None] * (b - a)).astype(np.float32)
+    c = np.tile(np.float32([0.1, 0.5, 0.9]), (len(x), 1))
+    m, _ = train_cvae(x, c, epochs=40, seed=0)
+    s = m.sample(c[0], 512, seed=1)
+    t_hat = (s - a) @ (b - a) / np.sum((b - a) ** 2)
+    assert np.std(t_hat) > 0.5 * np.std(t)
