@@ -31,8 +31,10 @@ def seeds_arg(text: str) -> list[int]:
     return [int(s) for s in text.split(",")]
 
 
-def run(env_id: str, seed: int, planner: str) -> dict:
-    env = gym.make(env_id, expert=planner)
+def run(env_id: str, seed: int, planner: str, margins: dict | None = None) -> dict:
+    """One expert episode; ``margins``: the expert's planning margins (``tip_margin`` [N·m],
+    ``wrench_slack`` [N]) where not its defaults for the backend."""
+    env = gym.make(env_id, expert=planner, expert_options=margins or {})
     t0 = time.perf_counter()
     env.reset(seed=seed, options={"scenario_seed": seed})
     u = env.unwrapped
@@ -61,8 +63,14 @@ def main() -> None:
     ap.add_argument("--seeds", default="0-4", help="scenario seeds, '0-9' or '1,4,7'")
     ap.add_argument("--backend", choices=sorted(IDS), default="bullet")
     ap.add_argument("--planner", default="adaptive-rrt")
+    ap.add_argument("--tip-margin", type=float, default=None,
+                    help="expert's tipping margin [N·m] (default: 15 in PyBullet, 0 kinematic)")
+    ap.add_argument("--wrench-slack", type=float, default=None,
+                    help="expert's wrench slack [N] (default: 6 in PyBullet, 3 kinematic)")
     args = ap.parse_args()
-    rows = [run(IDS[args.backend], s, args.planner)
+    margins = {k: v for k, v in (("tip_margin", args.tip_margin),
+                                 ("wrench_slack", args.wrench_slack)) if v is not None}
+    rows = [run(IDS[args.backend], s, args.planner, margins)
             for s in tqdm(seeds_arg(args.seeds), desc="episodes")]
     print(f"{'seed':>4} {'end':<16} {'sim s':>6} {'wall s':>6} {'base max':>8} {'mean':>6} "
           f"{'ee max':>7} {'mean':>6}   [cm]")

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import statistics
+from pathlib import Path
 
 import numpy as np
 
@@ -50,6 +51,8 @@ def main() -> None:
     ap.add_argument("--test-seeds", default="100000-100049", help="held-out scenarios")
     ap.add_argument("--seed", type=int, default=0, help="seed of the uniform samples")
     args = ap.parse_args()
+    if not Path(args.model).is_file():
+        ap.error(f"--model {args.model}: no such file")
     model = CVAE.load(args.model)
     rng = np.random.default_rng(args.seed)
     print(f"{POOL} samples a scenario; medians over scenarios\n")
