@@ -108,5 +108,6 @@ def main() -> None:
         Path(tmp).write_text(text)
     print(f"written {args.work / 'table.md'}")
 
+
 if __name__ == "__main__":
     main()

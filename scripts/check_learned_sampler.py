@@ -37,11 +37,11 @@ def line_distance(M: np.ndarray, scn: Scenario) -> float:
     return float(np.median(np.linalg.norm(M - (a + t[..., None] * ab), axis=-1)))
 
 
-def figures(scn: Scenario, samples: np.ndarray) -> tuple[float, float]:
-    """(collision-free fraction, median distance to the start→goal lines [m]) of ``samples``."""
-    checker = Checker(scn, scn.resolve())
+def figures(checker: Checker, samples: np.ndarray) -> tuple[float, float]:
+    """(collision-free fraction, median distance to the start→goal lines [m]) of ``samples``
+    ``(N, 4, 2)`` in the scenario of ``checker``."""
     free = np.mean([not checker.state_violations(M).any() for M in samples])
-    return float(free), line_distance(samples, scn)
+    return float(free), line_distance(samples, checker.scenario)
 
 
 def main() -> None:
@@ -67,7 +67,7 @@ def main() -> None:
             pool = LearnedSampler(model, scn, lam=1.0).pool()
             checker = Checker(scn, scn.resolve())
             uni = rng.uniform(checker.lower, checker.upper, size=(POOL, 4, 2))
-            rows.append(figures(scn, pool) + figures(scn, uni))
+            rows.append(figures(checker, pool) + figures(checker, uni))
         med = [statistics.median(r[k] for r in rows) for k in range(4)]
         print(f"| {label} | {len(seeds)} | {med[0]:.2f} | {med[2]:.2f} | {med[1]:.2f} "
               f"| {med[3]:.2f} |")
