@@ -39,6 +39,12 @@ def check_seed(value: int, flag: str = "--seed") -> int:
     return int(value)
 
 
+def parse_seeds(text: str) -> list[int]:
+    """Scenario seeds of a script's flag: ``"0-9"`` (inclusive) or ``"1,4,7"``."""
+    lo, dash, hi = text.partition("-")
+    return list(range(int(lo), int(hi) + 1)) if dash else [int(s) for s in text.split(",")]
+
+
 def known_planners() -> dict[str, Any]:
     """The planner registry of :mod:`planners.registry` (name → spec)."""
     from planners.registry import PLANNERS

@@ -25,11 +25,7 @@ from pathlib import Path
 from agents.learned_sampler import BETA, EvalTask, collect_plan_samples, run_eval_task, train_cvae
 from mcdpr_gym.execution import run_journaled
 from mcdpr_gym.io import atomic_target, file_digest
-
-
-def seeds_arg(text: str) -> list[int]:
-    lo, _, hi = text.partition("-")
-    return list(range(int(lo), int(hi) + 1)) if hi else [int(s) for s in text.split(",")]
+from planners.cli import parse_seeds
 
 
 def main() -> None:
@@ -54,7 +50,7 @@ def main() -> None:
             ap.error(f"--model {args.model}: no such file")
         model_path = args.model
     else:
-        x, c, n_plans = collect_plan_samples(seeds_arg(args.train_seeds), args.work / "train",
+        x, c, n_plans = collect_plan_samples(parse_seeds(args.train_seeds), args.work / "train",
                                              args.time_limit, **ex)
         t0 = time.perf_counter()
         model, losses = train_cvae(x, c, epochs=args.epochs, beta=args.beta)
@@ -63,7 +59,7 @@ def main() -> None:
               f"{losses[0]:.4f} -> {losses[-1]:.4f}, {time.perf_counter() - t0:.1f} s; "
               f"{model_path}")
     lambdas = [float(v) for v in args.lambdas.split(",")]
-    test = seeds_arg(args.test_seeds)
+    test = parse_seeds(args.test_seeds)
     digest = file_digest(model_path)
     tasks = [EvalTask(s, lam, str(model_path), args.time_limit, digest)
              for s in test for lam in lambdas]
@@ -75,9 +71,12 @@ def main() -> None:
     by_lam = {lam: [r for r in rows if r["lam"] == lam] for lam in lambdas}
     keys = ("cpu_s", "rrt_s", "checks", "nodes")
 
+    def median(values) -> float:
+        finite = [v for v in values if v is not None and math.isfinite(v)]
+        return statistics.median(finite) if finite else math.nan
+
     def med(rs: list[dict], k: str) -> float:
-        vals = [r[k] for r in rs if r.get(k) is not None and math.isfinite(r[k])]
-        return statistics.median(vals) if vals else math.nan
+        return median(r.get(k) for r in rs)
 
     base = {k: med(by_lam[lambdas[0]], k) for k in keys}
     solved0 = {r["seed"] for r in by_lam[lambdas[0]] if r["success"]}
@@ -95,8 +94,7 @@ def main() -> None:
         m = {k: med(r, k) for k in keys}
         ok = 100.0 * sum(x["success"] for x in r) / len(r)
         both = [x for x in r if x["success"] and x["seed"] in solved0]
-        ratio = {k: statistics.median(q) if (q := [x[k] / ref[x["seed"]][k] for x in both
-                                                    if ref[x["seed"]][k] > 0]) else math.nan
+        ratio = {k: median(x[k] / ref[x["seed"]][k] for x in both if ref[x["seed"]][k] > 0)
                  for k in ("checks", "cpu_s")}
         lines.append(f"| {lam:g} | {ok:.0f} | {m['checks']:.0f} | {m['nodes']:.0f} "
                      f"| {m['rrt_s']:.2f} | {m['cpu_s']:.2f} | {m['checks'] / base['checks']:.2f} "

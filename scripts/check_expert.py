@@ -19,16 +19,9 @@ import numpy as np
 from tqdm import tqdm
 
 import mcdpr_gym  # noqa: F401  (registers the envs)
+from planners.cli import parse_seeds
 
 IDS = {"bullet": "mcdpr_gym/MCDPR-v0", "kinematic": "mcdpr_gym/MCDPRKinematic-v0"}
-
-
-def seeds_arg(text: str) -> list[int]:
-    """``"0-9"`` or ``"1,4,7"`` → list of seeds."""
-    if "-" in text:
-        lo, hi = text.split("-")
-        return list(range(int(lo), int(hi) + 1))
-    return [int(s) for s in text.split(",")]
 
 
 def run(env_id: str, seed: int, planner: str, margins: dict | None = None) -> dict:
@@ -71,7 +64,7 @@ def main() -> None:
     margins = {k: v for k, v in (("tip_margin", args.tip_margin),
                                  ("wrench_slack", args.wrench_slack)) if v is not None}
     rows = [run(IDS[args.backend], s, args.planner, margins)
-            for s in tqdm(seeds_arg(args.seeds), desc="episodes")]
+            for s in tqdm(parse_seeds(args.seeds), desc="episodes")]
     print(f"{'seed':>4} {'end':<16} {'sim s':>6} {'wall s':>6} {'base max':>8} {'mean':>6} "
           f"{'ee max':>7} {'mean':>6}   [cm]")
     for r in rows:

@@ -19,12 +19,8 @@ import numpy as np
 
 from agents.learned_sampler import CVAE, POOL, LearnedSampler
 from mcdpr_gym.scenario import Scenario, scenario_from_seed
+from planners.cli import parse_seeds
 from planners.validity import Checker
-
-
-def seeds_arg(text: str) -> list[int]:
-    lo, _, hi = text.partition("-")
-    return list(range(int(lo), int(hi) + 1)) if hi else [int(s) for s in text.split(",")]
 
 
 def line_distance(M: np.ndarray, scn: Scenario) -> float:
@@ -59,8 +55,8 @@ def main() -> None:
     print("| scenarios | n | decoder: collision-free | uniform: collision-free "
           "| decoder: to start→goal [m] | uniform: to start→goal [m] |")
     print("|---|---:|---:|---:|---:|---:|")
-    for label, seeds in (("training", seeds_arg(args.train_seeds)),
-                         ("held-out", seeds_arg(args.test_seeds))):
+    for label, seeds in (("training", parse_seeds(args.train_seeds)),
+                         ("held-out", parse_seeds(args.test_seeds))):
         rows = []
         for s in seeds:
             scn = scenario_from_seed(s)
