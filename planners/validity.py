@@ -114,13 +114,17 @@ class Checker:
 
     # -- end-effector (eq. 5–7) ---------------------------------------------------------------
     def ee_margins(self, bases: np.ndarray, P: np.ndarray, wrench: bool = True,
-                   slack: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> np.ndarray:
+                   slack: tuple[float, float, float] = (0.0, 0.0, 0.0),
+                   tip_load: np.ndarray | None = None) -> np.ndarray:
         """Smallest margin of eq. 5 and 6 [m] (and eq. 7 [N] when ``wrench``) per end-effector
         position ``P (N, 3)`` for base poses ``bases (4, 3)`` (or ``(N, 4, 3)``), each less its
         ``slack`` (eq. 5 [m], eq. 6 [m], eq. 7 [N]); > 0 = feasible with that much to spare.
 
         Eq. 5 uses the certified cutoff (exact whenever below ``L_c + slack``): enough to decide.
-        Eq. 7 is only evaluated where eq. 5 and 6 hold (``-inf`` elsewhere).
+        Eq. 7 is only evaluated where eq. 5 and 6 hold (``-inf`` elsewhere). ``tip_load``
+        ``(N, 4, 3)`` [N·m]: extra moments about every base's support edges (the inertial load of
+        accelerating bases, :func:`mcdpr_gym.model.tipping.inertial_tipping_moments`), added to
+        the gravity moments of eq. 12 before eq. 7 is tested.
         """
         P = np.atleast_2d(P)
         self.ee_checks += len(P)
@@ -135,6 +139,9 @@ class Checker:
         out = np.full(len(P), -np.inf)
         ok = np.flatnonzero(geo > 0.0)
         if ok.size:
-            cap = wrench_capacity_margin(cs.u[ok], cs.c0[ok] + self.tip_margin, cs.C[ok], robot)
+            c0 = cs.c0[ok] + self.tip_margin
+            if tip_load is not None:
+                c0 = c0 + np.asarray(tip_load, dtype=float)[ok]
+            cap = wrench_capacity_margin(cs.u[ok], c0, cs.C[ok], robot)
             out[ok] = np.minimum(geo[ok], cap - slack[2])
         return out
