@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mcdpr_gym.model import kernels
 from mcdpr_gym.model.indices import performance
 from planners.validity import Checker
 
@@ -51,7 +52,14 @@ def _gammas(checker: Checker, bases: np.ndarray, cells: list[np.ndarray]) -> lis
     if sum(sizes) == 0:
         return [np.zeros(0) for _ in cells]
     B = np.repeat(bases, sizes, axis=0)
-    g = performance(B, np.concatenate(cells), checker.preset.robot)[2]
+    if checker.use_kernels:
+        heights, anchors, contacts, com, weight, _, t_min, t_max, _ = checker._robot_args
+        gk, gs = kernels.performance_batch(np.ascontiguousarray(B, dtype=float),
+                                           np.ascontiguousarray(np.concatenate(cells)), heights,
+                                           anchors, contacts, com, weight, t_min, t_max)
+        g = gk + gs
+    else:
+        g = performance(B, np.concatenate(cells), checker.preset.robot)[2]
     return np.split(g, np.cumsum(sizes)[:-1])
 
 
@@ -158,10 +166,11 @@ def search_many(checker: Checker, bases: np.ndarray, step: float, k: int = 1,
         return None
     keep = [EMPTY] * Q
     if extra is not None and k > 1:
-        keep = best_feasible_many(checker, bases, [e[None] for e in extra], k=1, around=around,
+        kept = best_feasible_many(checker, bases, [e[None] for e in extra], k=1, around=around,
                                   deadline=deadline)
-        if keep is None:
+        if kept is None:
             return None
+        keep = kept
     out = []
     for c, f, w in zip(coarse, fine, keep, strict=True):
         P, g = c.P, c.gamma

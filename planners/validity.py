@@ -3,6 +3,10 @@
 The checker is the planners' one view of the constraints. It wraps :mod:`mcdpr_gym.model` with
 exact swept tests for a move of the four bases along straight segments (all bases move at once,
 linearly in time), and counts every check for the statistics (``collision_checks``).
+
+The move, turn and end-effector checks run on the compiled kernels of
+:mod:`mcdpr_gym.model.kernels` unless ``MCDPR_KERNELS=numpy`` (read when the checker is built),
+which selects the NumPy reference below; both give the same flags.
 """
 
 from __future__ import annotations
@@ -12,6 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from mcdpr_gym.config import Preset
+from mcdpr_gym.model import kernels
 from mcdpr_gym.model.constraints import (
     BASE_PAIRS,
     arena_margin,
@@ -66,14 +71,22 @@ class Checker:
     tip_margin: float = 0.0  # eq. 7 with every tipping moment below −tip_margin [N·m]
     collision_checks: int = 0
     ee_checks: int = 0
+    use_kernels: bool = field(default_factory=kernels.enabled)  # False: the NumPy reference
     _obs: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
-        self._obs = np.asarray(self.scenario.obstacles, dtype=float)
+        self._obs = np.ascontiguousarray(np.asarray(self.scenario.obstacles, dtype=float)
+                                         .reshape(-1, 4))
         r_m = self.preset.robot.base_radius
         self._clear = r_m + self._obs[:, 2]  # (Q,) base–obstacle limit [m]
         self.lower = self.scenario.arena[:2] + r_m  # base workspace W_m [m]
         self.upper = self.scenario.arena[2:] - r_m
+        robot = self.preset.robot
+        self._robot_args = (robot.heights, np.ascontiguousarray(robot.anchors), robot.contacts,
+                            np.asarray(robot.com_offset, dtype=float), float(robot.base_weight),
+                            -np.asarray(robot.ee_weight, dtype=float), float(robot.t_min),
+                            float(robot.t_max), np.full(3, 0.5 * robot.ee_size))
+        self._obs_xy = np.ascontiguousarray(self._obs[:, :2])
 
     # -- bases (eq. 2, 3, arena) --------------------------------------------------------------
     def state_violations(self, M: np.ndarray) -> np.ndarray:
@@ -95,6 +108,12 @@ class Checker:
         checked). Counts as two collision checks (the end state and the sweep) per move.
         """
         self.collision_checks += 2 * int(np.prod(M1.shape[:-2]))
+        if self.use_kernels:
+            flat = np.ascontiguousarray(M1, dtype=float).reshape(-1, 4, 2)
+            return kernels.move_violations_eq2_3(
+                np.ascontiguousarray(M0, dtype=float), flat, self.lower, self.upper,
+                self._obs_xy, self._clear, float(self.preset.constraints.L_m)
+            ).reshape(M1.shape[:-1])
         bad = np.any((M1 < self.lower) | (M1 > self.upper), axis=-1)
         d = point_segment_distance(self._obs[:, :2], M0[:, None, :], M1[..., :, None, :])
         bad |= np.any(d <= self._clear, axis=-1)
@@ -106,6 +125,11 @@ class Checker:
     def turn_violations(self, d_prev: np.ndarray, M0: np.ndarray, M1: np.ndarray) -> np.ndarray:
         """Eq. 4 per base: the turn from the last direction of travel ``d_prev (4, 2)`` (unit, or
         zero before the first motion) to the move ``M0 → M1`` is at least ``β_max``."""
+        if self.use_kernels:
+            flat = np.ascontiguousarray(M1, dtype=float).reshape(-1, 4, 2)
+            return kernels.turn_violations_eq4(
+                np.ascontiguousarray(d_prev, dtype=float), np.ascontiguousarray(M0, dtype=float),
+                flat, float(np.cos(self.preset.constraints.beta_max))).reshape(M1.shape[:-1])
         d = M1 - M0
         n = np.linalg.norm(d, axis=-1)
         moving = (n > 1e-12) & (np.linalg.norm(d_prev, axis=-1) > 0.0)
@@ -129,6 +153,14 @@ class Checker:
         P = np.atleast_2d(P)
         self.ee_checks += len(P)
         lim, robot = self.preset.constraints, self.preset.robot
+        if self.use_kernels:
+            B = np.ascontiguousarray(bases, dtype=float).reshape(-1, 4, 3)
+            heights, anchors, contacts, com, weight, f, t_min, t_max, half = self._robot_args
+            return kernels.ee_margins_batch(
+                B, np.ascontiguousarray(P, dtype=float), heights, anchors, contacts, com, weight,
+                f, t_min, t_max, half, self._obs, float(lim.L_c), float(lim.l_min),
+                float(lim.l_max), np.asarray(slack, dtype=float), float(self.tip_margin),
+                bool(wrench))
         cs = cable_state(bases, P, robot)
         m5 = cable_obstacle_margin(cs, P, robot, self._obs, lim.L_c, cutoff=slack[0])
         m5 = m5.min(axis=(-1, -2)) if m5.size else np.full(len(P), np.inf)

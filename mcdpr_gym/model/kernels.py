@@ -1,0 +1,522 @@
+"""Compiled kernels of the model: the one place for numba code.
+
+Each kernel is a small ``@numba.njit`` function over scalars and tiny arrays, named after the
+equation it computes and mirroring a NumPy function of :mod:`mcdpr_gym.model`, which stays the
+reference (the oracle of ``tests/model/test_kernels.py``). Units are those of the reference:
+metres, radians, newtons. The kernels work on one state at a time; the ``*_batch`` drivers at
+the end loop over states and are what :class:`planners.validity.Checker` and
+:mod:`planners.ee_search` call.
+
+Compilation is lazy (on a kernel's first call, not at ``import mcdpr_gym``, which never imports
+this module) and cached on disk (``cache=True``). The cache sits in ``__pycache__`` beside this
+file; when that folder is not writable (a read-only install) and ``NUMBA_CACHE_DIR`` is not set,
+it goes to ``$XDG_CACHE_HOME/mcdpr-gym/numba`` (default ``~/.cache/mcdpr-gym/numba``). This only
+takes effect when numba is first imported here; set ``NUMBA_CACHE_DIR`` yourself otherwise.
+
+``MCDPR_KERNELS=numpy`` makes every caller use the NumPy reference instead (:func:`enabled`).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+
+
+def _cache_dir_writable(folder: Path) -> bool:
+    target = folder / "__pycache__"
+    probe = target if target.exists() else folder
+    return os.access(probe, os.W_OK)
+
+
+def _set_cache_dir() -> None:
+    """Point ``NUMBA_CACHE_DIR`` at a user cache folder when the package folder is read-only."""
+    if "NUMBA_CACHE_DIR" in os.environ or _cache_dir_writable(Path(__file__).parent):
+        return
+    base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
+    os.environ["NUMBA_CACHE_DIR"] = str(base / "mcdpr-gym" / "numba")
+
+
+_set_cache_dir()
+
+import numba  # noqa: E402  (after the cache location is settled)
+import numpy as np  # noqa: E402
+
+_jit = numba.njit(cache=True, error_model="numpy")
+
+TINY_SQUARED = 1e-300  # as mcdpr_gym.model.collision._TINY_SQUARED [m²]
+NEWTON_ITERS = 12  # as mcdpr_gym.model.collision._NEWTON_ITERS
+PAIRS = np.array([(0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3)], dtype=np.int64)
+MAX_VERTS = 16  # room for a feasible tension polygon (at most 7 vertices)
+
+
+def enabled() -> bool:
+    """Whether callers use the kernels: not when ``MCDPR_KERNELS=numpy`` (read at each call)."""
+    return os.environ.get("MCDPR_KERNELS", "numba").strip().lower() != "numpy"
+
+
+# ---------------------------------------------------------------------------------------------
+# Cable state (eq. 1) and the kinematic index (eq. 8–11)
+# ---------------------------------------------------------------------------------------------
+
+
+@_jit
+def cable_state_eq1(bases, P, heights, anchors, a, l, length, u):
+    """Eq. 1: exit points ``a_ij``, cables ``l_ij = a_ij − (P + b_ij)``, ``‖l_ij‖``, ``u_ij``.
+
+    ``bases (4, ≥2)``, ``P (3,)``, ``heights (8,)``, ``anchors (8, 3)`` [m]; writes ``a, l, u
+    (8, 3)`` and ``length (8,)`` (:func:`mcdpr_gym.model.indices.cable_state`). A zero-length
+    cable gets a zero unit vector.
+    """
+    for c in range(8):
+        a[c, 0] = bases[c // 2, 0]
+        a[c, 1] = bases[c // 2, 1]
+        a[c, 2] = heights[c]
+        for k in range(3):
+            l[c, k] = a[c, k] - (P[k] + anchors[c, k])
+        n = math.sqrt(l[c, 0] * l[c, 0] + l[c, 1] * l[c, 1] + l[c, 2] * l[c, 2])
+        length[c] = n
+        for k in range(3):
+            u[c, k] = l[c, k] / n if n > 0.0 else 0.0
+
+
+@_jit
+def sym3_eigvals(a00, a11, a22, a01, a02, a12):
+    """Eigenvalues ``(λ_min, λ_mid, λ_max)`` of a symmetric 3×3 matrix, Smith's closed form
+    (:func:`mcdpr_gym.model.kinematics.sym3_eigvals`)."""
+    q = (a00 + a11 + a22) / 3.0
+    p1 = a01 * a01 + a02 * a02 + a12 * a12
+    b00, b11, b22 = a00 - q, a11 - q, a22 - q
+    p2 = b00 * b00 + b11 * b11 + b22 * b22 + 2.0 * p1
+    p = math.sqrt(p2 / 6.0)
+    det = (b00 * (b11 * b22 - a12 * a12) - a01 * (a01 * b22 - a12 * a02)
+           + a02 * (a01 * a12 - b11 * a02))
+    r = det / (2.0 * p**3) if p > 0.0 else 0.0
+    phi = math.acos(min(max(r, -1.0), 1.0)) / 3.0
+    e_max = q + 2.0 * p * math.cos(phi)
+    e_min = q + 2.0 * p * math.cos(phi + 2.0 * math.pi / 3.0)
+    return e_min, 3.0 * q - e_max - e_min, e_max
+
+
+@_jit
+def gram_eigvals(u):
+    """Eigenvalues ``(λ_min, λ_mid, λ_max)`` of ``JᵀJ = Σ u_ij u_ijᵀ`` for ``u (8, 3)``."""
+    g = np.zeros((3, 3))
+    for c in range(u.shape[0]):
+        for r in range(3):
+            for s in range(3):
+                g[r, s] += u[c, r] * u[c, s]
+    return sym3_eigvals(g[0, 0], g[1, 1], g[2, 2], g[0, 1], g[0, 2], g[1, 2])
+
+
+@_jit
+def gamma_k_eq10_11(u):
+    """Eq. 8–11: ``γ_k = sqrt(λ_min / λ_max)`` of ``JᵀJ`` (``J`` rows ``u_ijᵀ``), in [0, 1]
+    (:func:`mcdpr_gym.model.kinematics.gamma_k`)."""
+    lam_min, _, lam_max = gram_eigvals(u)
+    g = math.sqrt(max(lam_min, 0.0) / lam_max) if lam_max > 0.0 else 0.0
+    return min(max(g, 0.0), 1.0)
+
+
+# ---------------------------------------------------------------------------------------------
+# Tipping (eq. 12–13) and the feasible tension polygons, γ_s (eq. 14)
+# ---------------------------------------------------------------------------------------------
+
+
+@_jit
+def tipping_coefficients_eq12_13(bases, a, u, contacts, com, base_weight, c0, C):
+    """Eq. 12–13: moments ``m_Cn = c0[j, n] + C[j, n, 0] t_0j + C[j, n, 1] t_1j`` [N·m].
+
+    ``bases (4, 3)`` [m, rad], ``a, u (8, 3)``, ``contacts (3, 2)`` and ``com (3,)`` [m] in the
+    base frame, ``base_weight`` [N]; writes ``c0 (4, 3)`` and ``C (4, 3, 2)``
+    (:func:`mcdpr_gym.model.tipping.tipping_coefficients`).
+    """
+    cw = np.empty((3, 2))
+    for j in range(4):
+        cs, sn = math.cos(bases[j, 2]), math.sin(bases[j, 2])
+        for n in range(3):
+            cw[n, 0] = bases[j, 0] + (cs * contacts[n, 0] + -sn * contacts[n, 1])
+            cw[n, 1] = bases[j, 1] + (sn * contacts[n, 0] + cs * contacts[n, 1])
+        gx = bases[j, 0] + (cs * com[0] + -sn * com[1])
+        gy = bases[j, 1] + (sn * com[0] + cs * com[1])
+        for n in range(3):
+            m = (n + 1) % 3
+            ex, ey = cw[m, 0] - cw[n, 0], cw[m, 1] - cw[n, 1]
+            norm = math.sqrt(ex * ex + ey * ey)
+            ux, uy = ex / norm, ey / norm
+            c0[j, n] = -base_weight * (ux * (gy - cw[n, 1]) - uy * (gx - cw[n, 0]))
+            for i in range(2):
+                c = 2 * j + i
+                dx, dy, dz = cw[n, 0] - a[c, 0], cw[n, 1] - a[c, 1], 0.0 - a[c, 2]
+                kx, ky, kz = uy * dz, -(ux * dz), ux * dy - uy * dx  # u_c × (c − a), u_c,z = 0
+                C[j, n, i] = kx * u[c, 0] + ky * u[c, 1] + kz * u[c, 2]
+
+
+@_jit
+def ftp_polygon_eq14(c0j, Cj, t_min, t_max, V):
+    """Feasible tension polygon ``F_j``: the square ``[t_min, t_max]²`` [N] clipped by
+    ``C[n]·t + c0[n] ≤ 0`` for n = 0, 1, 2 (Sutherland–Hodgman, as
+    :func:`mcdpr_gym.model.tipping.ftp_polygon`). Writes the vertices, counter-clockwise, into
+    ``V (MAX_VERTS, 2)`` and returns their count."""
+    W = np.empty_like(V)
+    V[0, 0], V[0, 1], V[1, 0], V[1, 1] = t_min, t_min, t_max, t_min
+    V[2, 0], V[2, 1], V[3, 0], V[3, 1] = t_max, t_max, t_min, t_max
+    k = 4
+    for n in range(c0j.shape[0]):
+        nx, ny, d = Cj[n, 0], Cj[n, 1], c0j[n]
+        kn = 0
+        for i in range(k):
+            nxt = i + 1 if i + 1 < k else 0
+            s = V[i, 0] * nx + V[i, 1] * ny + d
+            sn = V[nxt, 0] * nx + V[nxt, 1] * ny + d
+            if s <= 0.0 and kn < V.shape[0]:
+                W[kn, 0], W[kn, 1] = V[i, 0], V[i, 1]
+                kn += 1
+            if (s <= 0.0) != (sn <= 0.0) and kn < V.shape[0]:
+                frac = s / (s - sn)
+                W[kn, 0] = V[i, 0] + frac * (V[nxt, 0] - V[i, 0])
+                W[kn, 1] = V[i, 1] + frac * (V[nxt, 1] - V[i, 1])
+                kn += 1
+        V[:kn] = W[:kn]
+        k = kn
+    return k
+
+
+@_jit
+def polygon_area(V, k):
+    """Area of the polygon ``V[:k]`` (shoelace formula), in the square of ``V``'s unit."""
+    s = 0.0
+    for i in range(k):
+        nxt = i + 1 if i + 1 < k else 0
+        s += V[i, 0] * V[nxt, 1] - V[i, 1] * V[nxt, 0]
+    return 0.5 * abs(s)
+
+
+@_jit
+def gamma_s_eq14(c0, C, t_min, t_max):
+    """Eq. 14: ``γ_s = min_j area(F_j) / Δt²`` in [0, 1] for ``c0 (4, 3)``, ``C (4, 3, 2)``
+    (:func:`mcdpr_gym.model.tipping.gamma_s`)."""
+    V = np.empty((MAX_VERTS, 2))
+    best = np.inf
+    for j in range(c0.shape[0]):
+        k = ftp_polygon_eq14(c0[j], C[j], t_min, t_max, V)
+        best = min(best, polygon_area(V, k))
+    return best / (t_max - t_min) ** 2
+
+
+# ---------------------------------------------------------------------------------------------
+# Exact distances to the cylindrical obstacles (eq. 5) and the cable lengths (eq. 6)
+# ---------------------------------------------------------------------------------------------
+
+
+@_jit
+def _gap(lo, hi, h):
+    return max(max(lo - h, -hi), 0.0)
+
+
+@_jit
+def _clip01(x):
+    return min(max(x, 0.0), 1.0)
+
+
+@_jit
+def box_cylinder_distance_eq5(P, half, cyl):
+    """Eq. 5 for the cube: distance [m] from the box ``P ± half`` to the cylinder
+    ``cyl = [x, y, r, h]`` (:func:`mcdpr_gym.model.collision.box_cylinder_distance`)."""
+    ex = max(abs(P[0] - cyl[0]) - half[0], 0.0)
+    ey = max(abs(P[1] - cyl[1]) - half[1], 0.0)
+    d_h = max(math.sqrt(ex * ex + ey * ey) - cyl[2], 0.0)
+    d_z = _gap(P[2] - half[2], P[2] + half[2], cyl[3])
+    return math.sqrt(d_h * d_h + d_z * d_z)
+
+
+@_jit
+def _segment_objective(qx, qy, vx, vy, z0, vz, r, h, s):
+    """``F(s) = d(s)²`` along the segment with ``F'`` and ``F''``
+    (:func:`mcdpr_gym.model.collision._objective`)."""
+    px, py = qx + s * vx, qy + s * vy
+    rho = math.sqrt(px * px + py * py)
+    e_h = max(rho - r, 0.0)
+    z = z0 + s * vz
+    e_z = z - min(max(z, 0.0), h)
+    qv = px * vx + py * vy
+    vv = vx * vx + vy * vy
+    inv_rho = 1.0 / rho if e_h > 0.0 else 0.0
+    drho = qv * inv_rho
+    f = e_h * e_h + e_z * e_z
+    df = 2.0 * (e_h * drho + e_z * vz)
+    d2f = 2.0 * ((drho * drho * r + vv * e_h) * inv_rho + (1.0 if e_z != 0.0 else 0.0) * (vz * vz))
+    return f, df, d2f
+
+
+@_jit
+def _segment_minimise(qx, qy, vx, vy, z0, vz, r, h, lo, hi, tol):
+    """Certified safeguarded Newton search of ``min d(s)`` on ``[lo, hi]``
+    (:func:`mcdpr_gym.model.collision._minimise_in_brackets`, one pair)."""
+    f_lo, df_lo, _ = _segment_objective(qx, qy, vx, vy, z0, vz, r, h, lo)
+    f_hi, df_hi, _ = _segment_objective(qx, qy, vx, vy, z0, vz, r, h, hi)
+    if df_hi <= 0.0:
+        return math.sqrt(f_hi)
+    if df_lo >= 0.0:
+        return math.sqrt(f_lo)
+    spread = math.sqrt(vx * vx + vy * vy + vz * vz) * (hi - lo)
+    n_bisect = math.ceil(math.log2(spread / tol)) + 1 if spread > tol else 1
+    max_iter = NEWTON_ITERS + n_bisect
+    s = lo + (hi - lo) * (df_lo / (df_lo - df_hi))
+    d = 0.0
+    for it in range(max_iter):
+        f, df, d2f = _segment_objective(qx, qy, vx, vy, z0, vz, r, h, s)
+        if not df >= 0.0:
+            lo = s
+        if not df <= 0.0:
+            hi = s
+        if df == 0.0:
+            lo, hi = s, s
+        d = math.sqrt(f)
+        err = (abs(df) / (2.0 * d) if d > 0.0 else 0.0) * (hi - lo)
+        if err <= tol:
+            return d
+        newton = s - df / d2f
+        use = it < NEWTON_ITERS - 1 and newton > lo and newton < hi
+        s = newton if use else 0.5 * (lo + hi)
+    return d
+
+
+@_jit
+def segment_cylinder_distance_eq5(p0, p1, cyl, tol, cutoff):
+    """Eq. 5 for a cable: distance [m] from the segment ``p0 → p1`` to the solid cylinder
+    ``cyl = [x, y, r, h]``, exact to ``tol`` [m] when at most ``cutoff`` [m], else a certified
+    lower bound above ``cutoff`` (:func:`mcdpr_gym.model.collision.segment_cylinder_distance`)."""
+    qx, qy = p0[0] - cyl[0], p0[1] - cyl[1]
+    vx, vy, vz = p1[0] - p0[0], p1[1] - p0[1], p1[2] - p0[2]
+    z0, r, h = p0[2], cyl[2], cyl[3]
+    vv = vx * vx + vy * vy
+    flat = not vv > TINY_SQUARED
+    s_perp = 0.0 if flat else -(qx * vx + qy * vy) / vv
+    s_c = _clip01(s_perp)
+    ax, ay = qx + s_c * vx, qy + s_c * vy
+    e_h = max(math.sqrt(ax * ax + ay * ay) - r, 0.0)
+    z1 = z0 + vz
+    d_z = _gap(min(z0, z1), max(z0, z1), h)
+    lower = math.sqrt(e_h * e_h + d_z * d_z)
+    if lower > cutoff:
+        return lower
+    bx, by = qx + s_perp * vx, qy + s_perp * vy
+    rho_perp = math.sqrt(bx * bx + by * by)
+    chord2 = max((r - rho_perp) * (r + rho_perp), 0.0)
+    half = 0.0 if flat else math.sqrt(chord2 / vv)
+    ha = 0.0 if flat else _clip01(s_perp - half)
+    hb = 1.0 if flat else _clip01(s_perp + half)
+    s_bottom = -z0 / vz if vz != 0.0 else 0.0
+    s_top = (h - z0) / vz if vz != 0.0 else 1.0
+    lo = min(hb, _clip01(max(s_bottom, s_top)))
+    hi = max(ha, _clip01(min(s_bottom, s_top)))
+    if not hi > lo:
+        return lower
+    return _segment_minimise(qx, qy, vx, vy, z0, vz, r, h, lo, hi, tol)
+
+
+@_jit
+def cable_length_margin_eq6(length, l_min, l_max):
+    """Eq. 6: ``min_ij min(‖l_ij‖ − l_min, l_max − ‖l_ij‖)`` [m] over the cables ``length (8,)``."""
+    m = np.inf
+    for c in range(length.shape[0]):
+        m = min(m, min(length[c] - l_min, l_max - length[c]))
+    return m
+
+
+# ---------------------------------------------------------------------------------------------
+# Wrench feasibility with tipping (eq. 7): the exact capacity margin
+# ---------------------------------------------------------------------------------------------
+
+
+@_jit
+def _support_margin(cx, cy, cz, u, V, k, f):
+    """``min(h_Z(c) − cᵀf, h_Z(−c) + cᵀf)`` for the unit normal ``c`` of the wrench zonotope."""
+    h_plus, h_minus = 0.0, 0.0
+    for j in range(4):
+        p0 = u[2 * j, 0] * cx + u[2 * j, 1] * cy + u[2 * j, 2] * cz
+        p1 = u[2 * j + 1, 0] * cx + u[2 * j + 1, 1] * cy + u[2 * j + 1, 2] * cz
+        hi, lo = -np.inf, np.inf
+        for v in range(k[j]):
+            dot = V[j, v, 0] * p0 + V[j, v, 1] * p1
+            hi, lo = max(hi, dot), min(lo, dot)
+        h_plus += hi
+        h_minus -= lo
+    cf = cx * f[0] + cy * f[1] + cz * f[2]
+    return min(h_plus - cf, h_minus + cf)
+
+
+@_jit
+def _normal_margin(nx, ny, nz, u, V, k, f, best):
+    """Fold one candidate facet normal into the running margin ``best`` (skipped when
+    degenerate); returns ``(best, whether it counted)``."""
+    norm = math.sqrt(nx * nx + ny * ny + nz * nz)
+    if not norm > 1e-12:
+        return best, False
+    return min(best, _support_margin(nx / norm, ny / norm, nz / norm, u, V, k, f)), True
+
+
+@_jit
+def capacity_margin_eq7(u, c0, C, t_min, t_max, f):
+    """Eq. 7: signed distance [N] of the weight ``f = −m_e g`` to the available wrench set
+    ``Z = Σ_j W_j F_j``; positive iff equilibrium tensions exist with no base tipping
+    (:func:`mcdpr_gym.model.statics.wrench_capacity_margin`, one state; ``-inf`` when a polygon
+    is empty or ``J`` is rank-deficient).
+
+    The facet normals of ``Z`` are the summands' ``u_0j × u_1j`` and the cross products of edges
+    ``W_j e × W_m e'`` of two different summands.
+    """
+    V = np.empty((4, MAX_VERTS, 2))
+    k = np.empty(4, dtype=np.int64)
+    for j in range(4):
+        k[j] = ftp_polygon_eq14(c0[j], C[j], t_min, t_max, V[j])
+        if not polygon_area(V[j], k[j]) > 0.0:
+            return -np.inf
+    if not gram_eigvals(u)[0] > 1e-9:
+        return -np.inf
+    E = np.empty((4, MAX_VERTS, 3))  # polygon edges mapped to wrenches, W_j e
+    for j in range(4):
+        for v in range(k[j]):
+            nxt = v + 1 if v + 1 < k[j] else 0
+            e0, e1 = V[j, nxt, 0] - V[j, v, 0], V[j, nxt, 1] - V[j, v, 1]
+            for x in range(3):
+                E[j, v, x] = e0 * u[2 * j, x] + e1 * u[2 * j + 1, x]
+    best, any_good = np.inf, False
+    for j in range(4):
+        a, b = u[2 * j], u[2 * j + 1]
+        best, good = _normal_margin(a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
+                                    a[0] * b[1] - a[1] * b[0], u, V, k, f, best)
+        any_good |= good
+    for p in range(PAIRS.shape[0]):
+        j, m = PAIRS[p, 0], PAIRS[p, 1]
+        for v in range(k[j]):
+            a = E[j, v]
+            for w in range(k[m]):
+                b = E[m, w]
+                best, good = _normal_margin(a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
+                                            a[0] * b[1] - a[1] * b[0], u, V, k, f, best)
+                any_good |= good
+    return best if any_good else -np.inf
+
+
+# ---------------------------------------------------------------------------------------------
+# Batch drivers: what the checker and the end-effector search call
+# ---------------------------------------------------------------------------------------------
+
+
+@_jit
+def performance_batch(bases, P, heights, anchors, contacts, com, base_weight, t_min, t_max):
+    """``(γ_k, γ_s)`` per end-effector position ``P (N, 3)`` for base poses ``bases (B, 4, 3)``
+    (B = 1 or N) (:func:`mcdpr_gym.model.indices.performance`)."""
+    n = P.shape[0]
+    gk, gs = np.empty(n), np.empty(n)
+    a, l, u = np.empty((8, 3)), np.empty((8, 3)), np.empty((8, 3))
+    length, c0, C = np.empty(8), np.empty((4, 3)), np.empty((4, 3, 2))
+    for r in range(n):
+        b = bases[0] if bases.shape[0] == 1 else bases[r]
+        cable_state_eq1(b, P[r], heights, anchors, a, l, length, u)
+        tipping_coefficients_eq12_13(b, a, u, contacts, com, base_weight, c0, C)
+        gk[r] = gamma_k_eq10_11(u)
+        gs[r] = gamma_s_eq14(c0, C, t_min, t_max)
+    return gk, gs
+
+
+@_jit
+def cable_obstacle_margin_eq5(P, a, anchors, half, obstacles, L_c, cutoff):
+    """Eq. 5: least clearance − ``L_c`` [m] of the 8 cables and the cube over all obstacles
+    (``inf`` without obstacles), exact where below ``cutoff`` [m]
+    (:func:`mcdpr_gym.model.constraints.cable_obstacle_margin`, reduced by ``min``)."""
+    m5 = np.inf
+    B = np.empty(3)
+    for c in range(8):
+        for x in range(3):
+            B[x] = P[x] + anchors[c, x]
+        for q in range(obstacles.shape[0]):
+            d = segment_cylinder_distance_eq5(B, a[c], obstacles[q], 1e-10, cutoff)
+            m5 = min(m5, d - L_c)
+    for q in range(obstacles.shape[0]):
+        m5 = min(m5, box_cylinder_distance_eq5(P, half, obstacles[q]) - L_c)
+    return m5
+
+
+@_jit
+def ee_margins_batch(bases, P, heights, anchors, contacts, com, base_weight, f, t_min, t_max,
+                     half, obstacles, L_c, l_min, l_max, slack, tip_margin, wrench):
+    """Smallest eq. 5–6 margin [m] (and eq. 7 [N] when ``wrench``) less ``slack`` per position
+    ``P (N, 3)`` for base poses ``bases (B, 4, 3)`` (B = 1 or N); ``-inf`` for eq. 7 where eq.
+    5–6 fail. Mirrors :meth:`planners.validity.Checker.ee_margins`."""
+    n = P.shape[0]
+    out = np.empty(n)
+    a, l, u = np.empty((8, 3)), np.empty((8, 3)), np.empty((8, 3))
+    length, c0, C = np.empty(8), np.empty((4, 3)), np.empty((4, 3, 2))
+    for r in range(n):
+        b = bases[0] if bases.shape[0] == 1 else bases[r]
+        cable_state_eq1(b, P[r], heights, anchors, a, l, length, u)
+        m5 = cable_obstacle_margin_eq5(P[r], a, anchors, half, obstacles, L_c, L_c + slack[0])
+        m6 = cable_length_margin_eq6(length, l_min, l_max)
+        geo = min(m5 - slack[0], m6 - slack[1] + 1e-12)
+        if not wrench:
+            out[r] = geo
+            continue
+        if not geo > 0.0:
+            out[r] = -np.inf
+            continue
+        tipping_coefficients_eq12_13(b, a, u, contacts, com, base_weight, c0, C)
+        c0 += tip_margin
+        cap = capacity_margin_eq7(u, c0, C, t_min, t_max, f)
+        out[r] = min(geo, cap - slack[2])
+    return out
+
+
+@_jit
+def point_segment_distance_2d(px, py, ax, ay, bx, by):
+    """Distance [m] from the point ``p`` to the segment ``a → b`` in the plane
+    (:func:`planners.validity.point_segment_distance`)."""
+    abx, aby = bx - ax, by - ay
+    apx, apy = px - ax, py - ay
+    denom = abx**2 + aby**2
+    s = (apx * abx + apy * aby) / denom if denom > 0.0 else 0.0
+    s = _clip01(s)
+    return math.hypot(apx - s * abx, apy - s * aby)
+
+
+@_jit
+def move_violations_eq2_3(M0, M1, lower, upper, obs_xy, clear, L_m):
+    """Eq. 2, eq. 3 and the arena for straight simultaneous moves ``M0 (4, 2) → M1 (N, 4, 2)``:
+    per-base flags ``(N, 4)`` (:meth:`planners.validity.Checker.move_violations`)."""
+    n = M1.shape[0]
+    bad = np.zeros((n, 4), dtype=np.bool_)
+    for r in range(n):
+        for j in range(4):
+            x, y = M1[r, j, 0], M1[r, j, 1]
+            bad[r, j] = x < lower[0] or x > upper[0] or y < lower[1] or y > upper[1]
+            for q in range(obs_xy.shape[0]):
+                if point_segment_distance_2d(obs_xy[q, 0], obs_xy[q, 1], M0[j, 0], M0[j, 1],
+                                             x, y) <= clear[q]:
+                    bad[r, j] = True
+        for p in range(PAIRS.shape[0]):
+            i, j = PAIRS[p, 0], PAIRS[p, 1]
+            d = point_segment_distance_2d(0.0, 0.0, M0[i, 0] - M0[j, 0], M0[i, 1] - M0[j, 1],
+                                          M1[r, i, 0] - M1[r, j, 0], M1[r, i, 1] - M1[r, j, 1])
+            if d <= L_m:
+                bad[r, i] = True
+                bad[r, j] = True
+    return bad
+
+
+@_jit
+def turn_violations_eq4(d_prev, M0, M1, cos_beta):
+    """Eq. 4: flags ``(N, 4)``, the turn from the last unit direction ``d_prev (4, 2)`` to the
+    move ``M0 (4, 2) → M1 (N, 4, 2)`` is at least ``β_max`` (``cos_beta = cos β_max``)
+    (:meth:`planners.validity.Checker.turn_violations`)."""
+    n = M1.shape[0]
+    bad = np.zeros((n, 4), dtype=np.bool_)
+    for r in range(n):
+        for j in range(4):
+            dx, dy = M1[r, j, 0] - M0[j, 0], M1[r, j, 1] - M0[j, 1]
+            nn = math.sqrt(dx * dx + dy * dy)
+            started = math.sqrt(d_prev[j, 0] ** 2 + d_prev[j, 1] ** 2) > 0.0
+            if nn > 1e-12 and started:
+                bad[r, j] = (dx * d_prev[j, 0] + dy * d_prev[j, 1]) / nn <= cos_beta
+    return bad
