@@ -1,0 +1,261 @@
+"""The compiled kernels (:mod:`mcdpr_gym.model.kernels`) against the NumPy reference.
+
+Every kernel is compared with the NumPy function it mirrors on 10⁴ random states and on states
+placed on a constraint's boundary (hypothesis); the checker's flags agree on both paths; the
+``MCDPR_KERNELS`` switch works; plans on the compiled path pass the independent re-check and equal
+the reference path's plans.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import random_states, square_bases
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from mcdpr_gym.config import get_preset
+from mcdpr_gym.model import kernels as K
+from mcdpr_gym.model.collision import box_cylinder_distance, segment_cylinder_distance
+from mcdpr_gym.model.constraints import cable_length_margin
+from mcdpr_gym.model.indices import cable_state, performance
+from mcdpr_gym.model.kinematics import gamma_k, jacobian
+from mcdpr_gym.model.statics import wrench_capacity_margin
+from mcdpr_gym.model.tipping import gamma_s
+from mcdpr_gym.scenario import scenario_from_seed
+from planners.collaborative import plan_scenario
+from planners.validity import Checker
+
+_spec = importlib.util.spec_from_file_location(
+    "recheck", Path(__file__).parents[1] / "planners" / "recheck.py")
+assert _spec is not None and _spec.loader is not None
+recheck = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(recheck)
+
+N = 10_000
+ROBOT = get_preset("paper").robot
+F = -np.asarray(ROBOT.ee_weight, dtype=float)
+COM = np.asarray(ROBOT.com_offset, dtype=float)
+TOL = 1e-9  # [m], [N], [-]: agreement of kernel and reference values
+
+
+@pytest.fixture(scope="module")
+def states():
+    B, P = random_states(np.random.default_rng(14), N)
+    return B, P, cable_state(B, P, ROBOT)
+
+
+def _kernel_state(b, p):
+    a, l, u = np.empty((8, 3)), np.empty((8, 3)), np.empty((8, 3))
+    length, c0, C = np.empty(8), np.empty((4, 3)), np.empty((4, 3, 2))
+    K.cable_state_eq1(b, p, ROBOT.heights, ROBOT.anchors, a, l, length, u)
+    K.tipping_coefficients_eq12_13(b, a, u, ROBOT.contacts, COM, ROBOT.base_weight, c0, C)
+    return a, l, length, u, c0, C
+
+
+# --- per-state kernels on 10⁴ random states ----------------------------------------------------
+def test_cable_state_and_tipping_coefficients(states):
+    B, P, cs = states
+    got = [np.stack(parts) for parts in zip(*(_kernel_state(B[n], P[n]) for n in range(N)),
+                                            strict=True)]
+    for g, ref in zip(got, (cs.a, cs.l, cs.length, cs.u, cs.c0, cs.C), strict=True):
+        np.testing.assert_allclose(g, ref, rtol=0, atol=1e-12)
+
+
+def test_indices_gamma_k_gamma_s(states):
+    B, P, cs = states
+    gk = np.array([K.gamma_k_eq10_11(cs.u[n]) for n in range(N)])
+    gs = np.array([K.gamma_s_eq14(cs.c0[n], cs.C[n], ROBOT.t_min, ROBOT.t_max)
+                   for n in range(N)])
+    np.testing.assert_allclose(gk, gamma_k(jacobian(cs.u)), rtol=0, atol=TOL)
+    np.testing.assert_allclose(gs, gamma_s(cs.c0, cs.C, ROBOT.t_min, ROBOT.t_max), atol=TOL)
+    bk, bs = K.performance_batch(B, P, ROBOT.heights, ROBOT.anchors, ROBOT.contacts, COM,
+                                 ROBOT.base_weight, ROBOT.t_min, ROBOT.t_max)
+    ref = performance(B, P, ROBOT)
+    np.testing.assert_allclose(bk + bs, ref[2], rtol=0, atol=TOL)
+    one = K.performance_batch(B[:1], P, ROBOT.heights, ROBOT.anchors, ROBOT.contacts, COM,
+                              ROBOT.base_weight, ROBOT.t_min, ROBOT.t_max)  # broadcast bases
+    np.testing.assert_allclose(one[0] + one[1], performance(B[0], P, ROBOT)[2], atol=TOL)
+
+
+def _capacity(u, c0, C):
+    return np.array([K.capacity_margin_eq7(u[n], c0[n], C[n], ROBOT.t_min, ROBOT.t_max, F)
+                     for n in range(len(u))])
+
+
+def test_capacity_margin_eq7(states):
+    _, _, cs = states
+    for shift in (0.0, 40.0):  # as is, and with tipping made likely (many -inf, empty polygons)
+        got = _capacity(cs.u, cs.c0 + shift, cs.C)
+        ref = wrench_capacity_margin(cs.u, cs.c0 + shift, cs.C, ROBOT)
+        np.testing.assert_array_equal(np.isfinite(got), np.isfinite(ref))
+        fin = np.isfinite(ref)
+        np.testing.assert_allclose(got[fin], ref[fin], rtol=0, atol=TOL)
+        np.testing.assert_array_equal(got > 0.0, ref > 0.0)
+
+
+def test_cable_length_margin_eq6(states):
+    _, _, cs = states
+    got = np.array([K.cable_length_margin_eq6(cs.length[n], 0.5, 1.2) for n in range(N)])
+    np.testing.assert_array_equal(got, cable_length_margin(cs.length, 0.5, 1.2).min(axis=-1))
+
+
+def test_segment_and_box_distances_eq5():
+    rng = np.random.default_rng(5)
+    p0 = rng.uniform([-1, -1, 0], [1, 1, 1.5], (N, 3))
+    p1 = rng.uniform([-1, -1, 0], [1, 1, 1.5], (N, 3))
+    p1[::7, :2] = p0[::7, :2]  # vertical segments
+    p1[1::7, 2] = p0[1::7, 2]  # horizontal segments
+    cyl = np.column_stack([rng.uniform(-0.5, 0.5, (N, 2)), rng.uniform(0, 0.4, N),
+                           rng.uniform(0, 1.2, N)])
+    for cutoff in (np.inf, 0.05):
+        got = np.array([K.segment_cylinder_distance_eq5(p0[n], p1[n], cyl[n], 1e-10, cutoff)
+                        for n in range(N)])
+        ref = segment_cylinder_distance(p0, p1, cyl, cutoff=cutoff)
+        np.testing.assert_allclose(got, ref, rtol=0, atol=1e-9)
+    half = np.full(3, 0.05)
+    got = np.array([K.box_cylinder_distance_eq5(p0[n], half, cyl[n]) for n in range(N)])
+    np.testing.assert_allclose(got, box_cylinder_distance(p0, 0.05, cyl), rtol=0, atol=1e-15)
+
+
+# --- near-boundary states (hypothesis) ---------------------------------------------------------
+unit = st.floats(0.0, 1.0)
+
+
+@settings(max_examples=300, deadline=None)
+@given(unit, unit, unit, st.floats(-1e-7, 1e-7), st.floats(0.05, 0.5))
+def test_segment_distance_at_the_cylinder_surface(s, ang, zf, eps, r):
+    """A cylinder whose side (and, for ``zf < 0.5``, top rim) passes within ~1e-7 m of a point
+    of the segment."""
+    p0, p1 = np.array([0.0, 0.0, 0.3]), np.array([1.0, 0.4, 1.5])
+    q = p0 + s * (p1 - p0)
+    a = 2 * np.pi * ang
+    centre = q[:2] + (r + eps) * np.array([np.cos(a), np.sin(a)])
+    cyl = np.array([*centre, r, q[2] + (zf - 0.25) * 1e-6 if zf < 0.5 else 2.0])
+    got = K.segment_cylinder_distance_eq5(p0, p1, cyl, 1e-10, np.inf)
+    ref = float(segment_cylinder_distance(p0, p1, cyl))
+    assert abs(got - ref) <= 1e-9
+
+
+def _boundary_state(seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """A state whose eq. 7 margin is within ~1e-9 N of 0: bisection on the end-effector height."""
+    B, P = random_states(np.random.default_rng(seed), 1)
+    B, P = B[0], P[0]
+
+    def margin(z):
+        q = np.array([P[0], P[1], z])
+        cs = cable_state(B, q, ROBOT)
+        return float(wrench_capacity_margin(cs.u, cs.c0, cs.C, ROBOT))
+
+    lo, hi = 0.5, 1.45  # feasible low, infeasible near the upper exits (when the state allows)
+    if not (margin(lo) > 0.0 and margin(hi) <= 0.0):
+        return B, P
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if margin(mid) > 0.0 else (lo, mid)
+    return B, np.array([P[0], P[1], lo])
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 10**6))
+def test_capacity_margin_at_its_boundary(seed):
+    B, P = _boundary_state(seed)
+    _, _, _, u, c0, C = _kernel_state(B, P)
+    got = K.capacity_margin_eq7(u, c0, C, ROBOT.t_min, ROBOT.t_max, F)
+    cs = cable_state(B, P, ROBOT)
+    ref = float(wrench_capacity_margin(cs.u, cs.c0, cs.C, ROBOT))
+    assert (np.isinf(got) and np.isinf(ref)) or abs(got - ref) <= TOL
+    if abs(ref) > TOL:
+        assert (got > 0.0) == (ref > 0.0)
+
+
+# --- the checker on both paths ------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def checkers():
+    scn = scenario_from_seed(7)
+    preset = scn.resolve()
+    return Checker(scn, preset, use_kernels=True), Checker(scn, preset, use_kernels=False)
+
+
+def test_ee_margins_agree_on_both_paths(checkers):
+    fast, ref = checkers
+    B, P = random_states(np.random.default_rng(3), 2000)
+    centre = np.asarray(fast.scenario.obstacles)[0, :2]  # near an obstacle: eq. 5 matters
+    B[:, :, :2] += centre - [5.0, 4.0]
+    P[:, :2] += centre - [5.0, 4.0]
+    for slack in ((0.0, 0.0, 0.0), fast.slack):
+        for wrench in (True, False):
+            got = fast.ee_margins(B, P, wrench=wrench, slack=slack)
+            want = ref.ee_margins(B, P, wrench=wrench, slack=slack)
+            np.testing.assert_array_equal(np.isfinite(got), np.isfinite(want))
+            fin = np.isfinite(want)
+            np.testing.assert_allclose(got[fin], want[fin], rtol=0, atol=TOL)
+            np.testing.assert_array_equal(got > 0.0, want > 0.0)
+    one = square_bases()
+    np.testing.assert_allclose(fast.ee_margins(one, P[:50]), ref.ee_margins(one, P[:50]),
+                               atol=TOL)
+    assert fast.ee_checks == ref.ee_checks
+
+
+def test_move_and_turn_flags_agree_on_both_paths(checkers):
+    fast, ref = checkers
+    rng = np.random.default_rng(11)
+    obs = np.asarray(fast.scenario.obstacles)
+    for _ in range(200):
+        M0 = np.asarray(fast.scenario.bases_start)[:, :2] + rng.normal(0, 1.0, (4, 2))
+        M1 = M0 + rng.normal(0, 0.3, (50, 4, 2))
+        # put one base's move right at an obstacle's clearance (eq. 3 boundary)
+        q = rng.integers(len(obs))
+        j = rng.integers(4)
+        M1[0, j] = obs[q, :2] + (fast._clear[q] + rng.uniform(-1e-9, 1e-9)) * np.array([1, 0])
+        np.testing.assert_array_equal(fast.move_violations(M0, M1), ref.move_violations(M0, M1))
+        np.testing.assert_array_equal(fast.move_violations(M0, M1[3]),
+                                      ref.move_violations(M0, M1[3]))
+        d_prev = rng.normal(0, 1, (4, 2))
+        d_prev /= np.linalg.norm(d_prev, axis=-1, keepdims=True)
+        d_prev[rng.integers(4)] = 0.0
+        np.testing.assert_array_equal(fast.turn_violations(d_prev, M0, M1),
+                                      ref.turn_violations(d_prev, M0, M1))
+    assert fast.collision_checks == ref.collision_checks
+
+
+# --- the switch and whole plans -----------------------------------------------------------------
+def test_environment_switch(monkeypatch):
+    scn = scenario_from_seed(0)
+    monkeypatch.setenv("MCDPR_KERNELS", "numpy")
+    assert not K.enabled() and not Checker(scn, scn.resolve()).use_kernels
+    monkeypatch.setenv("MCDPR_KERNELS", "numba")
+    assert K.enabled() and Checker(scn, scn.resolve()).use_kernels
+    monkeypatch.delenv("MCDPR_KERNELS")
+    assert Checker(scn, scn.resolve()).use_kernels
+
+
+def _plan_bytes(seed: int, tmp_path: Path, kernels: str, monkeypatch) -> tuple[bytes, dict]:
+    monkeypatch.setenv("MCDPR_KERNELS", kernels)
+    plan = plan_scenario(scenario_from_seed(seed), "adaptive-rrt", seed=seed, time_limit=60.0)
+    path = tmp_path / f"{kernels}-{seed}.json"
+    plan.write(path)
+    return path.read_bytes(), json.loads(path.read_text())
+
+
+def _recheck_seeds(seeds, tmp_path, monkeypatch, compare: bool) -> None:
+    for seed in seeds:
+        fast, doc = _plan_bytes(seed, tmp_path, "numba", monkeypatch)
+        assert doc["success"], (seed, doc["message"])
+        assert recheck.recheck_plan(doc) == [], seed
+        if compare:
+            ref, _ = _plan_bytes(seed, tmp_path, "numpy", monkeypatch)
+            assert fast == ref, f"seed {seed}: plan files differ between the two paths"
+
+
+def test_compiled_plans_pass_the_recheck_and_equal_the_reference(tmp_path, monkeypatch):
+    _recheck_seeds((1, 2, 3), tmp_path, monkeypatch, compare=True)
+
+
+@pytest.mark.slow
+def test_compiled_plans_pass_the_recheck_20_seeds(tmp_path, monkeypatch):
+    _recheck_seeds(range(100, 120), tmp_path, monkeypatch, compare=False)
