@@ -76,6 +76,8 @@ def parse_agents(text: str) -> list[AgentSpec]:
 def _sb3_policy(spec: AgentSpec, env: Any) -> Callable[[Any], np.ndarray]:
     from stable_baselines3 import PPO, SAC
 
+    if spec.arg is None:
+        raise ValueError(f"--agents {spec.name}: expected a model file (name=PATH)")
     for cls in (PPO, SAC):  # a bc zip is a PPO or a SAC model
         try:
             model = cls.load(spec.arg, env=env, device="cpu")
@@ -97,15 +99,14 @@ def _make(spec: AgentSpec, env_id: str, max_steps: int | None = None
 
     import mcdpr_gym  # noqa: F401
 
-    limit = {} if max_steps is None else {"max_episode_steps": max_steps}
     if spec.kind == "planner":
-        return gym.make(env_id, expert=spec.arg, **limit), None
+        return gym.make(env_id, max_episode_steps=max_steps, expert=spec.arg), None
     if spec.kind == "her":
         if env_id not in GOAL_TWIN:
             raise ValueError(f"--env {env_id}: no goal-conditioned twin for her")
-        env = gym.make(GOAL_TWIN[env_id], **limit)
+        env = gym.make(GOAL_TWIN[env_id], max_episode_steps=max_steps)
     else:
-        env = gym.make(env_id, **limit)
+        env = gym.make(env_id, max_episode_steps=max_steps)
     if spec.kind == "random":
         def random_policy(seed: int) -> Callable[[Any], np.ndarray]:
             rng = np.random.default_rng(seed)

@@ -25,7 +25,7 @@ def load_hyperparams(algo: str, env_id: str) -> dict[str, Any]:
 
     if algo not in ALGOS:
         raise ValueError(f"--algo {algo!r}: expected one of {', '.join(ALGOS)}")
-    text = resources.files("agents").joinpath("hyperparams", f"{algo}.yml").read_text()
+    text = resources.files("agents").joinpath("hyperparams").joinpath(f"{algo}.yml").read_text()
     table = yaml.safe_load(text) or {}
     if env_id not in table:
         raise ValueError(f"--env {env_id!r}: no {algo} hyperparameters; expected one of "
@@ -99,7 +99,7 @@ def run_dir(cfg: TrainConfig) -> Path:
 def train(cfg: TrainConfig) -> Path:
     """Train and return the run folder (``model.zip`` inside)."""
     import yaml
-    from stable_baselines3.common.callbacks import CheckpointCallback, EvalCallback
+    from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback, EvalCallback
 
     hp = {**load_hyperparams(cfg.algo, cfg.env_id), **(cfg.overrides or {})}
     n_envs = int(hp.pop("n_envs", 1))
@@ -120,7 +120,7 @@ def train(cfg: TrainConfig) -> Path:
     else:
         model = cls(policy, env, seed=cfg.seed, device="cpu", verbose=0,
                     tensorboard_log=str(out / "tb"), **hp)
-    callbacks = []
+    callbacks: list[BaseCallback] = []
     if cfg.eval_freq:
         callbacks.append(EvalCallback(eval_env, n_eval_episodes=cfg.eval_episodes,
                                       eval_freq=max(1, cfg.eval_freq // n_envs),

@@ -383,7 +383,10 @@ def run_journaled(fn: Callable[[Any], Any], tasks: Sequence[Any], specs: Sequenc
         _collect(fn, tasks, specs, todo, rows, failed, book, arrived,
                  progress_bar(len(todo), desc, unit, disable=not progress),
                  backend=backend, jobs=jobs, ray_address=ray_address, chunk_size=chunk_size)
-    return rows  # type: ignore[return-value]  (every slot is filled)
+    filled = [r for r in rows if r is not None]
+    if len(filled) != len(rows):  # _collect fills every slot or raises
+        raise RuntimeError("parallel_map: a result is missing")
+    return filled
 
 
 def _collect(fn: Callable[[Any], Any], tasks: Sequence[Any], specs: Sequence[dict[str, Any]],

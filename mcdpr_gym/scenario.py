@@ -257,8 +257,8 @@ def _state_problems(label: str, bases: np.ndarray, ee: np.ndarray | None, scn: S
     for j in np.flatnonzero(m["arena"] < 0):
         say("arena", f"base {j}", m["arena"][j])
     for k in np.flatnonzero(m["base_separation"] <= 0):
-        h, j = BASE_PAIRS[k]
-        say("base_separation", f"bases {h} and {j}", m["base_separation"][k])
+        h, i = BASE_PAIRS[k]
+        say("base_separation", f"bases {h} and {i}", m["base_separation"][k])
     for j, q in zip(*np.nonzero(m["base_obstacle"] <= 0), strict=True):
         say("base_obstacle", f"base {j} and obstacle {q}", m["base_obstacle"][j, q])
     if ee is None:

@@ -198,7 +198,7 @@ def plan_scenario(scenario: Scenario, planner: str = "adaptive-rrt", seed: int =
     options = options or PlanOptions()
     validate_scenario(scenario, preset)
     rng = np.random.default_rng(seed)
-    checker = Checker(scenario, preset, slack=tuple(options.slack), tip_margin=options.tip_margin)
+    checker = Checker(scenario, preset, slack=(*options.slack,), tip_margin=options.tip_margin)
     plan = Plan(planner=planner, scenario=scenario, params=preset.to_params(), seed=seed)
     rrt_planner = make_base_planner(planner, checker, preset, sampler)
     plan.stats = {"sampler": rrt_planner.sampler.name, "attempts": 0, "iterations": 0, "nodes": 0}

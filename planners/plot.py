@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 from matplotlib import colormaps
+from matplotlib.artist import Artist
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Circle, Patch, Rectangle
@@ -148,7 +149,8 @@ def _draw_paths_2d(ax, plan: Plan, states: States | None) -> None:
 
 def _top_view_legend(ax) -> None:
     """Proxy legend of the top view, outside the axes on the right."""
-    handles = [Line2D([], [], color=BASE_COLOURS[j], lw=1.5, label=f"base {j}") for j in range(4)]
+    handles: list[Artist] = [Line2D([], [], color=BASE_COLOURS[j], lw=1.5, label=f"base {j}")
+                             for j in range(4)]
     handles += [
         Line2D([], [], ls="", marker=".", color="k", label="waypoints"),
         Line2D([], [], ls="", marker="o", color="w", markeredgecolor="k", label="start"),

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from tqdm import tqdm
@@ -76,7 +77,7 @@ def replay_plan(plan: Plan, backend: str = "bullet", video: str | Path | None = 
         env.close()
 
 
-def _write_video(path: Path, frames: list[np.ndarray], fps: float) -> None:
+def _write_video(path: Path, frames: list[Any], fps: float) -> None:  # imageio: ArrayLike
     try:
         import imageio.v2 as imageio
     except ModuleNotFoundError:

@@ -29,10 +29,10 @@ def register_envs() -> None:
     for env_id, kwargs in _SPECS.items():
         if env_id in registry:
             continue
-        vector = {"vector_entry_point": _VECTOR} if kwargs["backend"] == "kinematic" else {}
+        vector = _VECTOR if kwargs["backend"] == "kinematic" else None
         entry = _GOAL_ENTRY if kwargs.get("goal_conditioned") else _ENTRY
         register(id=env_id, entry_point=entry, max_episode_steps=MAX_EPISODE_STEPS,
-                 kwargs=dict(kwargs), **vector)
+                 kwargs=dict(kwargs), vector_entry_point=vector)
 
 
 register_envs()

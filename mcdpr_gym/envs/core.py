@@ -7,6 +7,7 @@ lives in the backends; the task part (goals, reward, success) lives here.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
 from typing import Any
 
@@ -70,6 +71,11 @@ class EnvConfig:
                              "positive integer (physics steps per env step)")
         if isinstance(self.n_near, bool) or not isinstance(self.n_near, int) or self.n_near < 1:
             raise ValueError(f"EnvConfig.n_near = {self.n_near!r}: expected an integer >= 1")
+        if not isinstance(self.weights, Mapping) or any(
+                isinstance(w, bool) or not isinstance(w, (int, float)) or not np.isfinite(w)
+                for w in self.weights.values()):
+            raise ValueError(f"EnvConfig.weights = {self.weights!r}: expected a dict of finite "
+                             "numbers, one per reward term")
         if set(self.weights) != set(REWARD_TERMS):
             raise ValueError(f"EnvConfig.weights: expected exactly the keys "
                              f"{', '.join(REWARD_TERMS)}; got {', '.join(sorted(self.weights))}")
@@ -83,6 +89,24 @@ class EnvConfig:
         """Length of the flat observation (:func:`observe`)."""
         per_base = 6 + 3 * self.n_near + (0 if goal_conditioned else 2)
         return N_BASES * per_base + 6 + (0 if goal_conditioned else 3) + 8 + 2
+
+
+def as_env_config(value: Any) -> EnvConfig:
+    """``config=`` of an env: ``None`` (the defaults), an :class:`EnvConfig`, or a dict of its
+    fields (what ``gymnasium.make(id, config={...})`` passes); ``ValueError`` otherwise."""
+    if value is None:
+        return EnvConfig()
+    if isinstance(value, EnvConfig):
+        return value
+    if isinstance(value, Mapping):
+        known = {f.name for f in fields(EnvConfig)}
+        unknown = sorted(str(k) for k in value if k not in known)
+        if unknown:
+            raise ValueError(f"config: unknown keys {unknown}; expected some of "
+                             f"{', '.join(sorted(known))}")
+        return EnvConfig(**value)
+    raise ValueError(f"config: expected an EnvConfig or a dict of its fields, got "
+                     f"{type(value).__name__}")
 
 
 # -- actions ------------------------------------------------------------------------------
@@ -102,7 +126,14 @@ def make_spaces(cfg: EnvConfig, goal_conditioned: bool) -> tuple[spaces.Box, spa
 def check_action(action: np.ndarray, lead: tuple[int, ...] = ()) -> np.ndarray:
     """The action as a float array of shape ``lead + (11,)``; ``ValueError`` when it has
     another shape, is not finite or leaves ``[-1, 1]``."""
-    a = np.asarray(action, dtype=float)
+    if isinstance(action, (Mapping, str, bytes)):
+        raise ValueError(f"action: expected an array of shape {lead + (ACTION_DIM,)}, got a "
+                         f"{type(action).__name__}")
+    try:
+        a = np.asarray(action, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"action: expected an array of {lead + (ACTION_DIM,)} numbers, got "
+                         f"{type(action).__name__} ({exc})") from None
     if a.shape != lead + (ACTION_DIM,):
         raise ValueError(f"action: expected shape {lead + (ACTION_DIM,)}, got {a.shape}")
     if not np.all(np.isfinite(a)):
@@ -262,7 +293,7 @@ def goal_reward(achieved: np.ndarray, desired: np.ndarray, cfg: EnvConfig) -> np
     return np.where(is_success(achieved, desired, cfg), 0.0, -1.0).astype(np.float32)
 
 
-def ending(margin: dict[str, np.ndarray], tipped: np.ndarray, success: np.ndarray
+def ending(margin: Mapping[str, np.ndarray | float], tipped: np.ndarray, success: np.ndarray
            ) -> np.ndarray:
     """Why each episode ends, ``(...)`` of str: "" (it goes on), "tipping", a collision name
     of :data:`COLLISIONS`, "cable_length" or "success" (the first that applies, in this order)."""
@@ -274,7 +305,7 @@ def ending(margin: dict[str, np.ndarray], tipped: np.ndarray, success: np.ndarra
     return np.where(tipped, "tipping", out)
 
 
-def reward_terms(progress: np.ndarray, margin: dict[str, np.ndarray], gamma: np.ndarray,
+def reward_terms(progress: np.ndarray, margin: Mapping[str, np.ndarray | float], gamma: np.ndarray,
                  action: np.ndarray, end: np.ndarray, cfg: EnvConfig) -> dict[str, np.ndarray]:
     """The named reward terms, each ``(...)`` (the reward is ``Σ weights[k] · terms[k]``):
 
@@ -298,4 +329,7 @@ def reward_terms(progress: np.ndarray, margin: dict[str, np.ndarray], gamma: np.
 
 def total_reward(terms: dict[str, np.ndarray], cfg: EnvConfig) -> np.ndarray:
     """``Σ weights[k] · terms[k]``."""
-    return sum(cfg.weights[k] * terms[k] for k in REWARD_TERMS)
+    total = np.zeros(np.shape(terms[REWARD_TERMS[0]]))
+    for k in REWARD_TERMS:
+        total = total + cfg.weights[k] * terms[k]
+    return total

@@ -4,17 +4,23 @@ end-effector on eight cables to the goals of a paper-style scenario."""
 from __future__ import annotations
 
 import os
-from typing import Any, ClassVar
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
 
-from mcdpr_gym.config import Preset, get_preset
+from mcdpr_gym.config import Preset, RobotConfig, get_preset
 from mcdpr_gym.envs import core
 from mcdpr_gym.envs.backends import BulletRobot, KinematicRobot
 from mcdpr_gym.envs.experts import Expert, make_expert
 from mcdpr_gym.envs.render import topview
-from mcdpr_gym.scenario import Scenario, generate_scenario, load_scenario, scenario_from_seed
+from mcdpr_gym.scenario import (
+    Scenario,
+    generate_scenario,
+    load_scenario,
+    scenario_from_seed,
+    validate_scenario,
+)
 
 BACKENDS = ("bullet", "kinematic")
 
@@ -29,12 +35,17 @@ def scenario_goals(scn: Scenario) -> dict[str, np.ndarray]:
 
 
 def _scenario_option(value: Any) -> Scenario:
-    if isinstance(value, Scenario):
-        return value
-    if isinstance(value, dict):
-        return Scenario.from_dict(value)
+    """A scenario given to the env, validated (eq. 2–7 at start and goal); ``ValueError``
+    naming ``options['scenario']`` and the problem otherwise."""
     if isinstance(value, (str, os.PathLike)):
-        return load_scenario(value)
+        return load_scenario(value)  # validated, errors name the file
+    if isinstance(value, (Scenario, dict)):
+        try:
+            scn = value if isinstance(value, Scenario) else Scenario.from_dict(value)
+            validate_scenario(scn)
+        except ValueError as exc:
+            raise ValueError(f"options['scenario']: {exc}") from None
+        return scn
     raise ValueError(f"options['scenario']: expected a Scenario, a mcdpr-scenario/1 dict or a "
                      f"file path, got {type(value).__name__}")
 
@@ -84,12 +95,14 @@ class MCDPREnv(gym.Env):
     **Version history.** v0: first release.
     """
 
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array", "human"],
-                                          "render_fps": 10}
+    # an instance attribute in gymnasium.Env (each env sets its own render_fps in __init__)
+    metadata: dict[str, Any] = {"render_modes": ["rgb_array", "human"],  # noqa: RUF012
+                                "render_fps": 10}
     goal_conditioned = False
 
     def __init__(self, backend: str = "bullet", preset: str | Preset = "paper",
-                 config: core.EnvConfig | None = None, render_mode: str | None = None,
+                 config: core.EnvConfig | dict[str, Any] | None = None,
+                 render_mode: str | None = None,
                  scenario: Any = None, expert: str | Expert | None = None,
                  expert_options: dict[str, Any] | None = None, width: int = 320,
                  height: int = 240) -> None:
@@ -102,7 +115,7 @@ class MCDPREnv(gym.Env):
                              f"{', '.join(self.metadata['render_modes'])}")
         self.backend, self.render_mode = backend, render_mode
         self.preset = get_preset(preset) if isinstance(preset, str) else preset
-        self.config = config or core.EnvConfig()
+        self.config = core.as_env_config(config)
         self.width, self.height = int(width), int(height)
         self._fixed_scenario = None if scenario is None else _scenario_option(scenario)
         self._expert = make_expert(expert, **(expert_options or {})) \
@@ -111,8 +124,9 @@ class MCDPREnv(gym.Env):
         self.action_space, self.observation_space = core.make_spaces(self.config,
                                                                      self.goal_conditioned)
         self._robot: Any = None
-        self._robot_cfg = None
+        self._robot_cfg: RobotConfig | None = None
         self.scenario: Scenario | None = None
+        self._ended = False  # terminated: step() needs a reset() first
         self._figure: Any = None
 
     # -- pickling: rebuild from the constructor's arguments ---------------------------------
@@ -120,7 +134,7 @@ class MCDPREnv(gym.Env):
         return {"init_kwargs": self._init_kwargs}
 
     def __setstate__(self, state: dict[str, Any]) -> None:
-        self.__init__(**state["init_kwargs"])
+        type(self).__init__(self, **state["init_kwargs"])
 
     # -- gymnasium API ----------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
@@ -129,7 +143,7 @@ class MCDPREnv(gym.Env):
         scn = self._pick_scenario(options or {})
         expert_seed = int(self.np_random.integers(2**31))
         preset = scn.resolve() if scn.params or scn.preset != self.preset.name else self.preset
-        self.scenario, self._active = scn, preset
+        self.scenario, self._active, self._ended = scn, preset, False
         self._goals = scenario_goals(scn)
         self._obstacles = np.asarray(scn.obstacles, dtype=float)
         self._place(scn, preset)
@@ -143,8 +157,10 @@ class MCDPREnv(gym.Env):
         return self._observation(), self._info("", None)
 
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
-        if self.scenario is None:
-            raise RuntimeError("step() before reset(): call env.reset() first")
+        if self.scenario is None or self._robot is None:
+            raise RuntimeError("step() before reset() or after close(): call env.reset() first")
+        if self._ended:
+            raise RuntimeError("step() after the episode terminated: call env.reset() first")
         a = core.check_action(action)
         speed, turn, ee_vel = core.scale_action(a, self.config)
         if self.backend == "kinematic":
@@ -161,9 +177,10 @@ class MCDPREnv(gym.Env):
         terms = core.reward_terms(np.array(self._distance - distance), m, s["gamma"], a,
                                   np.array(end), self.config)
         self._distance = distance
+        self._ended = end != ""
         info = self._info(end, terms)
         if self.goal_conditioned:
-            reward = float(self.compute_reward(achieved, desired, info))
+            reward = float(core.goal_reward(achieved, desired, self.config))
         else:
             reward = float(core.total_reward(terms, self.config))
         if self.render_mode == "human":
@@ -187,9 +204,8 @@ class MCDPREnv(gym.Env):
         return None
 
     def close(self) -> None:
-        if self._robot is not None and hasattr(self._robot, "close"):
-            self._robot.close()
-        self._robot = None
+        self._release_robot()
+        self.scenario = None  # step() and render() need a reset() again
         if self._figure is not None:
             import matplotlib.pyplot as plt
 
@@ -224,10 +240,14 @@ class MCDPREnv(gym.Env):
 
     # -- internals --------------------------------------------------------------------------
     def _pick_scenario(self, options: dict[str, Any]) -> Scenario:
+        if not isinstance(options, dict):
+            raise ValueError(f"options: expected a dict, got {type(options).__name__}")
         unknown = set(options) - {"scenario", "scenario_seed"}
         if unknown:
-            raise ValueError(f"options: unknown keys {sorted(unknown)}; expected 'scenario' or "
-                             "'scenario_seed'")
+            raise ValueError(f"options: unknown keys {sorted(map(str, unknown))}; expected "
+                             "'scenario' or 'scenario_seed'")
+        if "scenario" in options and "scenario_seed" in options:
+            raise ValueError("options: give 'scenario' or 'scenario_seed', not both")
         if "scenario" in options:
             return _scenario_option(options["scenario"])
         if "scenario_seed" in options:
@@ -238,7 +258,7 @@ class MCDPREnv(gym.Env):
 
     def _place(self, scn: Scenario, preset: Preset) -> None:
         if self._robot is None or self._robot_cfg != preset.robot:
-            self.close()
+            self._release_robot()
             self._robot = KinematicRobot(1, preset.robot, self.config) \
                 if self.backend == "kinematic" else BulletRobot(preset.robot, self.config)
             self._robot_cfg = preset.robot
@@ -247,6 +267,11 @@ class MCDPREnv(gym.Env):
                               np.asarray(scn.ee_start)[None])
         else:
             self._robot.place(scn)
+
+    def _release_robot(self) -> None:
+        if self._robot is not None and hasattr(self._robot, "close"):
+            self._robot.close()
+        self._robot = None
 
     def _read_state(self) -> dict[str, Any]:
         s = self._robot.state()
@@ -258,10 +283,15 @@ class MCDPREnv(gym.Env):
         return out
 
     def _margins_of(self, s: dict[str, Any]) -> dict[str, float]:
-        p = self._active
+        p, scn = self._active, self._current()
         m = core.margins(s["bases"], s["ee"], s["cs"], p.robot, p.constraints, self._obstacles,
-                         self.scenario.arena)
+                         np.asarray(scn.arena, dtype=float))
         return {k: float(v) for k, v in m.items()}
+
+    def _current(self) -> Scenario:
+        if self.scenario is None:
+            raise RuntimeError("no scenario yet: call env.reset() first")
+        return self.scenario
 
     def _observation(self) -> Any:
         return core.observation(self._state, self._goals, self._obstacles, self._active.robot,
@@ -287,7 +317,7 @@ class MCDPREnv(gym.Env):
     def _image(self) -> np.ndarray:
         if self.backend == "bullet":
             return self._robot.render(self.width, self.height)
-        s, scn = self._state, self.scenario
+        s, scn = self._state, self._current()
         return topview(scn.arena, scn.obstacles, scn.target_obstacle, self._goals["bases"],
                        s["bases"], s["ee"], self._active.robot.base_radius, self.width,
                        self.height)

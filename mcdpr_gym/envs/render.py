@@ -21,7 +21,8 @@ def _grid(arena: np.ndarray, width: int, height: int) -> tuple[np.ndarray, np.nd
     return x[None, :], y[:, None], scale
 
 
-def _disk(img: np.ndarray, X: np.ndarray, Y: np.ndarray, c: np.ndarray, r: float,
+def _disk(img: np.ndarray, X: np.ndarray, Y: np.ndarray,
+          c: np.ndarray | tuple[float, float], r: float,
           color: tuple[int, int, int]) -> None:
     img[(X - c[0]) ** 2 + (Y - c[1]) ** 2 <= r * r] = color
 

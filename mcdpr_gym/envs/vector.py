@@ -10,7 +10,7 @@ scenario costs milliseconds; thousands of envs reset every step).
 
 from __future__ import annotations
 
-from typing import Any, ClassVar
+from typing import Any
 
 import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
@@ -44,11 +44,13 @@ def _pool_arrays(scenarios: list[Scenario]) -> dict[str, np.ndarray]:
 class MCDPRVectorEnv(VectorEnv):
     """``num_envs`` kinematic MCDPRs (see the module docstring)."""
 
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 10,
-                                          "autoreset_mode": AutoresetMode.NEXT_STEP}
+    # an instance attribute in gymnasium's VectorEnv (render_fps is set in __init__)
+    metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 10,  # noqa: RUF012
+                                "autoreset_mode": AutoresetMode.NEXT_STEP}
 
     def __init__(self, num_envs: int = 1, backend: str = "kinematic",
-                 preset: str | Preset = "paper", config: core.EnvConfig | None = None,
+                 preset: str | Preset = "paper",
+                 config: core.EnvConfig | dict[str, Any] | None = None,
                  goal_conditioned: bool = False, max_episode_steps: int = MAX_EPISODE_STEPS,
                  pool_size: int = 64, render_mode: str | None = None, width: int = 320,
                  height: int = 240) -> None:
@@ -63,7 +65,7 @@ class MCDPRVectorEnv(VectorEnv):
             raise ValueError(f"render_mode = {render_mode!r}: expected None or 'rgb_array'")
         self.num_envs, self.render_mode = int(num_envs), render_mode
         self.preset = get_preset(preset) if isinstance(preset, str) else preset
-        self.config = config or core.EnvConfig()
+        self.config = core.as_env_config(config)
         self.goal_conditioned = bool(goal_conditioned)
         self.max_episode_steps, self.pool_size = int(max_episode_steps), int(pool_size)
         self.width, self.height = int(width), int(height)
@@ -100,6 +102,8 @@ class MCDPRVectorEnv(VectorEnv):
         return obs, {"is_success": np.zeros(self.num_envs, dtype=bool)}
 
     def step(self, actions: Any) -> tuple[Any, np.ndarray, np.ndarray, np.ndarray, dict]:
+        if self._pool is None:
+            raise RuntimeError("step() before reset(): call env.reset() first")
         a = core.check_action(actions, (self.num_envs,))
         speed, turn, ee_vel = core.scale_action(a, self.config)
         self.robot.advance(speed, turn, ee_vel)
@@ -134,23 +138,25 @@ class MCDPRVectorEnv(VectorEnv):
         """0 where the goals are reached, −1 elsewhere (as the single env)."""
         return core.goal_reward(np.asarray(achieved_goal), np.asarray(desired_goal), self.config)
 
-    def render(self) -> np.ndarray | None:
-        """A top view of env 0."""
+    def render(self) -> tuple[np.ndarray, ...] | None:
+        """A top view of each env, as Gymnasium's vector envs return their frames."""
         if self.render_mode is None or self._pool is None:
             return None
-        k, s = self._scn[0], self._state
-        return topview(self._pool["arena"][k], self._pool["obstacles"][k],
-                       int(self._pool["target"][k]), self._pool["goal_bases"][k],
-                       s["bases"][0], s["ee"][0], self.preset.robot.base_radius, self.width,
-                       self.height)
+        p, s = self._pool, self._state
+        return tuple(topview(p["arena"][k], p["obstacles"][k], int(p["target"][k]),
+                             p["goal_bases"][k], s["bases"][i], s["ee"][i],
+                             self.preset.robot.base_radius, self.width, self.height)
+                     for i, k in enumerate(self._scn))
 
     # -- internals --------------------------------------------------------------------------
     def _restart(self, mask: np.ndarray) -> None:
+        p = self._pool
+        if p is None:
+            raise RuntimeError("no scenario pool yet: call env.reset() first")
         idx = np.flatnonzero(mask)
         self._scn[idx] = self.np_random.integers(self.pool_size, size=len(idx))
         k = self._scn[idx]
-        self.robot.place(idx, self._pool["bases_start"][k], self._pool["ee_start"][k])
-        p = self._pool
+        self.robot.place(idx, p["bases_start"][k], p["ee_start"][k])
         self._obstacles, self._arena = p["obstacles"][self._scn], p["arena"][self._scn]
         self._goals = {"bases": p["goal_bases"][self._scn], "ee": p["goal_ee"][self._scn]}
 

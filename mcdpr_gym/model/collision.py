@@ -94,7 +94,8 @@ def point_cylinder_distance(p: np.ndarray, cyl: np.ndarray) -> np.ndarray:
     return _hypot(np.maximum(rho - r, 0.0), _interval_gap(p[..., 2], p[..., 2], h))
 
 
-def box_cylinder_distance(center: np.ndarray, half: np.ndarray, cyl: np.ndarray) -> np.ndarray:
+def box_cylinder_distance(center: np.ndarray, half: np.ndarray | float, cyl: np.ndarray
+                          ) -> np.ndarray:
     """Exact distance [m] between axis-aligned boxes and solid vertical cylinders, 0 on overlap.
 
     Both sets are products of a horizontal set and a vertical interval, so
@@ -116,13 +117,13 @@ def box_cylinder_distance(center: np.ndarray, half: np.ndarray, cyl: np.ndarray)
         Distances, leading axes of ``center``, ``half`` and ``cyl`` broadcast together.
     """
     center = _as_points(center, "center")
-    half = np.asarray(half, dtype=float)
-    half = np.broadcast_to(half, np.broadcast_shapes(half.shape, (3,)))
+    half_arr = np.asarray(half, dtype=float)
+    half_arr = np.broadcast_to(half_arr, np.broadcast_shapes(half_arr.shape, (3,)))
     cx, cy, r, h = _split_cylinders(cyl)
-    ex = np.maximum(np.abs(center[..., 0] - cx) - half[..., 0], 0.0)
-    ey = np.maximum(np.abs(center[..., 1] - cy) - half[..., 1], 0.0)
+    ex = np.maximum(np.abs(center[..., 0] - cx) - half_arr[..., 0], 0.0)
+    ey = np.maximum(np.abs(center[..., 1] - cy) - half_arr[..., 1], 0.0)
     d_h = np.maximum(_hypot(ex, ey) - r, 0.0)
-    d_z = _interval_gap(center[..., 2] - half[..., 2], center[..., 2] + half[..., 2], h)
+    d_z = _interval_gap(center[..., 2] - half_arr[..., 2], center[..., 2] + half_arr[..., 2], h)
     return _hypot(d_h, d_z)
 
 

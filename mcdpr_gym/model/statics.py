@@ -81,7 +81,7 @@ def wrench_margin(u: np.ndarray, c0: np.ndarray, C: np.ndarray, robot: RobotConf
     c02 = np.broadcast_to(c0, lead + (4, 3)).reshape((-1, 4, 3))
     C2 = np.broadcast_to(C, lead + (4, 3, 2)).reshape((-1, 4, 3, 2))
     out = np.array([wrench_feasibility(u2[k], c02[k], C2[k], robot).margin
-                    for k in range(u2.shape[0])])
+                    for k in range(len(u2))])
     return out.reshape(lead)
 
 

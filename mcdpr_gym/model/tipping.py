@@ -161,9 +161,9 @@ def ftp_area(c0: np.ndarray, C: np.ndarray, t_min: float, t_max: float) -> np.nd
     area[empty] = 0.0
     one = np.flatnonzero((n_cross == 1) & ~empty)
     if one.size:
-        m = first[one]
-        pick = [np.choose(m, [arr[one] for arr in arrs]) for arrs in (nx, ny, d)]
-        area[one] = _one_cut_area(*pick, lo, hi)
+        which = first[one]
+        nx1, ny1, d1 = (np.choose(which, [arr[one] for arr in arrs]) for arrs in (nx, ny, d))
+        area[one] = _one_cut_area(nx1, ny1, d1, lo, hi)
     many = np.flatnonzero((n_cross > 1) & ~empty)
     if many.size:
         area[many] = _green_area(np.column_stack([a[many] for a in nx]),
@@ -211,7 +211,7 @@ def _one_cut_area(nx: np.ndarray, ny: np.ndarray, d: np.ndarray, lo: float, hi: 
     return np.maximum(area + 0.5 * (ex * by - ey * bx), 0.0)
 
 
-def _green_area(nx: np.ndarray, ny: np.ndarray, d: np.ndarray, lo: float, hi: float
+def _green_area(nx_mc: np.ndarray, ny_mc: np.ndarray, d_mc: np.ndarray, lo: float, hi: float
                 ) -> np.ndarray:
     """Area of the square ``[lo, hi]²`` cut by ``nx t1 + ny t2 + d ≤ 0`` (arrays ``(M, cuts)``).
 
@@ -220,10 +220,10 @@ def _green_area(nx: np.ndarray, ny: np.ndarray, d: np.ndarray, lo: float, hi: fl
     sides of the square and the cuts) under the other constraints: a few vectorised max/min per
     line, no sorting.
     """
-    n_cuts = nx.shape[-1]
-    nx = [np.ascontiguousarray(nx[:, m]) for m in range(n_cuts)]
-    ny = [np.ascontiguousarray(ny[:, m]) for m in range(n_cuts)]
-    d = [np.ascontiguousarray(d[:, m]) for m in range(n_cuts)]
+    n_cuts = nx_mc.shape[-1]
+    nx = [np.ascontiguousarray(nx_mc[:, m]) for m in range(n_cuts)]
+    ny = [np.ascontiguousarray(ny_mc[:, m]) for m in range(n_cuts)]
+    d = [np.ascontiguousarray(d_mc[:, m]) for m in range(n_cuts)]
     corners = ((lo, lo), (hi, lo), (hi, hi), (lo, hi))  # counter-clockwise
     val = [[nx[m] * cx + ny[m] * cy + d[m] for cx, cy in corners] for m in range(n_cuts)]
     side_coef = (-lo, hi, hi, -lo)  # cross(p, q) / (Δt · length fraction) on each side

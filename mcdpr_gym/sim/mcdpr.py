@@ -196,7 +196,7 @@ class MCDPRSim:
         """An ``(height, width, 3)`` uint8 view of the robot from above and behind, cables
         drawn as lines."""
         centre = np.mean(self.base_poses()[:, :2], axis=0)
-        return self.world.render(width, height, [centre[0], centre[1], 0.5], distance=5.5,
+        return self.world.render(width, height, np.array([centre[0], centre[1], 0.5]), distance=5.5,
                                  yaw=0.0, pitch=-55.0, lines=self.cable_points())
 
     def close(self) -> None:

@@ -39,6 +39,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mcdpr_gym.model.geometry import rotation_2d
+from planners.baselines import StandInSampler
 from planners.rrt import BaseRRT, RRTResult, Tree
 from planners.samplers import AdaptiveSampler
 from planners.shortcut import resample
@@ -64,7 +65,7 @@ def casadi_module():
 
 
 @dataclass
-class DTSampler:
+class DTSampler(StandInSampler):
     """Stands in for the sampler in the plan's stats: the NLP does not sample."""
 
     name: str = "direct-transcription"

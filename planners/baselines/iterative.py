@@ -41,6 +41,7 @@ import numpy as np
 
 from mcdpr_gym.model.indices import cable_state
 from mcdpr_gym.model.statics import wrench_capacity_margin
+from planners.baselines import StandInSampler
 from planners.rrt import SNAP, BaseRRT, RRTResult, Tree, edge_cost
 
 MOVE_ANGLES = np.radians([0.0, 45.0, -45.0, 90.0, -90.0])  # from the direction to the goal
@@ -50,7 +51,7 @@ EE_HEIGHTS = (0.8, 1.0, 0.6)  # end-effector heights scored above the formation'
 
 
 @dataclass
-class IterativeSampler:
+class IterativeSampler(StandInSampler):
     """Stands in for the sampler in the plan's stats: the Iterative Algorithm does not sample."""
 
     name: str = "iterative"
@@ -185,10 +186,10 @@ class IterativePlanner(BaseRRT):
             cs = cable_state(B[ok], flatP[ok], robot)
             cap = wrench_capacity_margin(cs.u, cs.c0, cs.C, robot)
             score[ok] = np.where(cap > np.where(last[ok], 0.0, slack[2]), cap, -np.inf)
-        score = score.reshape(-1, H)
-        pick = np.argmax(score, axis=1)
+        per_height = score.reshape(-1, H)
+        pick = np.argmax(per_height, axis=1)
         rows = np.arange(len(cand))
-        return score[rows, pick], P[rows, pick]
+        return per_height[rows, pick], P[rows, pick]
 
 
 def _key(M: np.ndarray) -> tuple[int, ...]:

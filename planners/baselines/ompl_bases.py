@@ -32,6 +32,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from planners.baselines import StandInSampler
 from planners.rrt import BaseRRT, RRTResult, Tree
 from planners.shortcut import resample
 
@@ -59,7 +60,7 @@ def ompl_modules():
 
 
 @dataclass
-class OMPLSampler:
+class OMPLSampler(StandInSampler):
     """Stands in for the sampler in the plan's stats: OMPL samples with its own samplers."""
 
     name: str = "ompl"
@@ -167,8 +168,8 @@ class OMPLBasePlanner(BaseRRT):
         tree = Tree()
         tree.add(start[:, :2], np.zeros((4, 2)), start[:, 2], -1, 0.0,
                  np.zeros(4, dtype=bool), scn.ee_start)
-        fine = [resample(a, b, self.preset.planner.eta) for a, b in itertools.pairwise(states)]
-        fine = np.concatenate(fine, axis=0) if fine else np.zeros((0, 4, 2))
+        pieces = [resample(a, b, self.preset.planner.eta) for a, b in itertools.pairwise(states)]
+        fine = np.concatenate(pieces, axis=0) if pieces else np.zeros((0, 4, 2))
         why = {"move": "eq. 2–4 or the arena broken on a path edge",
                "end-effector": "no feasible end-effector position (eq. 5–7) on the path"}
         for k, M1 in enumerate(fine):

@@ -276,3 +276,78 @@ def test_human_render_mode_draws_into_a_matplotlib_window():
 @pytest.mark.parametrize("env_id", [KINEMATIC, BULLET])
 def test_ten_thousand_random_and_extreme_actions_in_one_env(env_id):
     _extreme_rollout(env_id, 10_000, seed=2)
+
+
+# -- API misuse gets a clear error (issue 18, item 18) ------------------------------------------
+
+def _until_terminated(env: gym.Env) -> dict:
+    up = np.zeros(11, dtype=np.float32)
+    up[10] = 1.0  # the cube straight up: a base tips within a few dozen steps
+    for _ in range(300):
+        _, _, term, _, info = env.step(up)
+        if term:
+            return info
+    raise AssertionError("the episode did not terminate")
+
+
+@pytest.mark.parametrize("env_id", [KINEMATIC, BULLET])
+def test_step_after_terminated_asks_for_a_reset(env_id):
+    env = gym.make(env_id)
+    env.reset(seed=0)
+    _until_terminated(env)
+    with pytest.raises(RuntimeError, match="after the episode terminated"):
+        env.step(np.zeros(11, dtype=np.float32))
+    env.reset(seed=0)  # a reset starts a new episode
+    env.step(np.zeros(11, dtype=np.float32))
+    env.close()
+
+
+@pytest.mark.parametrize("env_id", [KINEMATIC, BULLET])
+def test_step_after_close_asks_for_a_reset(env_id):
+    env = gym.make(env_id)
+    env.reset(seed=0)
+    env.close()
+    with pytest.raises(RuntimeError, match=r"call env\.reset"):
+        env.step(np.zeros(11, dtype=np.float32))
+    assert env.render() is None
+    env.reset(seed=0)  # gymnasium allows a closed env to be reset again
+    env.step(np.zeros(11, dtype=np.float32))
+    env.close()
+
+
+def test_a_dict_or_string_action_is_a_value_error():
+    env = gym.make(KINEMATIC)
+    env.reset(seed=0)
+    for bad in ({"speed": 1.0}, "fast", [1.0, "a"] + [0.0] * 9, object()):
+        with pytest.raises(ValueError, match="action"):
+            env.step(bad)
+
+
+def test_reset_options_are_validated():
+    env = gym.make(KINEMATIC)
+    bad = scenario_from_seed(7).to_dict()
+    bad["obstacles"][0][2] = -1.0  # a negative radius
+    with pytest.raises(ValueError, match="obstacle"):
+        env.reset(options={"scenario": bad})
+    with pytest.raises(ValueError, match="not both"):
+        env.reset(options={"scenario": scenario_from_seed(7), "scenario_seed": 8})
+    with pytest.raises(ValueError, match="options: expected a dict"):
+        env.reset(options=[("scenario_seed", 7)])
+    with pytest.raises(ValueError, match="options\\['scenario'\\]"):
+        env.reset(options={"scenario": 7})
+
+
+@pytest.mark.parametrize("env_id", [KINEMATIC, "mcdpr_gym/MCDPRGoalKinematic-v0"])
+def test_gym_make_takes_a_config_dict(env_id):
+    env = gym.make(env_id, config={"max_speed": 0.2, "n_near": 3})
+    assert env.unwrapped.config == core.EnvConfig(max_speed=0.2, n_near=3)
+    env.reset(seed=0)
+    env.step(np.zeros(11, dtype=np.float32))
+    vec = gym.make_vec(env_id, num_envs=2, config={"max_speed": 0.2})
+    assert vec.unwrapped.config.max_speed == 0.2
+    with pytest.raises(ValueError, match="config: unknown keys \\['speed'\\]"):
+        gym.make(env_id, config={"speed": 0.2})
+    with pytest.raises(ValueError, match="config: expected an EnvConfig"):
+        gym.make(env_id, config=0.2)
+    with pytest.raises(ValueError, match=r"EnvConfig\.weights"):
+        gym.make(env_id, config={"weights": 1.0})

@@ -85,8 +85,15 @@ def test_bad_arguments_are_refused():
         env.step(np.zeros((3, 11), dtype=np.float32))
 
 
-def test_render_shows_env_zero():
+def test_render_gives_one_frame_per_env():
     env = _make(2, render_mode="rgb_array")
     env.reset(seed=0)
-    img = env.render()
-    assert img.shape == (240, 320, 3) and img.dtype == np.uint8
+    frames = env.render()
+    assert len(frames) == 2
+    assert all(img.shape == (240, 320, 3) and img.dtype == np.uint8 for img in frames)
+
+
+def test_step_before_reset_asks_for_a_reset():
+    env = _make(2)
+    with pytest.raises(RuntimeError, match="before reset"):
+        env.step(np.zeros((2, 11), dtype=np.float32))
