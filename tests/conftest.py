@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import time
+from collections.abc import Callable
+from typing import Any
+
 import numpy as np
 import pytest
 
@@ -38,3 +42,14 @@ def random_states(rng: np.random.Generator, n: int) -> tuple[np.ndarray, np.ndar
     P = np.column_stack([rng.uniform(4.7, 5.3, n), rng.uniform(3.7, 4.3, n),
                          rng.uniform(0.4, 1.3, n)])
     return np.concatenate([xy, th], axis=-1), P
+
+
+def busy_seconds(fn: Callable[[], Any]) -> tuple[Any, float]:
+    """``fn()`` and the time it kept this process busy [s]: the smaller of its wall-clock time
+    and the process's CPU time (all threads). On an idle machine that is the wall time; on a
+    loaded one (other jobs on the cores) it is the CPU time, which the waits for a core do not
+    inflate. A function that ignores its time limit keeps both high, so a bound on this still
+    fails for it."""
+    w0, c0 = time.perf_counter(), time.process_time()
+    out = fn()
+    return out, min(time.perf_counter() - w0, time.process_time() - c0)

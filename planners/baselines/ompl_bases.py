@@ -77,6 +77,7 @@ class OMPLBasePlanner(BaseRRT):
     def solve(self, rng: np.random.Generator, time_limit: float) -> RRTResult:
         """Plan with OMPL, then validate the path lazily; re-plan after a blacklisted state."""
         t0 = time.perf_counter()
+        deadline = t0 + time_limit
         ob, og, ou = ompl_modules()
         level = ou.getLogLevel()
         ou.setLogLevel(ou.LOG_NONE)  # OMPL warns on every re-seed (the seed still takes effect)
@@ -101,14 +102,18 @@ class OMPLBasePlanner(BaseRRT):
                 if time.perf_counter() - t0 >= 0.999 * time_limit:
                     why += " within the time limit"
                 break
-            ss.simplifySolution()
+            left = deadline - time.perf_counter()
+            if left > 0:  # bounded by the time limit (OMPL's default, 0, means no bound)
+                ss.simplifySolution(ob.timedPlannerTerminationCondition(left))
             path = ss.getSolutionPath()
             states = np.array([[path.getState(k)[i] for i in range(8)]
                                for k in range(path.getStateCount())]).reshape(-1, 4, 2)
-            tree, bad, why = self._chain(states)
-            if bad is None:
+            tree, bad, why = self._chain(states, deadline)
+            if not why:
                 return RRTResult(True, "", tree, list(range(tree.n)), self.checker.collision_checks,
                                  time.perf_counter() - t0, nodes=nodes)
+            if bad is None:  # the time limit ran out while checking the path
+                break
             if self._near_ends(bad):
                 break  # blacklisting would make the start or goal invalid
             self.blacklist.append(bad)
@@ -155,9 +160,12 @@ class OMPLBasePlanner(BaseRRT):
                 return False
         return not self.checker.state_violations(M).any()
 
-    def _chain(self, states: np.ndarray) -> tuple[Tree, np.ndarray | None, str]:
+    def _chain(self, states: np.ndarray, deadline: float = np.inf
+               ) -> tuple[Tree, np.ndarray | None, str]:
         """The OMPL path as a chain of vertices ≤ η apart per base, with exact move and turn
-        checks and witnesses; returns the tree, the first failing state (or None) and why."""
+        checks and witnesses; returns the tree, the first failing state and why (``""`` when
+        the whole path passes; no state when ``deadline``, a ``time.perf_counter()`` value,
+        passed first)."""
         scn = self.checker.scenario
         goal = np.asarray(scn.bases_goal, dtype=float)
         start = np.asarray(scn.bases_start, dtype=float)
@@ -173,6 +181,8 @@ class OMPLBasePlanner(BaseRRT):
         why = {"move": "eq. 2–4 or the arena broken on a path edge",
                "end-effector": "no feasible end-effector position (eq. 5–7) on the path"}
         for k, M1 in enumerate(fine):
+            if time.perf_counter() > deadline:
+                return tree, None, "the time limit ran out while checking OMPL's path"
             failed = self.append_checked(tree, M1, final=k == len(fine) - 1)
             if failed:
                 return tree, M1, why[failed]

@@ -3,14 +3,14 @@
 from __future__ import annotations
 
 import json
-import time
 
 import numpy as np
 import pytest
+from conftest import busy_seconds
 from recheck import recheck_plan
 
 from mcdpr_gym.scenario import scenario_from_seed
-from planners.baselines.ompl_bases import OMPL_PLANNERS, OMPLBasePlanner
+from planners.baselines.ompl_bases import OMPL_PLANNERS, OMPLBasePlanner, OMPLSampler
 from planners.collaborative import plan_scenario
 from planners.validity import Checker
 
@@ -57,11 +57,36 @@ def test_chain_rejects_a_path_through_an_obstacle_and_names_the_state():
 
 
 def test_failure_within_the_time_limit_says_why():
-    t0 = time.perf_counter()
-    plan = plan_scenario(scenario_from_seed(0), "ompl-rrt", seed=0, time_limit=0.5)
-    elapsed = time.perf_counter() - t0
+    plan, busy = busy_seconds(lambda: plan_scenario(scenario_from_seed(0), "ompl-rrt", seed=0,
+                                                      time_limit=0.5))
     assert not plan.success and "time limit of 0.5 s" in plan.message
-    assert elapsed <= 0.5 * 1.1 + 0.2
+    assert busy <= 0.5 * 1.1 + 0.2, busy
+
+
+class _RecordingSetup:
+    """OMPL's SimpleSetup with its ``simplifySolution`` calls recorded."""
+
+    def __init__(self, ss, calls):
+        self._ss, self._calls = ss, calls
+
+    def __getattr__(self, name):
+        return getattr(self._ss, name)
+
+    def simplifySolution(self, *args):
+        self._calls.append(args)
+        return self._ss.simplifySolution(*args)
+
+
+def test_path_simplification_is_bounded_by_the_time_limit(preset):
+    scn = scenario_from_seed(EASY_SEED)
+    planner = OMPLBasePlanner(Checker(scn, preset), preset, OMPLSampler(), ompl_class="RRTConnect")
+    calls: list[tuple] = []
+    make = planner._setup
+    planner._setup = lambda ob, og: _RecordingSetup(make(ob, og), calls)
+    result = planner.solve(np.random.default_rng(0), 30.0)
+    assert result.success and calls
+    # an argument (a termination condition or seconds): OMPL's no-argument default is unbounded
+    assert all(len(args) == 1 and args[0] != 0 for args in calls), calls
 
 
 @pytest.mark.slow

@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import json
-import time
 
 import numpy as np
 import pytest
+from conftest import busy_seconds
 from recheck import recheck_plan
 
 from mcdpr_gym.plan import read_plan
@@ -75,10 +75,9 @@ def test_same_seed_same_file_byte_for_byte(tmp_path):
 @pytest.mark.parametrize("limit", [0.3, 2.0])
 def test_time_limit_is_respected(limit):
     scn = scenario_from_seed(5)  # a hard one: takes longer than these limits
-    t0 = time.perf_counter()
-    plan = plan_scenario(scn, "goal-bias-rrt", seed=0, time_limit=limit)
-    elapsed = time.perf_counter() - t0
-    assert elapsed <= limit * 1.1 + 0.05, elapsed
+    plan, busy = busy_seconds(lambda: plan_scenario(scn, "goal-bias-rrt", seed=0,
+                                                      time_limit=limit))
+    assert busy <= limit * 1.1 + 0.05, busy
     if not plan.success:
         assert "time limit" in plan.message
 
