@@ -34,9 +34,9 @@ from typing import Any
 from mcdpr_gym.execution import Journal, one_line, run_journaled
 
 COLUMNS = ("planner", "seed", "success", "planning_time_s", "wall_time_s", "gamma_avg",
-           "path_length", "nodes", "collision_checks", "iterations", "waypoints", "duration_s",
-           "message")
-INT_COLUMNS = ("seed", "nodes", "collision_checks", "iterations", "waypoints")
+           "path_length", "nodes", "collision_checks", "iterations", "max_iterations",
+           "waypoints", "duration_s", "message")
+INT_COLUMNS = ("seed", "nodes", "collision_checks", "iterations", "max_iterations", "waypoints")
 FLOAT_COLUMNS = ("planning_time_s", "wall_time_s", "gamma_avg", "path_length", "duration_s")
 
 NAN = float("nan")
@@ -50,10 +50,19 @@ class RunSpec:
     seed: int  # scenario seed, also the planner's RNG seed
     time_limit: float  # planner budget [s]
     preset: str = "paper"
+    max_iterations: int | None = None  # work budget: RRT iterations (None: the time limit only)
 
     def __post_init__(self) -> None:  # one journal key for 10 and 10.0
         object.__setattr__(self, "seed", int(self.seed))
         object.__setattr__(self, "time_limit", float(self.time_limit))
+        if self.max_iterations is not None:
+            object.__setattr__(self, "max_iterations", int(self.max_iterations))
+
+    def key(self) -> dict[str, Any]:
+        """The run's identity in a journal (without an unset work budget, as before it
+        existed)."""
+        return {k: v for k, v in self.__dict__.items()
+                if not (k == "max_iterations" and v is None)}
 
 
 # -- running ------------------------------------------------------------------------------
@@ -62,7 +71,7 @@ def failed_row(spec: RunSpec, message: str) -> dict[str, Any]:
     """The row of a run that produced no plan at all (it raised, or its worker died)."""
     row: dict[str, Any] = dict.fromkeys(COLUMNS)
     row.update({"planner": spec.planner, "seed": spec.seed, "success": False,
-                "message": one_line(message)})
+                "max_iterations": spec.max_iterations, "message": one_line(message)})
     for key in FLOAT_COLUMNS:
         row[key] = NAN
     return row
@@ -79,7 +88,8 @@ def plan_row(spec: RunSpec, plan: Any, cpu_s: float, wall_s: float) -> dict[str,
         "planning_time_s": cpu_s, "wall_time_s": wall_s, "gamma_avg": plan.gamma_avg,
         "path_length": plan.path_length if n_way else NAN,
         "nodes": stats.get("nodes"), "collision_checks": stats.get("collision_checks"),
-        "iterations": stats.get("iterations"), "waypoints": n_way,
+        "iterations": stats.get("iterations"), "max_iterations": stats.get("max_iterations"),
+        "waypoints": n_way,
         "duration_s": plan.duration if len(plan.trajectory["t"]) else NAN,
         "message": one_line(plan.message),
     }
@@ -95,7 +105,8 @@ def run_one(spec: RunSpec) -> dict[str, Any]:
 
         scenario = scenario_from_seed(spec.seed, spec.preset)
         cpu0, wall0 = time.process_time(), time.perf_counter()
-        plan = plan_scenario(scenario, spec.planner, seed=spec.seed, time_limit=spec.time_limit)
+        plan = plan_scenario(scenario, spec.planner, seed=spec.seed, time_limit=spec.time_limit,
+                             max_iterations=spec.max_iterations)
         cpu_s, wall_s = time.process_time() - cpu0, time.perf_counter() - wall0
     except Exception as exc:
         return failed_row(spec, f"{type(exc).__name__}: {exc}")
@@ -113,7 +124,7 @@ def run_batch(specs: Sequence[RunSpec], jobs: int | None = 1, progress: bool = T
     ``execution``: ``backend``, ``ray_address``, ``chunk_size`` of
     :func:`mcdpr_gym.execution.run_tasks`.
     """
-    rows = run_journaled(run_one, list(specs), [s.__dict__ for s in specs],
+    rows = run_journaled(run_one, list(specs), [s.key() for s in specs],
                          lambda i, msg: failed_row(specs[i], msg), journal=journal,
                          desc="batch", unit="run", progress=progress, jobs=jobs, **execution)
     return [from_journal(r) for r in rows]

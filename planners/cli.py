@@ -21,6 +21,9 @@ from mcdpr_gym.io import write_text_atomic
 
 DEFAULT_PLANNER = "adaptive-rrt"
 DEFAULT_TIME_LIMIT = 10.0  # planner budget per plan [s]
+MAX_ITERATIONS_HELP = ("work budget: RRT iterations per plan, besides the time limit (default: "
+                       "none); with a generous --time-limit the plan does not depend on the "
+                       "machine's load")
 
 
 # -- checks of user input -----------------------------------------------------------------
@@ -30,6 +33,13 @@ def check_time_limit(value: float) -> float:
     if not (math.isfinite(value) and value > 0):
         raise ValueError(f"--time-limit = {value:g}: expected a positive number of seconds")
     return float(value)
+
+
+def check_max_iterations(value: int | None) -> int | None:
+    """``value`` (RRT iterations) if it is None or an integer ≥ 1; ``ValueError`` otherwise."""
+    if value is not None and value < 1:
+        raise ValueError(f"--max-iterations = {value}: expected an integer ≥ 1")
+    return value
 
 
 def check_seed(value: int, flag: str = "--seed") -> int:
@@ -120,7 +130,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
     scenario = _problem(args)
     t0 = time.perf_counter()
     plan = plan_scenario(scenario, args.planner, seed=seed, time_limit=time_limit,
-                         options=PlanOptions(ee_mode=args.ee_mode))
+                         options=PlanOptions(ee_mode=args.ee_mode),
+                         max_iterations=check_max_iterations(args.max_iterations))
     wall_s = time.perf_counter() - t0
     plan.write(args.out, record_time=args.record_time)
     print(f"mcdpr plan: {'plan found' if plan.success else 'no plan found'}")
@@ -240,6 +251,7 @@ def _check_batch_args(args: argparse.Namespace) -> list[str]:
     check_execution_args(args)
     check_seed(args.first_seed, "--first-seed")
     check_time_limit(args.time_limit)
+    check_max_iterations(args.max_iterations)
     get_preset(args.preset)
     names = parse_planner_list(args.planners, known_planners())
     check_writable_dir(args.out, "--out")
@@ -260,7 +272,8 @@ def cmd_batch(args: argparse.Namespace) -> int:
     planners = _check_batch_args(args)
     seeds = range(args.first_seed, args.first_seed + args.runs)
     # seed-major: a batch stopped early still has every planner on the same seeds
-    specs = [batch.RunSpec(p, s, args.time_limit, args.preset) for s in seeds for p in planners]
+    specs = [batch.RunSpec(p, s, args.time_limit, args.preset, args.max_iterations)
+             for s in seeds for p in planners]
     out = Path(args.out)
     rows = batch.run_batch(specs, journal=out / JOURNAL, **execution_kwargs(args))
     csv_path = write_text_atomic(out / "runs.csv", batch.rows_to_csv(rows))
@@ -299,6 +312,8 @@ def _add_plan(sub: Any) -> None:
                    help=f"planner name (default: {DEFAULT_PLANNER}; see --list-planners)")
     p.add_argument("--time-limit", type=float, default=DEFAULT_TIME_LIMIT, metavar="S",
                    help=f"planning budget [s] (default: {DEFAULT_TIME_LIMIT:g})")
+    p.add_argument("--max-iterations", type=int, default=None, metavar="N",
+                   help=MAX_ITERATIONS_HELP)
     p.add_argument("--ee-mode", choices=("dp", "greedy"), default="dp",
                    help="end-effector search: whole path at once (dp) or per waypoint (greedy)")
     p.add_argument("--record-time", action="store_true",
@@ -333,6 +348,8 @@ def _add_batch(sub: Any) -> None:
                    help="comma-separated planner names")
     p.add_argument("--time-limit", type=float, default=DEFAULT_TIME_LIMIT, metavar="S",
                    help=f"planning budget per run [s] (default: {DEFAULT_TIME_LIMIT:g})")
+    p.add_argument("--max-iterations", type=int, default=None, metavar="N",
+                   help=MAX_ITERATIONS_HELP)
     p.add_argument("--first-seed", type=int, default=0, metavar="S0",
                    help="first scenario seed (default: 0)")
     p.add_argument("--preset", default="paper", help="parameter preset (default: paper)")

@@ -181,13 +181,16 @@ def _replace_inserted_ee(checker: Checker, bases_xy: np.ndarray, ee: np.ndarray,
 
 def plan_scenario(scenario: Scenario, planner: str = "adaptive-rrt", seed: int = 0,
                   time_limit: float = 10.0, preset: Preset | None = None,
-                  options: PlanOptions | None = None, sampler: Sampler | None = None) -> Plan:
+                  options: PlanOptions | None = None, sampler: Sampler | None = None,
+                  max_iterations: int | None = None) -> Plan:
     """Plan the bases and the end-effector for ``scenario``.
 
     Raises ``ValueError`` for bad input (unknown planner, invalid scenario: the message names the
     base, obstacle and constraint). A search that fails in the budget returns a plan with
     ``success = False`` and a message saying why. ``sampler`` overrides the planner's sampler
-    (the injection point for learned samplers).
+    (the injection point for learned samplers). ``max_iterations``: a work budget of RRT
+    iterations over all attempts besides ``time_limit`` (recorded in ``stats``); with a generous
+    time limit it makes the plan independent of the machine's load.
     """
     t_start = time.perf_counter()
     if planner not in PLANNERS:  # checked before anything else is built
@@ -202,6 +205,8 @@ def plan_scenario(scenario: Scenario, planner: str = "adaptive-rrt", seed: int =
     plan = Plan(planner=planner, scenario=scenario, params=preset.to_params(), seed=seed)
     rrt_planner = make_base_planner(planner, checker, preset, sampler)
     plan.stats = {"sampler": rrt_planner.sampler.name, "attempts": 0, "iterations": 0, "nodes": 0}
+    if max_iterations is not None:
+        plan.stats["max_iterations"] = int(max_iterations)
     plan.timing = {}
 
     def finish(p: Plan) -> Plan:
@@ -215,6 +220,10 @@ def plan_scenario(scenario: Scenario, planner: str = "adaptive-rrt", seed: int =
         remaining = time_limit - (time.perf_counter() - t_start)
         if remaining <= 0:
             break
+        if max_iterations is not None:  # the work budget left for this attempt
+            if plan.stats["iterations"] >= max_iterations:
+                break
+            rrt_planner.max_iterations = max_iterations - plan.stats["iterations"]
         plan.stats["attempts"] += 1
         _attempt(plan, checker, rrt_planner, rng, remaining, options, t_start, time_limit)
         if plan.success or plan.stats.get("stage") == "rrt":

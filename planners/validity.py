@@ -6,7 +6,8 @@ linearly in time), and counts every check for the statistics (``collision_checks
 
 The move, turn and end-effector checks run on the compiled kernels of
 :mod:`mcdpr_gym.model.kernels` unless ``MCDPR_KERNELS=numpy`` (read when the checker is built),
-which selects the NumPy reference below; both give the same flags.
+which selects the NumPy reference below; both give the same flags. Importing this module loads
+the kernels from numba's on-disk cache (about 0.3 s; compiled there once, on a cold cache).
 """
 
 from __future__ import annotations
@@ -28,6 +29,9 @@ from mcdpr_gym.model.statics import wrench_capacity_margin
 from mcdpr_gym.scenario import Scenario
 
 _PAIR_I, _PAIR_J = np.array(BASE_PAIRS).T
+
+if kernels.enabled():  # load the compiled checks now, not inside the first plan's time limit
+    kernels.warm_up()
 
 
 def point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:

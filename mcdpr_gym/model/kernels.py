@@ -520,3 +520,29 @@ def turn_violations_eq4(d_prev, M0, M1, cos_beta):
             if nn > 1e-12 and started:
                 bad[r, j] = (dx * d_prev[j, 0] + dy * d_prev[j, 1]) / nn <= cos_beta
     return bad
+
+
+_warm = False
+
+
+def warm_up() -> float:
+    """Load the drivers that the planners call from the on-disk cache (compiling them on a cold
+    cache) with tiny inputs of the types the checker passes; returns the seconds it took (0 when
+    already done in this process). :mod:`planners.validity` calls it once at import, so that no
+    plan's time limit pays for it."""
+    global _warm
+    if _warm:
+        return 0.0
+    import time
+
+    t0 = time.perf_counter()
+    f3, f2 = np.zeros((1, 4, 3)), np.zeros((1, 4, 2))
+    robot = (np.zeros(8), np.zeros((8, 3)), np.ones((3, 2)), np.zeros(3), 1.0)
+    performance_batch(f3, np.zeros((1, 3)), *robot, 0.0, 1.0)
+    ee_margins_batch(f3, np.zeros((1, 3)), *robot, np.zeros(3), 0.0, 1.0, np.zeros(3),
+                     np.zeros((0, 4)), 0.0, 0.0, 1.0, np.zeros(3), 0.0, True)
+    move_violations_eq2_3(np.zeros((4, 2)), f2, np.zeros(2), np.ones(2), np.zeros((0, 2)),
+                          np.zeros(0), 0.0)
+    turn_violations_eq4(np.zeros((4, 2)), np.zeros((4, 2)), f2, 0.0)
+    _warm = True
+    return time.perf_counter() - t0
