@@ -6,15 +6,25 @@ Reports, for one base configuration of a paper scenario:
   Python loop over the same code;
 * cells per second with the eq. 5–6 margins against the scenario's 10 obstacles added (exact,
   and with the feasibility cutoff the planner uses);
-* time per call of the eq. 7 LP (HiGHS) and of the batched closed-form tension distribution.
+* time per call of the eq. 7 LP (HiGHS) and of the batched closed-form tension distribution;
+* every compiled kernel of :mod:`mcdpr_gym.model.kernels` against the NumPy function it mirrors:
+  time per call on one state, and time per state on ``--states`` states (the batch drivers);
+* the kernels' cold compile time (a fresh, empty ``NUMBA_CACHE_DIR``) and the warm import times
+  of ``mcdpr_gym`` and of ``planners.validity`` (which loads the kernels), each in a new process.
 
-Medians of ``--repeats`` runs, single process. Usage: ``python scripts/bench_model.py``.
+Medians of ``--repeats`` runs, single process. Usage: ``python scripts/bench_model.py``
+(``--skip-compile`` leaves out the cold compile, which takes tens of seconds).
 """
 
 from __future__ import annotations
 
 import argparse
+import os
+import subprocess
+import sys
+import tempfile
 import time
+from collections.abc import Callable
 
 import numpy as np
 
@@ -56,6 +66,8 @@ def main() -> None:
     ap.add_argument("--cells", type=int, default=100_000, help="grid cells per evaluation")
     ap.add_argument("--repeats", type=int, default=7, help="repetitions (median reported)")
     ap.add_argument("--lp-calls", type=int, default=300, help="LP calls to time")
+    ap.add_argument("--states", type=int, default=4096, help="states per batch (kernels)")
+    ap.add_argument("--skip-compile", action="store_true", help="no cold compile timing")
     args = ap.parse_args()
     preset = get_preset("paper")
     robot, limits = preset.robot, preset.constraints
@@ -92,6 +104,127 @@ def main() -> None:
     cs_all = cable_state(bases, P, robot)
     t_cf = _median_time(lambda: closed_form_tensions(cs_all.u, robot), args.repeats)
     print(f"closed-form tensions batched: {t_cf / args.cells * 1e6:8.3f} µs per state")
+    bench_kernels(args.states, args.repeats)
+    bench_startup(args.skip_compile)
+
+
+def _per_call(fn: Callable[[], object], min_time: float = 0.2) -> float:
+    """Median time [s] of one call of ``fn`` (batches of calls lasting about ``min_time``)."""
+    fn()
+    n = 1
+    while True:
+        t0 = time.perf_counter()
+        for _ in range(n):
+            fn()
+        if time.perf_counter() - t0 > min_time / 5 or n > 10**6:
+            break
+        n *= 4
+    return _median_time(lambda: [fn() for _ in range(n)], 5) / n
+
+
+def _row(name: str, t_ref: float, t_ker: float, unit: str = "µs per call") -> None:
+    print(f"  {name:<40} NumPy {t_ref * 1e6:10.2f}  kernel {t_ker * 1e6:9.3f}  "
+          f"({t_ref / t_ker:6.1f}×) {unit}")
+
+
+def bench_kernels(n_states: int, repeats: int) -> None:
+    """Every kernel against its NumPy reference: one state per call, then per state in a batch."""
+    from mcdpr_gym.model import kernels as K
+    from mcdpr_gym.model.collision import box_cylinder_distance, segment_cylinder_distance
+    from mcdpr_gym.model.kinematics import gamma_k, jacobian
+    from mcdpr_gym.model.statics import wrench_capacity_margin
+    from mcdpr_gym.model.tipping import gamma_s, tipping_coefficients
+    from planners.validity import Checker
+
+    K.warm_up()
+    preset = get_preset("paper")
+    robot = preset.robot
+    scn = scenario_from_seed(0)
+    fast = Checker(scn, preset, use_kernels=True)
+    ref = Checker(scn, preset, use_kernels=False)
+    bases = np.asarray(scn.bases_start, dtype=float)
+    rng = np.random.default_rng(1)
+    P = _grid(bases, n_states, rng)
+    p = np.array([[*bases[:, :2].mean(axis=0), 0.8]])
+    cs1 = cable_state(bases, p, robot)
+    u1, c01, C1 = cs1.u[0], cs1.c0[0], cs1.C[0]
+    com, f = np.asarray(robot.com_offset, dtype=float), -np.asarray(robot.ee_weight, dtype=float)
+    a, l_, u, length = np.empty((8, 3)), np.empty((8, 3)), np.empty((8, 3)), np.empty(8)
+    c0, C = np.empty((4, 3)), np.empty((4, 3, 2))
+    seg0, seg1 = np.array([4.0, 3.0, 0.3]), np.array([5.0, 4.0, 0.8])
+    cyl, half = np.array([4.5, 3.6, 0.2, 1.0]), np.full(3, 0.05)
+    print(f"\nkernels (numba {__import__('numba').__version__}) vs NumPy, one state per call:")
+    rows = [
+        ("cable state (eq. 1)", lambda: cable_state(bases, p, robot),
+         lambda: K.cable_state_eq1(bases, p[0], robot.heights, robot.anchors, a, l_, length, u)),
+        ("tipping coefficients (eq. 12–13)",
+         lambda: tipping_coefficients(bases, cs1.a, cs1.u, robot),
+         lambda: K.tipping_coefficients_eq12_13(bases, a, u, robot.contacts, com,
+                                                robot.base_weight, c0, C)),
+        ("γ_k (eq. 8–11)", lambda: gamma_k(jacobian(cs1.u)), lambda: K.gamma_k_eq10_11(u1)),
+        ("γ_s (eq. 14)", lambda: gamma_s(cs1.c0, cs1.C, robot.t_min, robot.t_max),
+         lambda: K.gamma_s_eq14(c01, C1, robot.t_min, robot.t_max)),
+        ("segment–cylinder distance (eq. 5)", lambda: segment_cylinder_distance(seg0, seg1, cyl),
+         lambda: K.segment_cylinder_distance_eq5(seg0, seg1, cyl, 1e-10, np.inf)),
+        ("box–cylinder distance (eq. 5)", lambda: box_cylinder_distance(seg1, 0.05, cyl),
+         lambda: K.box_cylinder_distance_eq5(seg1, half, cyl)),
+        ("cable-length margin (eq. 6)",
+         lambda: cable_length_margin(cs1.length, 0.5, 4.0).min(axis=-1),
+         lambda: K.cable_length_margin_eq6(cs1.length[0], 0.5, 4.0)),
+        ("capacity margin (eq. 7)", lambda: wrench_capacity_margin(cs1.u, cs1.c0, cs1.C, robot),
+         lambda: K.capacity_margin_eq7(u1, c01, C1, robot.t_min, robot.t_max, f)),
+        ("Checker.ee_margins, 1 position", lambda: ref.ee_margins(bases, p),
+         lambda: fast.ee_margins(bases, p)),
+        ("Checker.ee_margins, 6 positions (witness)", lambda: ref.ee_margins(bases, P[:6]),
+         lambda: fast.ee_margins(bases, P[:6])),
+        ("Checker.move_violations, 1 move", lambda: ref.move_violations(bases[:, :2], P[:4, :2]),
+         lambda: fast.move_violations(bases[:, :2], P[:4, :2])),
+        ("Checker.turn_violations, 1 move",
+         lambda: ref.turn_violations(P[4:8, :2] - 5.0, bases[:, :2], P[:4, :2]),
+         lambda: fast.turn_violations(P[4:8, :2] - 5.0, bases[:, :2], P[:4, :2])),
+    ]
+    for name, f_ref, f_ker in rows:
+        _row(name, _per_call(f_ref), _per_call(f_ker))
+    print(f"per state, {n_states} states per call:")
+    B = np.broadcast_to(bases, (n_states, 4, 3)).copy()
+    moves = bases[None, :, :2] + rng.normal(0.0, 0.2, (n_states, 4, 2))
+    args = (robot.heights, robot.anchors, robot.contacts, com, robot.base_weight,
+            robot.t_min, robot.t_max)
+    batches = [
+        ("γ_k + γ_s (performance, eq. 1, 8–14)", lambda: performance(B, P, robot),
+         lambda: K.performance_batch(B, P, *args)),
+        ("Checker.ee_margins (eq. 1, 5–7)", lambda: ref.ee_margins(bases, P),
+         lambda: fast.ee_margins(bases, P)),
+        ("Checker.move_violations (eq. 2–3)", lambda: ref.move_violations(bases[:, :2], moves),
+         lambda: fast.move_violations(bases[:, :2], moves)),
+    ]
+    for name, f_ref, f_ker in batches:
+        t_ref = _median_time(f_ref, repeats) / n_states
+        t_ker = _median_time(f_ker, repeats) / n_states
+        _row(name, t_ref, t_ker, "µs per state")
+
+
+def _python(code: str, env: dict[str, str] | None = None) -> str:
+    return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          check=True, env={**os.environ, **(env or {})}).stdout.strip()
+
+
+def bench_startup(skip_compile: bool) -> None:
+    """Cold compile time (empty cache) and warm import times, each in a fresh interpreter."""
+    timed = ("import time; t = time.perf_counter(); import {mod}; "
+             "print(f'{{time.perf_counter() - t:.3f}}')")
+    print("\nstart-up (fresh interpreter each):")
+    if not skip_compile:
+        with tempfile.TemporaryDirectory() as cache:
+            code = ("import time; from mcdpr_gym.model import kernels as K; "
+                    "t = time.perf_counter(); K.warm_up(); print(f'{time.perf_counter() - t:.2f}')")
+            cold = _python(code, {"NUMBA_CACHE_DIR": cache})
+            warm = _python(code, {"NUMBA_CACHE_DIR": cache})
+        print(f"  kernels cold compile (empty NUMBA_CACHE_DIR): {cold} s; "
+              f"load from that cache: {warm} s")
+    for mod in ("mcdpr_gym", "mcdpr_gym.model.kernels", "planners.validity"):
+        times = sorted(float(_python(timed.format(mod=mod))) for _ in range(3))
+        print(f"  warm import {mod:<26}: {times[1]:.3f} s (median of 3)")
 
 
 if __name__ == "__main__":
