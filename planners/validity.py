@@ -56,6 +56,7 @@ def _pair_flags(pair_bad: np.ndarray) -> np.ndarray:
     return np.any(pair_bad[..., :, None] & _INCIDENCE, axis=-2)
 
 
+_NO_LOAD = np.zeros((0, 4, 3))  # ee_margins without extra tipping moments (kernel argument)
 ROBUST_SLACK = (0.03, 0.03, 3.0)  # eq. 5 [m], eq. 6 [m], eq. 7 [N] kept at planned waypoints
 
 
@@ -164,6 +165,8 @@ class Checker:
                 B, np.ascontiguousarray(P, dtype=float), heights, anchors, contacts, com, weight,
                 f, t_min, t_max, half, self._obs, float(lim.L_c), float(lim.l_min),
                 float(lim.l_max), np.asarray(slack, dtype=float), float(self.tip_margin),
+                _NO_LOAD if tip_load is None else
+                np.ascontiguousarray(np.broadcast_to(tip_load, (len(P), 4, 3)), dtype=float),
                 bool(wrench))
         cs = cable_state(bases, P, robot)
         m5 = cable_obstacle_margin(cs, P, robot, self._obs, lim.L_c, cutoff=slack[0])

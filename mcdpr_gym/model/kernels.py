@@ -442,10 +442,11 @@ def cable_obstacle_margin_eq5(P, a, anchors, half, obstacles, L_c, cutoff):
 
 @_jit
 def ee_margins_batch(bases, P, heights, anchors, contacts, com, base_weight, f, t_min, t_max,
-                     half, obstacles, L_c, l_min, l_max, slack, tip_margin, wrench):
+                     half, obstacles, L_c, l_min, l_max, slack, tip_margin, tip_load, wrench):
     """Smallest eq. 5–6 margin [m] (and eq. 7 [N] when ``wrench``) less ``slack`` per position
     ``P (N, 3)`` for base poses ``bases (B, 4, 3)`` (B = 1 or N); ``-inf`` for eq. 7 where eq.
-    5–6 fail. Mirrors :meth:`planners.validity.Checker.ee_margins`."""
+    5–6 fail. ``tip_load (N, 4, 3)`` [N·m] (or ``(0, 4, 3)``: none) is added to the gravity
+    moments, as is ``tip_margin`` [N·m]. Mirrors :meth:`planners.validity.Checker.ee_margins`."""
     n = P.shape[0]
     out = np.empty(n)
     a, l, u = np.empty((8, 3)), np.empty((8, 3)), np.empty((8, 3))
@@ -464,6 +465,8 @@ def ee_margins_batch(bases, P, heights, anchors, contacts, com, base_weight, f, 
             continue
         tipping_coefficients_eq12_13(b, a, u, contacts, com, base_weight, c0, C)
         c0 += tip_margin
+        if tip_load.shape[0] > 0:
+            c0 += tip_load[r]
         cap = capacity_margin_eq7(u, c0, C, t_min, t_max, f)
         out[r] = min(geo, cap - slack[2])
     return out
@@ -540,7 +543,7 @@ def warm_up() -> float:
     robot = (np.zeros(8), np.zeros((8, 3)), np.ones((3, 2)), np.zeros(3), 1.0)
     performance_batch(f3, np.zeros((1, 3)), *robot, 0.0, 1.0)
     ee_margins_batch(f3, np.zeros((1, 3)), *robot, np.zeros(3), 0.0, 1.0, np.zeros(3),
-                     np.zeros((0, 4)), 0.0, 0.0, 1.0, np.zeros(3), 0.0, True)
+                     np.zeros((0, 4)), 0.0, 0.0, 1.0, np.zeros(3), 0.0, np.zeros((0, 4, 3)), True)
     move_violations_eq2_3(np.zeros((4, 2)), f2, np.zeros(2), np.ones(2), np.zeros((0, 2)),
                           np.zeros(0), 0.0)
     turn_violations_eq4(np.zeros((4, 2)), np.zeros((4, 2)), f2, 0.0)

@@ -195,6 +195,10 @@ def test_ee_margins_agree_on_both_paths(checkers):
             fin = np.isfinite(want)
             np.testing.assert_allclose(got[fin], want[fin], rtol=0, atol=TOL)
             np.testing.assert_array_equal(got > 0.0, want > 0.0)
+    load = np.random.default_rng(4).normal(0.0, 5.0, (len(P), 4, 3))  # inertial tipping moments
+    got, want = fast.ee_margins(B, P, tip_load=load), ref.ee_margins(B, P, tip_load=load)
+    np.testing.assert_array_equal(np.isfinite(got), np.isfinite(want))
+    np.testing.assert_allclose(got[np.isfinite(want)], want[np.isfinite(want)], atol=TOL)
     one = square_bases()
     np.testing.assert_allclose(fast.ee_margins(one, P[:50]), ref.ee_margins(one, P[:50]),
                                atol=TOL)
