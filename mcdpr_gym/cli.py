@@ -91,6 +91,7 @@ def cmd_info(args: argparse.Namespace) -> int:
 
 def cmd_scenario(args: argparse.Namespace) -> int:
     """Write a generated scenario, or check a scenario file."""
+    from mcdpr_gym.io import check_output_file
     from mcdpr_gym.scenario import load_scenario, save_scenario, scenario_from_seed
 
     if args.check:
@@ -99,6 +100,7 @@ def cmd_scenario(args: argparse.Namespace) -> int:
         return 0
     if not args.out:
         raise UserError("scenario: give --out FILE to write a scenario, or --check FILE")
+    check_output_file(args.out, "--out")
     scn = scenario_from_seed(args.seed, args.preset)
     save_scenario(args.out, scn)
     print(f"wrote {args.out} (preset {args.preset}, seed {args.seed})")

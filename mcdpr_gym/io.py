@@ -7,6 +7,7 @@ import contextlib
 import json
 import math
 import os
+import stat
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
@@ -24,21 +25,70 @@ def _clean(obj: Any) -> Any:
     return obj
 
 
+def _sync(fd: int) -> None:
+    """``fsync`` a regular file (a device or a pipe cannot be synced)."""
+    if stat.S_ISREG(os.fstat(fd).st_mode):
+        os.fsync(fd)
+
+
+def check_writable_dir(path: str | os.PathLike[str], flag: str) -> Path:
+    """``path`` as a folder that exists (created if needed) and can be written to, checked
+    before any long run; ``ValueError`` naming ``flag`` otherwise."""
+    out = Path(path)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"{flag} {path}: exists and is not a folder")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / f".mcdpr-write-test-{os.getpid()}"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as exc:
+        raise ValueError(f"{flag} {path}: cannot write there ({exc.strerror or exc})") from None
+    return out
+
+
+def check_output_file(path: str | os.PathLike[str], flag: str) -> Path:
+    """``path`` as a file that can be written, checked before any long run: not a folder, in a
+    folder that exists (created if needed) and is writable, or an existing device or pipe that
+    is writable (written in place, see :func:`atomic_target`). Symbolic links are followed.
+    ``ValueError`` naming ``flag`` otherwise."""
+    out = Path(path)
+    real = Path(os.path.realpath(out))
+    if real.is_dir():
+        raise ValueError(f"{flag} {path}: is a folder, expected a file name")
+    if real.exists() and not real.is_file():
+        if not os.access(real, os.W_OK):
+            raise ValueError(f"{flag} {path}: cannot write there (permission denied)")
+        return out
+    check_writable_dir(real.parent, flag)
+    return out
+
+
 @contextlib.contextmanager
 def atomic_target(path: str | os.PathLike[str]) -> Iterator[Path]:
     """A temporary path next to ``path`` to write; on success it replaces ``path`` (with the
     permissions a new file gets under the umask), on any error it is removed. A crash leaves
-    either the old file or the new one, never half a file."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    either the old file or the new one, never half a file.
+
+    A symbolic link is written through (its target is replaced, the link stays); a device or a
+    pipe (``/dev/null``, ``/dev/stdout``) is written in place, since it cannot be replaced; a
+    folder raises ``ValueError``.
+    """
+    real = Path(os.path.realpath(path))
+    if real.is_dir():
+        raise ValueError(f"{path}: is a folder, expected a file name")
+    if real.exists() and not real.is_file():
+        yield real
+        return
+    real.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{real.name}.", suffix=".tmp", dir=real.parent)
     os.close(fd)
     try:
         yield Path(tmp)
         umask = os.umask(0)
         os.umask(umask)
         os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, path)
+        os.replace(tmp, real)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
@@ -49,7 +99,7 @@ def write_text_atomic(path: str | os.PathLike[str], text: str) -> Path:
     with atomic_target(path) as tmp, open(tmp, "w", encoding="utf-8", newline="") as fh:
         fh.write(text)
         fh.flush()
-        os.fsync(fh.fileno())
+        _sync(fh.fileno())
     return Path(path)
 
 
@@ -75,7 +125,7 @@ def write_npz_atomic(path: str | os.PathLike[str], arrays: dict[str, Any]) -> Pa
     with atomic_target(path) as tmp, open(tmp, "wb") as fh:
         np.savez_compressed(fh, **arrays)
         fh.flush()
-        os.fsync(fh.fileno())
+        _sync(fh.fileno())
     return Path(path)
 
 

@@ -11,13 +11,12 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
 import sys
 import time
 from pathlib import Path
 from typing import Any
 
-from mcdpr_gym.io import write_text_atomic
+from mcdpr_gym.io import check_output_file, check_writable_dir, write_text_atomic
 
 DEFAULT_PLANNER = "adaptive-rrt"
 DEFAULT_TIME_LIMIT = 10.0  # planner budget per plan [s]
@@ -127,6 +126,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
     check_planner(args.planner, known_planners())
     time_limit = check_time_limit(args.time_limit)
     seed = check_seed(args.seed)
+    check_output_file(args.out, "--out")  # before the planning budget is spent
     scenario = _problem(args)
     t0 = time.perf_counter()
     plan = plan_scenario(scenario, args.planner, seed=seed, time_limit=time_limit,
@@ -154,6 +154,7 @@ def cmd_plot(args: argparse.Namespace) -> int:
             raise ValueError("plot: matplotlib is not installed; "
                              "pip install 'mcdpr-gym[plot]'") from None
         raise
+    check_writable_dir(args.out, "--out")
     for path in plot_plan_file(args.plan, args.out, waypoint=args.waypoint):
         print(path)
     return 0
@@ -172,31 +173,6 @@ def parse_planner_list(text: str, known: dict[str, Any]) -> list[str]:
     if repeated:
         raise ValueError(f"--planners: {', '.join(repeated)} given more than once")
     return names
-
-
-def check_writable_dir(path: str, flag: str) -> Path:
-    """``path`` as a folder that exists (created if needed) and can be written to, checked
-    before any long run; ``ValueError`` naming ``flag`` otherwise."""
-    out = Path(path)
-    if out.exists() and not out.is_dir():
-        raise ValueError(f"{flag} {path}: exists and is not a folder")
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        probe = out / f".mcdpr-write-test-{os.getpid()}"
-        probe.write_bytes(b"")
-        probe.unlink()
-    except OSError as exc:
-        raise ValueError(f"{flag} {path}: cannot write there ({exc.strerror or exc})") from None
-    return out
-
-
-def check_output_file(path: str, flag: str) -> Path:
-    """``path`` as a file that can be written (its folder writable, not a folder itself)."""
-    out = Path(path)
-    if out.is_dir():
-        raise ValueError(f"{flag} {path}: is a folder, expected a file name")
-    check_writable_dir(str(out.parent), flag)
-    return out
 
 
 def add_execution_args(p: argparse.ArgumentParser) -> None:

@@ -25,6 +25,7 @@ from matplotlib.patches import Circle, Patch, Rectangle
 from mpl_toolkits.mplot3d.art3d import Line3DCollection
 
 from mcdpr_gym.config import PARAM_FIELDS, Preset, get_preset
+from mcdpr_gym.io import atomic_target
 from mcdpr_gym.model.constraints import (
     base_obstacle_margin,
     base_separation_margin,
@@ -91,8 +92,10 @@ def _side_legend(ax) -> None:
 
 
 def _save(fig: Figure, path: Path, dpi: int) -> Path:
-    """Save ``fig`` as PNG at ``dpi`` and release its artists; return ``path``."""
-    fig.savefig(path, dpi=dpi)
+    """Save ``fig`` as PNG at ``dpi``, atomically (a kill leaves the old file or the new one),
+    and release its artists; return ``path``."""
+    with atomic_target(path) as tmp:
+        fig.savefig(tmp, dpi=dpi, format="png")
     fig.clear()
     return path
 
@@ -481,7 +484,9 @@ def plot_plan(plan: Plan, out_dir: str | os.PathLike[str], waypoint: int | None 
     ``velocity.png`` (Fig. 8), ``distances.png`` (Fig. 9), ``gamma_map.png`` (Fig. 5, at
     ``waypoint``, default the middle one), ``wheel_speeds.png`` (Fig. 11), ``gamma.png``. The
     state figures use the dense trajectory, or the waypoints when it is empty; a plan without
-    states gets the top view only. Returns the paths written.
+    states gets the top view only. Each file is written atomically, and those of the list that
+    this plan does not draw are removed, so afterwards the folder holds this plan's figures only.
+    Returns the paths written.
     """
     wp_index = _check_waypoint(plan, waypoint)
     out = Path(out_dir)
@@ -500,6 +505,10 @@ def plot_plan(plan: Plan, out_dir: str | os.PathLike[str], waypoint: int | None 
         written.append(_save(wheel_speeds_figure(plan, states, preset), out / FIGURES[5], dpi))
     if wp_index is not None:
         written.append(_save(gamma_figure(plan), out / FIGURES[6], dpi))
+    for name in FIGURES:  # figures of an earlier plan that this one does not have
+        stale = out / name
+        if stale not in written and stale.is_file():
+            stale.unlink()
     return written
 
 

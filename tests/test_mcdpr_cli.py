@@ -54,3 +54,40 @@ def test_bad_scenario_file_exits_2(tmp_path):
     bad.write_text(json.dumps({"schema": "mcdpr-scenario/1", "arena": [0, 0, 1, 1]}))
     r = mcdpr("scenario", "--check", str(bad))
     assert r.returncode == 2 and "missing field" in r.stderr
+
+
+# -- --out checked before any work (issue 18, item 8) -------------------------------------------
+
+def _bad_outs(tmp_path):
+    (tmp_path / "a_file").write_text("")
+    (tmp_path / "a_dir").mkdir()
+    return {"an existing folder": (tmp_path / "a_dir", "is a folder"),
+            "a file used as a folder": (tmp_path / "a_file" / "x.json", "not a folder")}
+
+
+def test_plan_checks_out_before_planning(tmp_path, monkeypatch, capsys):
+    import planners.collaborative
+
+    from mcdpr_gym.cli import main
+
+    def never(*args, **kwargs):
+        raise AssertionError("planned before checking --out")
+
+    monkeypatch.setattr(planners.collaborative, "plan_scenario", never)
+    for case, (out, needle) in _bad_outs(tmp_path).items():
+        assert main(["plan", "--seed", "0", "--out", str(out)]) == 2, case
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and needle in err[0] and "--out" in err[0], (case, err)
+
+
+def test_scenario_and_plot_check_out_first(tmp_path, capsys):
+    from mcdpr_gym.cli import main
+
+    for case, (out, needle) in _bad_outs(tmp_path).items():
+        assert main(["scenario", "--seed", "0", "--out", str(out)]) == 2, case
+        assert needle in capsys.readouterr().err, case
+    plan = tmp_path / "missing-plan.json"  # --out is checked before the plan is read
+    assert main(["plot", str(plan), "--out", str(tmp_path / "a_file")]) == 2
+    assert "--out" in capsys.readouterr().err
+    deep = tmp_path / "new" / "dirs" / "s.json"  # a missing parent is made
+    assert main(["scenario", "--seed", "0", "--out", str(deep)]) == 0 and deep.is_file()

@@ -131,3 +131,29 @@ def test_wheel_speeds_taken_from_plan(plan):
     ws, note = plan_wheel_speeds(with_ws, plan_states(with_ws), plan_preset(with_ws))
     np.testing.assert_array_equal(ws, given)
     assert note == "from the plan"
+
+
+def test_a_new_plan_replaces_every_figure_of_an_earlier_one(written, plan, tmp_path):
+    for p in written:  # the full set of an earlier plan in the folder
+        (tmp_path / p.name).write_bytes(p.read_bytes())
+    empty = Plan(planner="synthetic", scenario=plan.scenario, params=plan.params,
+                 success=False, message="no path found", seed=0)
+    plot_plan(empty, tmp_path, dpi=50)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["top_view.png"]
+
+
+def test_a_figure_is_written_atomically(plan, tmp_path, monkeypatch):
+    from matplotlib.figure import Figure
+
+    old = tmp_path / "top_view.png"
+    old.write_bytes(b"the earlier figure")
+
+    def killed_halfway(self, fname, **kwargs):
+        Path(fname).write_bytes(PNG_MAGIC)  # part of a PNG, then the process dies
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(Figure, "savefig", killed_halfway)
+    with pytest.raises(KeyboardInterrupt):
+        plot_plan(plan, tmp_path, dpi=50)
+    assert old.read_bytes() == b"the earlier figure"
+    assert [p.name for p in tmp_path.iterdir()] == ["top_view.png"]  # no temporary left

@@ -1,0 +1,93 @@
+"""File helpers: atomic writes through symbolic links, in place on devices and pipes, never
+over a folder; output paths checked before a long run (issue 18, items 7 and 8)."""
+
+from __future__ import annotations
+
+import os
+import stat
+import threading
+
+import numpy as np
+import pytest
+
+from mcdpr_gym.io import (
+    check_output_file,
+    check_writable_dir,
+    write_json_atomic,
+    write_npz_atomic,
+    write_text_atomic,
+)
+
+
+@pytest.mark.parametrize("write", [
+    lambda p: write_text_atomic(p, "new"),
+    lambda p: write_json_atomic(p, {"new": 1}),
+    lambda p: write_npz_atomic(p, {"new": np.zeros(2)}),
+])
+def test_a_symlink_is_written_through(tmp_path, write):
+    real = tmp_path / "data" / "real"
+    real.parent.mkdir()
+    real.write_text("old")
+    link = tmp_path / "link"
+    link.symlink_to(real)
+    write(link)
+    assert link.is_symlink() and os.readlink(link) == str(real)
+    assert real.read_bytes() != b"old"
+    assert sorted(p.name for p in real.parent.iterdir()) == ["real"]  # no temporary left
+
+
+def test_a_pipe_is_written_in_place(tmp_path):
+    fifo = tmp_path / "fifo"
+    os.mkfifo(fifo)
+    got: list[bytes] = []
+    reader = threading.Thread(target=lambda: got.append(fifo.read_bytes()))
+    reader.start()
+    write_json_atomic(fifo, {"a": 1})
+    reader.join(timeout=10)
+    assert stat.S_ISFIFO(os.lstat(fifo).st_mode)  # still the pipe, not a plain file
+    assert got == [b'{\n "a": 1\n}\n']
+
+
+def test_a_device_stays_a_device(tmp_path):
+    # a null device of our own: a broken write must not be able to replace the real /dev/null
+    null = tmp_path / "null"
+    try:
+        os.mknod(null, stat.S_IFCHR | 0o666, os.makedev(1, 3))
+    except PermissionError:
+        pytest.skip("creating a device node needs root")
+    write_text_atomic(null, "nothing")
+    assert stat.S_ISCHR(os.lstat(null).st_mode)
+    assert check_output_file(null, "--out") == null
+    assert check_output_file("/dev/null", "--out").name == "null"  # a check only, no write
+
+
+def test_a_folder_is_never_replaced(tmp_path):
+    (tmp_path / "d").mkdir()
+    with pytest.raises(ValueError, match="is a folder"):
+        write_text_atomic(tmp_path / "d", "x")
+    assert (tmp_path / "d").is_dir()
+
+
+def test_output_checks_name_the_flag_and_the_problem(tmp_path):
+    (tmp_path / "f").write_text("")
+    (tmp_path / "d").mkdir()
+    with pytest.raises(ValueError, match="--out .*: is a folder"):
+        check_output_file(tmp_path / "d", "--out")
+    with pytest.raises(ValueError, match="--out .*: exists and is not a folder"):
+        check_output_file(tmp_path / "f" / "plan.json", "--out")
+    with pytest.raises(ValueError, match="--out .*: exists and is not a folder"):
+        check_writable_dir(tmp_path / "f", "--out")
+    assert check_output_file(tmp_path / "new" / "plan.json", "--out")  # the parent is made
+    assert (tmp_path / "new").is_dir()
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root writes into read-only folders")
+def test_a_read_only_folder_is_refused(tmp_path):
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    ro.chmod(0o500)
+    try:
+        with pytest.raises(ValueError, match="cannot write there"):
+            check_output_file(ro / "plan.json", "--out")
+    finally:
+        ro.chmod(0o700)
