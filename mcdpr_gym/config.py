@@ -22,6 +22,8 @@ N_CABLES = 8
 
 
 def _finite(owner: str, name: str, value: float) -> float:
+    if isinstance(value, (str, bytes, bool)):  # "8.3" and True are not numbers here
+        raise ValueError(f"{owner}.{name} = {value!r}: expected a number")
     try:
         value = float(value)
     except (TypeError, ValueError):
@@ -69,6 +71,20 @@ def cube_corner_anchors(size: float) -> tuple[tuple[float, float, float], ...]:
     )
 
 
+# Sanity bounds of the motion limits (a plausible MCDPR cannot exceed them); a limit must lie in
+# (0, bound]. Units: m/s, m/s², rad/s, rad/s², rad/s, m/s, m/s², m/s.
+MOTION_LIMIT_BOUNDS: dict[str, float] = {
+    "max_base_speed": 1.5,  # [m/s]
+    "max_base_accel": 2.0,  # [m/s²]
+    "max_turn_rate": 2.0 * math.pi,  # [rad/s]
+    "max_turn_accel": 4.0 * math.pi,  # [rad/s²]
+    "max_wheel_speed": 100.0,  # [rad/s]
+    "max_ee_speed": 1.5,  # [m/s]
+    "max_ee_accel": 3.0,  # [m/s²]
+    "max_cable_speed": 2.0,  # [m/s]
+}
+
+
 @dataclass(frozen=True)
 class RobotConfig:
     """Geometry, masses and tension limits of the MCDPR (four bases, eight cables).
@@ -90,6 +106,17 @@ class RobotConfig:
     t_min: float = 5.0  # minimum cable tension [N]
     t_max: float = 60.0  # maximum cable tension [N]
     gravity: float = GRAVITY  # [m/s²]
+    # Motion limits (our choices, reasons in docs/model.md "Motion limits"): the planner's
+    # timing, the env's action scaling and the expert's tracker all read these.
+    wheel_radius: float = 0.05  # radius of the driven wheels [m]
+    max_base_speed: float = 0.4  # forward speed of a base's column [m/s]
+    max_base_accel: float = 0.3  # magnitude of a base's horizontal acceleration [m/s²]
+    max_turn_rate: float = 1.5  # yaw rate of a base [rad/s]
+    max_turn_accel: float = 3.0  # yaw acceleration of a base [rad/s²]
+    max_wheel_speed: float = 12.0  # angular speed of a driven wheel [rad/s]
+    max_ee_speed: float = 0.4  # magnitude of the end-effector's velocity [m/s]
+    max_ee_accel: float = 0.5  # magnitude of the end-effector's acceleration [m/s²]
+    max_cable_speed: float = 0.5  # reel-in / pay-out speed of every winch [m/s]
 
     def __post_init__(self) -> None:
         owner = "RobotConfig"
@@ -119,6 +146,14 @@ class RobotConfig:
             raise ValueError(f"{owner}.t_min = {self.t_min!r}, t_max = {self.t_max!r}: "
                              "expected 0 <= t_min < t_max")
         _check_range(owner, "gravity", self.gravity, 0.0, lo_open=True)
+        _check_range(owner, "wheel_radius", self.wheel_radius, 0.0, 0.5, lo_open=True)
+        for name, hi in MOTION_LIMIT_BOUNDS.items():
+            _check_range(owner, name, getattr(self, name), 0.0, hi, lo_open=True)
+
+    @property
+    def motion_limits(self) -> dict[str, float]:
+        """The motion limits by field name (units in :data:`MOTION_LIMIT_BOUNDS`' comments)."""
+        return {name: float(getattr(self, name)) for name in MOTION_LIMIT_BOUNDS}
 
     # -- derived arrays (fresh copies, safe to modify) ----------------------------------
     @property
@@ -185,12 +220,17 @@ class PlannerConfig:
     dt: float = 0.2  # time per path segment ΔT [s], paper
     goal_bias: float = 0.5  # goal probability of the fixed goal-bias variant [-], paper
     grid_step: float = 0.1  # end-effector grid spacing (Algorithm 4) [m]
+    # robust margins (our choice, measured in PyBullet: docs/planner.md "Robust margins")
+    tip_margin: float = 8.0  # every base kept this far from tipping, eq. 7 [N·m]
+    clearance: float = 0.03  # bases kept this far beyond eq. 2 and eq. 3 [m]
 
     def __post_init__(self) -> None:
         owner = "PlannerConfig"
         for name in ("eta", "r_c", "r_gc", "dt", "grid_step"):
             _check_range(owner, name, getattr(self, name), 0.0, lo_open=True)
         _check_range(owner, "goal_bias", self.goal_bias, 0.0, 1.0)
+        _check_range(owner, "tip_margin", self.tip_margin, 0.0, 100.0)
+        _check_range(owner, "clearance", self.clearance, 0.0, 0.5)
 
 
 @dataclass(frozen=True)
@@ -223,7 +263,7 @@ class SceneConfig:
         _check_range(owner, "ee_goal_clearance", self.ee_goal_clearance, 0.0)
 
 
-# Plan-file parameter names (SPEC §5) -> (config attribute, field name).
+# Plan-file parameter names (docs/planner.md, "The plan file") -> (config attribute, field name).
 PARAM_FIELDS: dict[str, tuple[str, str]] = {
     "L_m": ("constraints", "L_m"),
     "r_m": ("robot", "base_radius"),
@@ -247,6 +287,10 @@ PARAM_FIELDS: dict[str, tuple[str, str]] = {
     "dt": ("planner", "dt"),
     "goal_bias": ("planner", "goal_bias"),
     "grid_step": ("planner", "grid_step"),
+    "tip_margin": ("planner", "tip_margin"),
+    "clearance": ("planner", "clearance"),
+    "wheel_radius": ("robot", "wheel_radius"),
+    **{name: ("robot", name) for name in MOTION_LIMIT_BOUNDS},
 }
 
 
@@ -313,7 +357,12 @@ def _inside_triangle(p: np.ndarray, tri: np.ndarray) -> bool:
     return True
 
 
-PRESETS: dict[str, Preset] = {"paper": Preset(name="paper")}
+PRESETS: dict[str, Preset] = {
+    "paper": Preset(name="paper"),
+    # the paper's strict feasibility: no tipping margin, no clearance (its Table 2)
+    "paper-exact": Preset(name="paper-exact",
+                          planner=PlannerConfig(tip_margin=0.0, clearance=0.0)),
+}
 
 
 def get_preset(name: str = "paper") -> Preset:

@@ -19,17 +19,20 @@ from mcdpr_gym.config import Preset
 from mcdpr_gym.model.constraints import CONSTRAINTS, arena_margin, base_separation_margin
 from mcdpr_gym.model.indices import cable_state, performance
 from mcdpr_gym.model.statics import tension_distribution
+from mcdpr_gym.model.tipping import inertial_tipping_moments
 from mcdpr_gym.plan import Plan
-from mcdpr_gym.scenario import Scenario, validate_scenario
+from mcdpr_gym.scenario import Scenario, scenario_problems, validate_scenario
 from planners.ee_search import EMPTY, Cells, dp_path, near_point, search_many
 from planners.registry import PLANNERS, make_base_planner
 from planners.rrt import BaseRRT
 from planners.samplers import Sampler
 from planners.shortcut import shortcut_path
-from planners.smoothing import Trajectory, insert_midpoints, sample_trajectory, track_width
+from planners.smoothing import Trajectory, insert_midpoints, sample_trajectory
+from planners.timing import TimingError, timed_trajectory
 from planners.validity import ROBUST_SLACK, Checker
 
-DENSE_PER_SEGMENT = 4  # samples of the dense re-check per ΔT
+DENSE_DT = 0.1  # sample interval of the timed trajectory and its dense re-check [s] (the env's
+# control period; at the bases' 0.4 m/s a sample every 4 cm at most)
 REPAIR_ROUNDS = 4
 
 @dataclass
@@ -41,11 +44,45 @@ class PlanOptions:
     ee_max_step: float = 0.2  # bound on the end-effector step between waypoints (DP) [m]
     shortcut: bool = True  # shortcut the RRT path before smoothing (planners.shortcut)
     slack: tuple[float, float, float] = ROBUST_SLACK  # kept at waypoints: eq. 5, 6 [m], 7 [N]
-    tip_margin: float = 0.0  # every base kept this far from tipping, dense re-check too [N·m]
+    # every base kept this far from tipping, dense re-check too [N·m], and the bases this much
+    # beyond eq. 2 and 3 [m]; None: the preset's PlannerConfig.tip_margin / .clearance
+    tip_margin: float | None = None
+    clearance: float | None = None
 
     def __post_init__(self) -> None:
         if self.ee_mode not in ("dp", "greedy"):
             raise ValueError(f"ee_mode = {self.ee_mode!r}: expected 'dp' or 'greedy'")
+
+
+def with_margins(preset: Preset, options: PlanOptions) -> Preset:
+    """``preset`` with the margins ``options`` overrides (validated by ``PlannerConfig``)."""
+    over = {k: v for k, v in (("tip_margin", options.tip_margin),
+                              ("clearance", options.clearance)) if v is not None}
+    return preset.with_params(over) if over else preset
+
+
+def margin_preset(preset: Preset, clearance: float) -> Preset:
+    """``preset`` with the base radius ``r_m`` grown by ``clearance`` [m] and the base
+    separation ``L_m`` by twice that: a plan for it keeps that much room for the bases' tracking
+    errors. (The cable clearance ``L_c`` stays: at the goal the cube sits just above the target
+    obstacle, and a larger ``L_c`` makes every paper scenario's goal infeasible; the planner's
+    eq. 5 slack keeps room at the waypoints.)"""
+    params = preset.to_params()
+    return preset.with_params({"r_m": params["r_m"] + clearance,
+                               "L_m": params["L_m"] + 2 * clearance})
+
+
+def clearance_preset(scenario: Scenario, preset: Preset) -> Preset:
+    """The preset the search uses: the bases ``PlannerConfig.clearance`` fatter
+    (:func:`margin_preset`), or half, a quarter of it, or none where the scenario's start or
+    goals leave no more room."""
+    clearance = preset.planner.clearance
+    for share in (1.0, 0.5, 0.25):
+        if clearance > 0.0:
+            fat = margin_preset(preset, share * clearance)
+            if not scenario_problems(scenario, fat):
+                return fat
+    return preset
 
 
 def _fail(plan: Plan, message: str) -> Plan:
@@ -115,8 +152,10 @@ def dense_violations(checker: Checker, traj: Trajectory) -> tuple[np.ndarray, st
         "arena": arena_margin(xy, scn.arena, preset.robot.base_radius).min(-1) < 0,
     }
     ee = np.full(len(B), np.inf)
+    load = inertial_tipping_moments(B, traj.base_acc, preset.robot)  # ZMP: the bases' own
     for k in range(0, len(B), 512):  # eq. 5–7, bases batched with their end-effector
-        ee[k: k + 512] = checker.ee_margins(B[k: k + 512], P[k: k + 512])
+        ee[k: k + 512] = checker.ee_margins(B[k: k + 512], P[k: k + 512],
+                                            tip_load=load[k: k + 512])
     checks["cable_obstacle / cable_length / wrench"] = ee <= 0
     for name, flags in checks.items():
         names[flags & ~bad] = name
@@ -131,20 +170,23 @@ def dense_violations(checker: Checker, traj: Trajectory) -> tuple[np.ndarray, st
 def smooth_and_check(checker: Checker, t: np.ndarray, bases_xy: np.ndarray, ee: np.ndarray,
                      theta0: np.ndarray, deadline: float = np.inf
                      ) -> tuple[Trajectory, np.ndarray, np.ndarray, int, str]:
-    """Splines, dense re-check and repair by extra knots; returns the trajectory, the (possibly
+    """Splines, time parameterisation within the robot's motion limits
+    (:func:`planners.timing.timed_trajectory`), dense re-check (with the inertial load of the
+    timed accelerations) and repair by extra knots; returns the trajectory, the (possibly
     refined) waypoints, the repair rounds used and a message ('' when the trajectory passes).
-    No new repair round starts after ``deadline`` (a ``time.perf_counter()`` value)."""
+    No new repair round starts after ``deadline`` (a ``time.perf_counter()`` value). A path
+    that cannot be timed within the limits raises :class:`planners.timing.TimingError`."""
     dt = checker.preset.planner.dt
-    track = track_width(checker.preset.robot)
     msg = ""
     for round_ in range(REPAIR_ROUNDS + 1):
-        traj = sample_trajectory(t, bases_xy, ee, theta0, dt / DENSE_PER_SEGMENT, track=track)
+        traj = timed_trajectory(t, bases_xy, ee, theta0, checker.preset.robot, DENSE_DT)
         bad, msg = dense_violations(checker, traj)
         if not bad.any():
             return traj, bases_xy, ee, round_, ""
         if round_ == REPAIR_ROUNDS or time.perf_counter() > deadline:
             break
-        seg = np.unique(np.clip(np.floor(traj.t[bad] / dt).astype(int), 0, len(t) - 2))
+        assert traj.s is not None
+        seg = np.unique(np.clip(np.floor(traj.s[bad] / dt).astype(int), 0, len(t) - 2))
         seg = np.unique(np.concatenate([seg, np.clip(seg - 1, 0, None),
                                         np.clip(seg + 1, None, len(t) - 2)]))
         _, bases_xy = insert_midpoints(t, bases_xy, seg)
@@ -197,13 +239,15 @@ def plan_scenario(scenario: Scenario, planner: str = "adaptive-rrt", seed: int =
         raise ValueError(f"planner {planner!r}: unknown; expected one of {', '.join(PLANNERS)}")
     if not time_limit > 0:
         raise ValueError(f"time_limit = {time_limit!r}: expected a positive number of seconds")
-    preset = preset or scenario.resolve()
     options = options or PlanOptions()
+    preset = with_margins(preset or scenario.resolve(), options)
     validate_scenario(scenario, preset)
     rng = np.random.default_rng(seed)
-    checker = Checker(scenario, preset, slack=(*options.slack,), tip_margin=options.tip_margin)
+    planning = clearance_preset(scenario, preset)
+    checker = Checker(scenario, planning, slack=(*options.slack,),
+                      tip_margin=preset.planner.tip_margin)
     plan = Plan(planner=planner, scenario=scenario, params=preset.to_params(), seed=seed)
-    rrt_planner = make_base_planner(planner, checker, preset, sampler)
+    rrt_planner = make_base_planner(planner, checker, planning, sampler)
     plan.stats = {"sampler": rrt_planner.sampler.name, "attempts": 0, "iterations": 0, "nodes": 0}
     if max_iterations is not None:
         plan.stats["max_iterations"] = int(max_iterations)
@@ -266,8 +310,15 @@ def _attempt(plan: Plan, checker: Checker, rrt_planner: BaseRRT, rng: np.random.
               f"no plan within the time limit of {time_limit:g} s ({why})")
         return
     t2 = time.perf_counter()
-    traj, bases_xy, ee, rounds, msg = smooth_and_check(checker, t_way, pos, ee, theta0,
-                                                       deadline=t_start + time_limit)
+    try:
+        traj, bases_xy, ee, rounds, msg = smooth_and_check(checker, t_way, pos, ee, theta0,
+                                                           deadline=t_start + time_limit)
+    except TimingError as exc:
+        plan.timing["smoothing_s"] = plan.timing.get("smoothing_s", 0.0) + \
+            time.perf_counter() - t2
+        plan.stats["stage"] = "smoothing"
+        _fail(plan, str(exc))
+        return
     plan.timing["smoothing_s"] = plan.timing.get("smoothing_s", 0.0) + time.perf_counter() - t2
     _fill_waypoints(plan, checker, traj, bases_xy, ee)
     plan.stats.update({"waypoints": len(ee), "repair_rounds": rounds,
@@ -288,8 +339,8 @@ def _fill_waypoints(plan: Plan, checker: Checker, traj: Trajectory, bases_xy: np
                     ee: np.ndarray) -> None:
     """Waypoints (with headings taken from the trajectory at their times) and the trajectory."""
     robot = checker.preset.robot
-    dt = checker.preset.planner.dt
-    t_way = np.arange(len(ee)) * dt
+    assert traj.waypoint_t is not None
+    t_way = traj.waypoint_t
     idx = np.clip(np.searchsorted(traj.t, t_way - 1e-9), 0, len(traj.t) - 1)
     theta = traj.bases[idx, :, 2]
     bases = np.concatenate([bases_xy, theta[..., None]], axis=-1)

@@ -3,7 +3,7 @@
 The paper smooths the waypoint path with "cubic splines … velocities and accelerations at initial
 and final position points are null". A cubic spline cannot impose both the velocity and the
 acceleration at both ends, so we use quintic splines (degree 5, C⁴ at the interior knots) with
-``v = a = 0`` at the ends (SPEC §4, "Post-processing"). Waypoint ``k`` is reached at
+``v = a = 0`` at the ends (docs/planner.md, "Post-processing"). Waypoint ``k`` is reached at
 ``t_k = k ΔT`` (``PlannerConfig.dt``).
 
 A base that has arrived stays exactly at its goal: in our RRT each base moves on waypoints
@@ -96,6 +96,12 @@ class Trajectory:
     ee_vel: np.ndarray  # (N, 3) end-effector velocity [m/s]
     ee_acc: np.ndarray  # (N, 3) end-effector acceleration [m/s²]
     wheel: np.ndarray  # (N, 4, 2) left, right wheel angular speeds [rad/s]
+    # of a timed trajectory (planners.timing); None for the waypoint clock of sample_trajectory
+    s: np.ndarray | None = None  # (N,) path parameter of each sample [s of the waypoint clock]
+    turn_rate: np.ndarray | None = None  # (N, 4) heading rates [rad/s]
+    turn_acc: np.ndarray | None = None  # (N, 4) heading accelerations [rad/s²]
+    cable_rate: np.ndarray | None = None  # (N, 8) cable length rates [m/s]
+    waypoint_t: np.ndarray | None = None  # (Q,) times at which the waypoints are passed [s]
 
 
 def waypoint_times(n_waypoints: int, dt: float) -> np.ndarray:

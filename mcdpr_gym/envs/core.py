@@ -46,9 +46,6 @@ class EnvConfig:
 
     control_dt: float = 0.1  # time per env step [s]
     physics_hz: float = 120.0  # PyBullet rate [Hz]; a multiple of 1 / control_dt
-    max_speed: float = 0.4  # base forward speed at action ±1 [m/s]
-    max_turn: float = 1.0  # base turn rate at action ±1 [rad/s]
-    max_ee_speed: float = 0.4  # end-effector speed per axis at action ±1 [m/s]
     goal_tolerance: float = 0.3  # a base is at its goal within this distance [m] (r_gc)
     ee_goal_tolerance: float = 0.1  # the end-effector is at its goal within this [m]
     tip_angle_deg: float = 10.0  # PyBullet: a base tilted more than this has tipped [deg]
@@ -143,10 +140,12 @@ def check_action(action: np.ndarray, lead: tuple[int, ...] = ()) -> np.ndarray:
     return np.clip(a, -1.0, 1.0)
 
 
-def scale_action(a: np.ndarray, cfg: EnvConfig) -> tuple[np.ndarray, ...]:
-    """``(speed (..., 4) [m/s], turn (..., 4) [rad/s], ee_velocity (..., 3) [m/s])``."""
-    return (a[..., 0:8:2] * cfg.max_speed, a[..., 1:8:2] * cfg.max_turn,
-            a[..., 8:11] * cfg.max_ee_speed)
+def scale_action(a: np.ndarray, robot: RobotConfig) -> tuple[np.ndarray, ...]:
+    """``(speed (..., 4) [m/s], turn (..., 4) [rad/s], ee_velocity (..., 3) [m/s])``: action ±1
+    is the robot's limit (``RobotConfig.max_base_speed``, ``max_turn_rate``, ``max_ee_speed``
+    per axis), the one set of motion limits the planner times its plans with."""
+    return (a[..., 0:8:2] * robot.max_base_speed, a[..., 1:8:2] * robot.max_turn_rate,
+            a[..., 8:11] * robot.max_ee_speed)
 
 
 # -- observations -------------------------------------------------------------------------

@@ -63,10 +63,10 @@ class MCDPREnv(gym.Env):
     solution); same spaces, many times faster.
 
     **Action** ``Box(-1, 1, (11,), float32)``: per base j ``(speed, turn)`` at indices
-    ``2j, 2j+1`` scaled by ``max_speed`` [m/s] and ``max_turn`` [rad/s] (the axle centre's
-    forward speed and the yaw rate), then the end-effector velocity ``(vx, vy, vz)`` scaled by
-    ``max_ee_speed`` [m/s] (cable lengths follow the commanded position). Actions outside the
-    space raise ``ValueError``.
+    ``2j, 2j+1`` scaled by ``RobotConfig.max_base_speed`` [m/s] and ``max_turn_rate`` [rad/s]
+    (the axle centre's forward speed and the yaw rate), then the end-effector velocity
+    ``(vx, vy, vz)`` scaled by ``RobotConfig.max_ee_speed`` [m/s] (cable lengths follow the
+    commanded position). Actions outside the space raise ``ValueError``.
 
     **Observation** ``Box(-1000, 1000, (75,), float32)`` (values clipped to the box;
     :func:`mcdpr_gym.envs.core.observe`):
@@ -162,7 +162,7 @@ class MCDPREnv(gym.Env):
         if self._ended:
             raise RuntimeError("step() after the episode terminated: call env.reset() first")
         a = core.check_action(action)
-        speed, turn, ee_vel = core.scale_action(a, self.config)
+        speed, turn, ee_vel = core.scale_action(a, self.active_preset.robot)
         if self.backend == "kinematic":
             self._robot.advance(speed[None], turn[None], ee_vel[None])
         else:

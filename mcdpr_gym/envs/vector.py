@@ -105,7 +105,7 @@ class MCDPRVectorEnv(VectorEnv):
         if self._pool is None:
             raise RuntimeError("step() before reset(): call env.reset() first")
         a = core.check_action(actions, (self.num_envs,))
-        speed, turn, ee_vel = core.scale_action(a, self.config)
+        speed, turn, ee_vel = core.scale_action(a, self.preset.robot)
         self.robot.advance(speed, turn, ee_vel)
         restart = self._prev_done
         if restart.any():

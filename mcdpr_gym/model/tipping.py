@@ -61,6 +61,25 @@ def tipping_coefficients(bases: np.ndarray, a: np.ndarray, u: np.ndarray,
     return np.broadcast_to(c0, C.shape[:-1]).copy(), C
 
 
+def inertial_tipping_moments(bases: np.ndarray, acc: np.ndarray, robot: RobotConfig
+                             ) -> np.ndarray:
+    """Moments [N·m] about every support edge of the inertial load of accelerating bases.
+
+    The ZMP form of eq. 12–13 for a base with acceleration ``acc (..., 4, 2)`` [m/s²] (world
+    frame, horizontal): in the base's frame a d'Alembert force ``−m_b a`` acts at its centre of
+    mass ``g_j`` (height ``h_g``), so ``m_Cn`` gains ``u_Cnᵀ((g_j − c_n) × (−m_b a))``
+    ``= m_b h_g (u_x a_y − u_y a_x)``. The wheels' traction acts at ground level, on the edges'
+    plane, and adds nothing. Add the result to ``c0`` of :func:`tipping_coefficients`; shape
+    ``(..., 4, 3)`` like ``c0``. A base accelerating forward loads its rear edge.
+    """
+    c = contact_points(bases, robot)  # (..., 4, 3, 3)
+    edge = np.roll(c, -1, axis=-2) - c
+    u_c = edge / np.linalg.norm(edge, axis=-1, keepdims=True)
+    acc = np.asarray(acc, dtype=float)[..., None, :]  # (..., 4, 1, 2)
+    h_g = float(robot.com_offset[2])
+    return robot.base_mass * h_g * (u_c[..., 0] * acc[..., 1] - u_c[..., 1] * acc[..., 0])
+
+
 def _contract(K: np.ndarray, u: np.ndarray) -> np.ndarray:
     """``C[..., j, n, i] = K[..., j, n, i, :] · u[..., 2j + i, :]``.
 

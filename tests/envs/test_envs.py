@@ -339,12 +339,12 @@ def test_reset_options_are_validated():
 
 @pytest.mark.parametrize("env_id", [KINEMATIC, "mcdpr_gym/MCDPRGoalKinematic-v0"])
 def test_gym_make_takes_a_config_dict(env_id):
-    env = gym.make(env_id, config={"max_speed": 0.2, "n_near": 3})
-    assert env.unwrapped.config == core.EnvConfig(max_speed=0.2, n_near=3)
+    env = gym.make(env_id, config={"goal_tolerance": 0.2, "n_near": 3})
+    assert env.unwrapped.config == core.EnvConfig(goal_tolerance=0.2, n_near=3)
     env.reset(seed=0)
     env.step(np.zeros(11, dtype=np.float32))
-    vec = gym.make_vec(env_id, num_envs=2, config={"max_speed": 0.2})
-    assert vec.unwrapped.config.max_speed == 0.2
+    vec = gym.make_vec(env_id, num_envs=2, config={"goal_tolerance": 0.2})
+    assert vec.unwrapped.config.goal_tolerance == 0.2
     with pytest.raises(ValueError, match="config: unknown keys \\['speed'\\]"):
         gym.make(env_id, config={"speed": 0.2})
     with pytest.raises(ValueError, match="config: expected an EnvConfig"):

@@ -10,7 +10,7 @@ from mcdpr_gym.envs.core import EnvConfig
 from mcdpr_gym.envs.experts import make_expert
 from mcdpr_gym.scenario import scenario_from_seed
 from planners.collaborative import plan_scenario
-from planners.expert import ACCEL, SPEED_SHARE, PlannerExpert, PlanTracker
+from planners.expert import PlannerExpert, PlanTracker
 
 
 def _episode(env_id: str, seed: int) -> tuple[dict, list[float]]:
@@ -40,19 +40,19 @@ def test_the_expert_reaches_the_goal_in_pybullet():
     assert max(errors) < 0.05  # [m]
 
 
-def test_retimed_reference_respects_speed_and_acceleration_limits():
+def test_tracker_follows_the_plans_own_timing():
     scn = scenario_from_seed(2)
     preset = scn.resolve()
     plan = plan_scenario(scn, seed=0, time_limit=20.0)
-    cfg = EnvConfig()
-    tr = PlanTracker(plan, preset, cfg)
-    T = np.diff(tr.t)
-    v = np.linalg.norm(np.diff(tr.bases[..., :2], axis=0), axis=-1) / T[:, None]
-    assert v.max() <= SPEED_SHARE * cfg.max_speed * (1 + 1e-9)
-    dv = np.linalg.norm(np.diff(np.diff(tr.bases[..., :2], axis=0) / T[:, None, None], axis=0),
-                        axis=-1) / (0.5 * (T[1:] + T[:-1]))[:, None]
-    assert dv.max() <= ACCEL[0] * 1.001
-    assert tr.duration > plan.duration  # slowed down, never sped up
+    assert plan.success, plan.message
+    tr = PlanTracker(plan, preset, EnvConfig())
+    t = np.asarray(plan.trajectory["t"])
+    assert tr.duration == pytest.approx(t[-1] - t[0])  # no second retiming
+    for k in (0, len(t) // 3, len(t) - 1):
+        b, _, e, _ = tr.reference(t[k])
+        np.testing.assert_allclose(b[:, :2], np.asarray(plan.trajectory["bases"])[k, :, :2],
+                                   atol=1e-12)
+        np.testing.assert_allclose(e, np.asarray(plan.trajectory["ee"])[k], atol=1e-12)
     b, db, _, de = tr.reference(tr.duration + 5.0)
     np.testing.assert_allclose(b, tr.bases[-1])
     assert not db.any() and not de.any()  # held at the end

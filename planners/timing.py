@@ -1,0 +1,384 @@
+"""Time parameterisation of a planned path within the robot's motion limits (toppra).
+
+The planner fixes the *geometric* path: per base the rest-to-rest quintic spline through its
+waypoints and the end-effector's likewise (:mod:`planners.smoothing`), all on one path parameter
+``u`` [s] (waypoint ``k`` at ``u = k ΔT``, the planner's own clock). This module finds how fast to
+run along it: ``u(t)`` with ``u̇ ≥ 0``, from rest to rest, as fast as the limits of
+:class:`~mcdpr_gym.config.RobotConfig` allow. The solver is toppra (time-optimal path
+parameterisation by reachability analysis, Pham & Pham 2018), given the path's derivatives.
+
+Headings. A base is a differential drive whose column (the point the path gives) lies ``d``
+ahead of its wheel axle (:func:`mcdpr_gym.envs.backends.axle_offset`). The axle moves along the
+heading, so the heading follows the column's path like a trailer:
+``dθ/du = h⊥(θ)·p'(u) / d`` from the start heading — a function of the path alone, not of its
+timing. The column may then move sideways at ``d ω``, the axle never does, and the env's tracker
+(which commands exactly this point) can follow it. The ODE is integrated with RK4 on a fine grid.
+
+Every limit is a constraint on a *virtual coordinate* ``q(u)`` of the path, of toppra's two forms
+``|q'(u) u̇| ≤ v`` and ``|q'(u) ü + q''(u) u̇²| ≤ a``:
+
+* base forward speed: ``q' = |p_j'|``; end-effector speed: ``q' = |P'|``;
+* wheel speeds: ``q' = (p_j'·h_j ∓ θ_j' b/2) / r`` (``p_j'·h_j`` is the axle's speed; track
+  ``b``, wheel radius ``r``);
+* cable rates: ``q' = u_ij·(P' − p_j')`` (exit points ride on the column's axis);
+* turn rate and turn acceleration: ``q = θ_j``;
+* base acceleration: its projections on four directions 45° apart, each bounded by
+  ``a cos(π/8)``: an octagon inside the disk ``|a| ≤ a_max`` (at most 7.6 % of it is given up);
+  the end-effector: the same octagon horizontally at ``a_e/√2`` and ``|z̈| ≤ a_e/√2``.
+
+toppra enforces the constraints at its grid points; the result is sampled and checked against
+the true limits, and timed again with tighter limits if a sample breaks one
+(:data:`SAFETY`).
+
+Units: metres, seconds, radians; speeds [m/s], [rad/s]; accelerations [m/s²], [rad/s²].
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+
+from mcdpr_gym.config import RobotConfig
+from mcdpr_gym.envs.backends import axle_offset
+from planners.smoothing import (
+    PathSpline,
+    Trajectory,
+    fit_base_path,
+    fit_ee_path,
+    sample_times,
+    track_width,
+)
+
+ODE_STEP = 0.01  # largest RK4 step of the heading ODE in path units [s]
+GRID_PER_U = 12.0  # toppra grid points per path unit (ΔT = 0.2 s: 2.4) [1/s]
+GRID_MIN = 40  # fewest toppra grid points of a path
+# shares of the limits tried in turn until every sample passes [-]; the plan keeps the rest of
+# every limit for the tracker's feedback (a reference at 100 % leaves none: measured in
+# PyBullet, docs/planner.md "Motion limits and timing")
+SAFETY = (0.8, 0.72, 0.64)
+REFINE_ROUNDS = 3  # grid refinements around violating samples at each share
+BIG = 1.0e6  # bound of the coordinates a constraint does not apply to
+_DIRS = np.array([[1.0, 0.0], [np.sqrt(0.5), np.sqrt(0.5)], [0.0, 1.0],
+                  [-np.sqrt(0.5), np.sqrt(0.5)]])  # (4, 2) octagon directions
+_OCTAGON = np.cos(np.pi / 8)  # inscribed share of the disk
+
+
+class TimingError(ValueError):
+    """The path cannot be timed within the limits (toppra found no parameterisation)."""
+
+
+class TrailerHeadings:
+    """Headings of the bases along their column paths: ``dθ/du = h⊥(θ)·p'(u) / d``.
+
+    ``splines`` (4 :class:`PathSpline`, columns [m] against ``u`` [s]), ``theta0 (4,)`` [rad],
+    ``d`` [m] > 0, integrated by RK4 with steps of at most :data:`ODE_STEP` on ``[u0, u1]``.
+    """
+
+    def __init__(self, splines: list[PathSpline], theta0: np.ndarray, d: float, u0: float,
+                 u1: float) -> None:
+        if not d > 0.0:
+            raise ValueError(f"axle offset d = {d!r}: expected > 0 (the column ahead of the axle)")
+        self.splines, self.d = splines, float(d)
+        n = max(int(np.ceil((u1 - u0) / ODE_STEP)), 1)
+        self.u = np.linspace(u0, u1, n + 1)
+        half = np.linspace(u0, u1, 2 * n + 1)
+        dp = np.stack([s(half, 1) for s in splines], axis=1)  # (2n + 1, 4, 2)
+        th = np.empty((n + 1, len(splines)))
+        th[0] = theta0
+        h = self.u[1] - self.u[0]
+        for k in range(n):
+            a, m, b = dp[2 * k], dp[2 * k + 1], dp[2 * k + 2]
+            k1 = self._rate(th[k], a)
+            k2 = self._rate(th[k] + 0.5 * h * k1, m)
+            k3 = self._rate(th[k] + 0.5 * h * k2, m)
+            k4 = self._rate(th[k] + h * k3, b)
+            th[k + 1] = th[k] + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        self.theta = th
+
+    def _rate(self, th: np.ndarray, dp: np.ndarray) -> np.ndarray:
+        return (-np.sin(th) * dp[..., 0] + np.cos(th) * dp[..., 1]) / self.d
+
+    def __call__(self, u: np.ndarray, dp: np.ndarray, ddp: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``θ`` (N, 4) [rad], ``θ'`` and ``θ''`` w.r.t. ``u`` at ``u (N,)`` given the columns'
+        ``p'`` and ``p''`` (N, 4, 2) there."""
+        th = np.stack([np.interp(u, self.u, self.theta[:, j])
+                       for j in range(self.theta.shape[1])], axis=1)
+        c, s = np.cos(th), np.sin(th)
+        d1 = (-s * dp[..., 0] + c * dp[..., 1]) / self.d
+        fwd = c * dp[..., 0] + s * dp[..., 1]
+        d2 = (-fwd * d1 + (-s * ddp[..., 0] + c * ddp[..., 1])) / self.d
+        return th, d1, d2
+
+
+class MotionPath:
+    """The geometric path of bases and end-effector as toppra sees it: the virtual coordinates
+    of the module docstring, their first and second derivatives w.r.t. ``u``.
+
+    Implements toppra's ``AbstractGeometricPath`` interface (``__call__(u, order)``, ``dof``,
+    ``path_interval``); order 0 returns zeros (toppra's velocity and acceleration constraints
+    need derivatives only; positions come from :meth:`state`).
+    """
+
+    def __init__(self, t_way: np.ndarray, bases_xy: np.ndarray, ee: np.ndarray,
+                 theta0: np.ndarray, robot: RobotConfig) -> None:
+        self.robot, self.track = robot, track_width(robot)
+        self.ee_spline = fit_ee_path(t_way, ee)
+        self.splines = [fit_base_path(t_way, bases_xy[:, j]) for j in range(bases_xy.shape[1])]
+        self.u0, self.u1 = float(t_way[0]), float(t_way[-1])
+        self.headings = TrailerHeadings(self.splines, theta0, axle_offset(robot), self.u0,
+                                        self.u1)
+        self.anchors = robot.anchors  # (8, 3) b_ij
+        self.heights = robot.heights  # (8,) h_i per cable
+
+    @property
+    def dof(self) -> int:
+        return 4 + 8 + 1 + 8 + 16 + 4 + 5
+
+    @property
+    def path_interval(self) -> np.ndarray:
+        return np.array([self.u0, self.u1])
+
+    def state(self, u: np.ndarray) -> dict[str, np.ndarray]:
+        """Positions and ``u``-derivatives at ``u (N,)``: ``p`` (N, 4, 2) and ``dp``, ``ddp``;
+        ``P``, ``dP``, ``ddP`` (N, 3); ``th``, ``dth``, ``ddth`` (N, 4)."""
+        u = np.asarray(u, dtype=float)
+        p, dp, ddp = (np.stack([s(u, k) for s in self.splines], axis=1) for k in (0, 1, 2))
+        th, dth, ddth = self.headings(u, dp, ddp)
+        return {"p": p, "dp": dp, "ddp": ddp, "P": self.ee_spline(u),
+                "dP": self.ee_spline(u, 1), "ddP": self.ee_spline(u, 2),
+                "th": th, "dth": dth, "ddth": ddth}
+
+    def cable_rates(self, st: dict[str, np.ndarray]) -> np.ndarray:
+        """``dl/du`` (N, 8) of every cable [m per path unit]."""
+        a = np.repeat(st["p"], 2, axis=1)  # (N, 8, 2) exit points' xy
+        a = np.concatenate([a, np.broadcast_to(self.heights[None, :, None], a.shape[:2] + (1,))],
+                           axis=-1)
+        l = st["P"][:, None, :] + self.anchors[None] - a
+        unit = l / np.linalg.norm(l, axis=-1, keepdims=True)
+        da = np.concatenate([np.repeat(st["dp"], 2, axis=1), np.zeros(a.shape[:2] + (1,))], -1)
+        return np.sum(unit * (st["dP"][:, None, :] - da), axis=-1)
+
+    def forward(self, st: dict[str, np.ndarray]) -> np.ndarray:
+        """Forward speed per path unit ``p'·h`` (N, 4) [m]."""
+        h = np.stack([np.cos(st["th"]), np.sin(st["th"])], axis=-1)
+        return np.sum(st["dp"] * h, axis=-1)
+
+    def __call__(self, u: np.ndarray | float, order: int = 0) -> np.ndarray:
+        u = np.atleast_1d(np.asarray(u, dtype=float))
+        if order == 0:
+            return np.zeros((u.shape[0], self.dof))
+        st = self.state(u)
+        n = u.shape[0]
+        half = 0.5 * self.track / self.robot.wheel_radius
+        if order == 1:
+            fwd = self.forward(st) / self.robot.wheel_radius
+            return np.concatenate([
+                np.linalg.norm(st["dp"], axis=-1),  # base speeds
+                fwd - half * st["dth"], fwd + half * st["dth"],  # wheels
+                np.linalg.norm(st["dP"], axis=-1)[:, None],  # end-effector speed
+                self.cable_rates(st),
+                (st["dp"] @ _DIRS.T).reshape(n, 16),  # base acceleration octagons
+                st["dth"],  # headings
+                st["dP"][:, :2] @ _DIRS.T, st["dP"][:, 2:]], axis=1)
+        if order == 2:
+            z = np.zeros((n, 4 + 8 + 1 + 8))
+            return np.concatenate([z, (st["ddp"] @ _DIRS.T).reshape(n, 16), st["ddth"],
+                                   st["ddP"][:, :2] @ _DIRS.T, st["ddP"][:, 2:]], axis=1)
+        raise ValueError(f"order = {order!r}: expected 0, 1 or 2")
+
+    def limits(self, share: float) -> tuple[np.ndarray, np.ndarray]:
+        """toppra's velocity and acceleration bounds ``(dof, 2)`` at ``share`` of the limits."""
+        r = self.robot
+        v = np.r_[np.full(4, r.max_base_speed), np.full(8, r.max_wheel_speed), r.max_ee_speed,
+                  np.full(8, r.max_cable_speed), np.full(16, BIG), np.full(4, r.max_turn_rate),
+                  np.full(5, BIG)]
+        a = np.r_[np.full(21, BIG), np.full(16, r.max_base_accel * _OCTAGON),
+                  np.full(4, r.max_turn_accel),
+                  np.full(4, r.max_ee_accel * _OCTAGON / np.sqrt(2.0)),
+                  r.max_ee_accel / np.sqrt(2.0)]
+        v, a = v * share, a * share
+        return np.column_stack([-v, v]), np.column_stack([-a, a])
+
+
+def _grid(path: MotionPath, t_way: np.ndarray) -> np.ndarray:
+    """The waypoints (and the prefix's start), each interval between them split evenly into
+    pieces of at most ``1 / GRID_PER_U`` (no sliver intervals, which upset toppra's solver)."""
+    knots = _merge(np.r_[path.u0, t_way])
+    per = max(GRID_PER_U, GRID_MIN / max(path.u1 - path.u0, 1e-9))
+    parts = [np.linspace(a, b, max(int(np.ceil((b - a) * per)), 1) + 1)[:-1]
+             for a, b in itertools.pairwise(knots)]
+    return _merge(np.r_[np.concatenate(parts), knots[-1]])
+
+
+def _merge(points: np.ndarray, tol: float = 1e-9) -> np.ndarray:
+    """Sorted unique grid points, dropping any within ``tol`` [s] of its predecessor."""
+    g = np.unique(points)
+    keep = np.r_[True, np.diff(g) > tol]
+    return g[keep]
+
+
+class _Window:
+    """``path`` restricted to ``[grid[0], grid[-1]]`` (toppra's grid must span the interval)."""
+
+    def __init__(self, path: MotionPath, grid: np.ndarray) -> None:
+        self.path, self.path_interval, self.dof = path, np.array([grid[0], grid[-1]]), path.dof
+
+    def __call__(self, u: np.ndarray | float, order: int = 0) -> np.ndarray:
+        return self.path(u, order)
+
+
+def _toppra(path: MotionPath, grid: np.ndarray, share: float) -> np.ndarray:
+    """Path speeds ``u̇`` (len(grid),) at the grid points, or :class:`TimingError`."""
+    import toppra.algorithm as algo
+    import toppra.constraint as constraint
+
+    vlim, alim = path.limits(share)
+    cons = [constraint.JointVelocityConstraint(vlim),
+            constraint.JointAccelerationConstraint(
+                alim, discretization_scheme=constraint.DiscretizationType.Interpolation)]
+    inst = algo.TOPPRA(cons, _Window(path, grid), gridpoints=grid, solver_wrapper="seidel")
+    _, sd, _ = inst.compute_parameterization(0.0, 0.0)
+    if sd is None or not np.all(np.isfinite(sd)):
+        raise TimingError("no time parameterisation within the motion limits (toppra)")
+    return np.maximum(np.asarray(sd, dtype=float), 0.0)
+
+
+def _rest_points(path: MotionPath, grid: np.ndarray) -> np.ndarray:
+    """Indices of the grid points where nothing moves (every ``q'(u) = 0``): the motion must
+    stop there (``u̇ = 0``), since no constraint bounds ``u̇`` at such a point."""
+    q1 = np.abs(path(grid, 1)).max(axis=1)
+    idx = np.flatnonzero(q1 <= 1e-12)
+    return np.unique(np.r_[0, idx, len(grid) - 1])
+
+
+def _refine(path: MotionPath, grid: np.ndarray) -> np.ndarray:
+    """``grid`` with points added between two adjacent rest points that have motion between."""
+    rest = _rest_points(path, grid)
+    adjacent = rest[:-1][np.diff(rest) == 1]
+    if not adjacent.size:
+        return grid
+    extra = [np.linspace(grid[i], grid[i + 1], 10)[1:-1] for i in adjacent]
+    return _merge(np.r_[grid, np.concatenate(extra)])
+
+
+def _speeds(path: MotionPath, grid: np.ndarray, share: float) -> np.ndarray:
+    """``u̇`` at the grid points: toppra on every stretch between two rest points."""
+    sd = np.zeros(len(grid))
+    rest = _rest_points(path, grid)
+    for a, b in itertools.pairwise(rest):
+        if b - a < 2:
+            continue  # adjacent rest points: nothing moves between them (see _refine)
+        sd[a: b + 1] = _toppra(path, grid[a: b + 1], share)
+    return sd
+
+
+def _clock(grid: np.ndarray, sd: np.ndarray) -> np.ndarray:
+    """Times [s] at the grid points for constant path acceleration between them."""
+    du = np.diff(grid)
+    mean = 0.5 * (sd[1:] + sd[:-1])
+    dt = np.divide(du, mean, out=np.zeros_like(du), where=mean > 0.0)  # still: no time
+    return np.r_[0.0, np.cumsum(dt)]
+
+
+def limit_violations(traj: Trajectory, robot: RobotConfig, tol: float = 1e-6
+                     ) -> dict[str, float]:
+    """Largest value / limit − 1 of every motion limit over the samples, where above ``tol``.
+
+    Uses the analytic velocities and accelerations of the record (``base_vel``, ``turn_rate``,
+    …); an empty result means every sample is within every limit.
+    """
+    checks = {
+        "max_base_speed": np.linalg.norm(traj.base_vel, axis=-1),
+        "max_base_accel": np.linalg.norm(traj.base_acc, axis=-1),
+        "max_turn_rate": np.abs(traj.turn_rate),
+        "max_turn_accel": np.abs(traj.turn_acc),
+        "max_wheel_speed": np.abs(traj.wheel),
+        "max_ee_speed": np.linalg.norm(traj.ee_vel, axis=-1),
+        "max_ee_accel": np.linalg.norm(traj.ee_acc, axis=-1),
+        "max_cable_speed": np.abs(traj.cable_rate),
+    }
+    out = {}
+    for name, values in checks.items():
+        worst = float(values.max(initial=0.0)) / getattr(robot, name) - 1.0
+        if worst > tol:
+            out[name] = worst
+    return out
+
+
+def _bad_samples(traj: Trajectory, robot: RobotConfig, tol: float = 1e-6) -> np.ndarray:
+    """Samples (N,) at which some motion limit is exceeded by more than ``tol`` (relative)."""
+    r, k = robot, 1.0 + tol
+    return ((np.linalg.norm(traj.base_vel, axis=-1) > k * r.max_base_speed).any(-1)
+            | (np.linalg.norm(traj.base_acc, axis=-1) > k * r.max_base_accel).any(-1)
+            | (np.abs(traj.turn_rate) > k * r.max_turn_rate).any(-1)
+            | (np.abs(traj.turn_acc) > k * r.max_turn_accel).any(-1)
+            | (np.abs(traj.wheel) > k * r.max_wheel_speed).any((-1, -2))
+            | (np.linalg.norm(traj.ee_vel, axis=-1) > k * r.max_ee_speed)
+            | (np.linalg.norm(traj.ee_acc, axis=-1) > k * r.max_ee_accel)
+            | (np.abs(traj.cable_rate) > k * r.max_cable_speed).any(-1))
+
+
+def _densify(grid: np.ndarray, u_bad: np.ndarray) -> np.ndarray:
+    """``grid`` with every interval that holds a ``u_bad`` value split in four."""
+    i = np.unique(np.clip(np.searchsorted(grid, u_bad) - 1, 0, len(grid) - 2))
+    i = np.unique(np.r_[i, np.clip(i - 1, 0, None), np.clip(i + 1, None, len(grid) - 2)])
+    extra = grid[i, None] + np.diff(grid)[i, None] * np.array([0.25, 0.5, 0.75])[None]
+    return _merge(np.r_[grid, extra.ravel()])
+
+
+def timed_trajectory(t_way: np.ndarray, bases_xy: np.ndarray, ee: np.ndarray,
+                     theta0: np.ndarray, robot: RobotConfig, dt_sample: float) -> Trajectory:
+    """The fastest rest-to-rest motion along the planned path within ``robot``'s limits.
+
+    ``t_way (Q,)`` [s] the waypoints' path parameters, ``bases_xy (Q, 4, 2)`` [m], ``ee (Q, 3)``
+    [m], ``theta0 (4,)`` start headings [rad]; samples every ``dt_sample`` [s] and at the end.
+    Raises :class:`TimingError` (a ``ValueError``) where no timing keeps every sample within the
+    limits.
+    """
+    path = MotionPath(np.asarray(t_way, float), np.asarray(bases_xy, float),
+                      np.asarray(ee, float), np.asarray(theta0, float), robot)
+    grid = _refine(path, _grid(path, np.asarray(t_way, float)))
+    worst: dict[str, float] = {}
+    for share in SAFETY:
+        for _ in range(REFINE_ROUNDS + 1):
+            sd = _speeds(path, grid, share)
+            traj = _sample(path, grid, sd, _clock(grid, sd), np.asarray(t_way, float),
+                           dt_sample)
+            bad = _bad_samples(traj, robot)
+            if not bad.any():
+                return traj
+            grid = _refine(path, _densify(grid, traj.s[bad]))
+        worst = limit_violations(traj, robot)
+    name = max(worst, key=worst.__getitem__)
+    raise TimingError(f"timed trajectory exceeds {name} by {100 * worst[name]:.1f} % "
+                      f"even at {SAFETY[-1]:.0%} of the limits")
+
+
+def _sample(path: MotionPath, grid: np.ndarray, sd: np.ndarray, t_grid: np.ndarray,
+            t_way: np.ndarray, dt_sample: float) -> Trajectory:
+    """The timed motion sampled every ``dt_sample`` [s] (and at its end)."""
+    t = sample_times(0.0, float(t_grid[-1]), dt_sample)
+    i = np.clip(np.searchsorted(t_grid, t, side="right") - 1, 0, len(grid) - 2)
+    du = grid[i + 1] - grid[i]
+    sdd = (sd[i + 1] ** 2 - sd[i] ** 2) / (2.0 * du)  # constant between grid points
+    tau = t - t_grid[i]
+    u = np.minimum(grid[i] + sd[i] * tau + 0.5 * sdd * tau**2, grid[i + 1])
+    ud = np.maximum(sd[i] + sdd * tau, 0.0)
+    u[-1], ud[-1] = grid[-1], 0.0
+    st = path.state(u)
+    vel = st["dp"] * ud[:, None, None]
+    acc = st["ddp"] * (ud**2)[:, None, None] + st["dp"] * sdd[:, None, None]
+    fwd = path.forward(st) * ud[:, None]
+    omega = st["dth"] * ud[:, None]
+    half = 0.5 * path.track
+    wheel = np.stack([fwd - half * omega, fwd + half * omega], axis=-1) / path.robot.wheel_radius
+    bases = np.concatenate([st["p"], st["th"][..., None]], axis=-1)
+    k = np.searchsorted(grid, t_way)
+    return Trajectory(
+        t=t, bases=bases, ee=st["P"], base_vel=vel, base_acc=acc,
+        ee_vel=st["dP"] * ud[:, None],
+        ee_acc=st["ddP"] * (ud**2)[:, None] + st["dP"] * sdd[:, None], wheel=wheel,
+        s=u, turn_rate=omega, turn_acc=st["ddth"] * (ud**2)[:, None] + st["dth"] * sdd[:, None],
+        cable_rate=path.cable_rates(st) * ud[:, None], waypoint_t=t_grid[k])
