@@ -26,8 +26,11 @@ in radians (``beta_max_deg`` in degrees), times in seconds, tensions in newtons.
 
 What is checked: the structure (schema, fields, array shapes, consistent lengths, strictly
 increasing times, finite numbers, ``success``), eq. 2, 3, 5, 6, 7 and the arena on every waypoint
-and every trajectory sample, eq. 4 on the waypoints, and that the trajectory starts at the
-scenario's start and ends at its goal (within ``1e-6`` m), at rest.
+and every trajectory sample, eq. 4 on the waypoints, that the trajectory starts at the
+scenario's start and ends at its goal (within ``1e-6`` m), at rest, and — where ``params`` holds
+the motion limits (docs/model.md, "Motion limits") — every limit, from difference quotients of
+the samples (:func:`limit_violations`: a mean of a derivative never exceeds its maximum, so no
+discretisation tolerance is needed).
 
 "At rest" at an end of the trajectory: the end velocity is estimated by fitting
 ``x(t) = x_0 + v t + c t³`` to the three samples at that end (exact for a rest-to-rest onset,
@@ -482,6 +485,104 @@ def _structure(doc: Any) -> tuple[list[str], dict, dict]:
     return errs + e1 + e2, way, traj
 
 
+# --- motion limits (from the samples alone) -----------------------------------------------------
+LIMIT_KEYS = ("wheel_radius", "max_base_speed", "max_base_accel", "max_turn_rate",
+              "max_turn_accel", "max_wheel_speed", "max_ee_speed", "max_ee_accel",
+              "max_cable_speed")
+LIMIT_TOL = 1e-6  # relative
+WHEEL_FD_TOL = 0.05  # the wheel speeds estimated from differences, relative
+
+
+def _diff_quotients(t, x):
+    """First and second difference quotients of samples ``x`` (lists of floats) at times ``t``.
+
+    A first difference quotient is the mean of the velocity over its interval, a second one a
+    (tent-)weighted mean of the acceleration over its two intervals: neither exceeds the true
+    maximum, so they bound the limits with no discretisation tolerance.
+    """
+    n, d = len(t), len(x[0])
+    v = [[(x[k + 1][i] - x[k][i]) / (t[k + 1] - t[k]) for i in range(d)] for k in range(n - 1)]
+    a = [[2.0 * (v[k][i] - v[k - 1][i]) / (t[k + 1] - t[k - 1]) for i in range(d)]
+         for k in range(1, n - 1)]
+    return v, a
+
+
+def _unwrap(angles):
+    out = [float(angles[0])]
+    for th in angles[1:]:
+        d = float(th) - out[-1]
+        out.append(out[-1] + d - 2.0 * math.pi * round(d / (2.0 * math.pi)))
+    return out
+
+
+def _cable_lengths(params, bases, P):
+    out = []
+    for j in range(N_BASES):
+        for i in range(2):
+            a = (bases[j][0], bases[j][1], params["exit_heights"][i])
+            b = params["ee_anchors"][2 * j + i]
+            out.append(_norm(_sub((P[0] + b[0], P[1] + b[1], P[2] + b[2]), a)))
+    return out
+
+
+def limit_violations(params: dict[str, Any], traj: dict) -> list[str]:
+    """Every motion limit of ``params`` on the sampled trajectory (difference quotients)."""
+    t = [float(v) for v in traj["t"]]
+    if len(t) < 3:
+        return []
+    lim = {k: float(params[k]) for k in LIMIT_KEYS}
+    series = {f"base {j}": [traj["bases"][k][j][:2] for k in range(len(t))] for j in range(4)}
+    series["end-effector"] = [traj["ee"][k] for k in range(len(t))]
+    limits = {"base": ("max_base_speed", "max_base_accel"),
+              "end-effector": ("max_ee_speed", "max_ee_accel")}
+    out = []
+
+    def check(who, what, value, key, k, tol=LIMIT_TOL):
+        if value > lim[key] * (1.0 + tol):
+            out.append(f"trajectory t={t[k]:.2f} s: {who} {what} {value:.4g} exceeds "
+                       f"params.{key} = {lim[key]:g}")
+
+    for who, x in series.items():
+        v, a = _diff_quotients(t, [list(p) for p in x])
+        kv, ka = limits[who.split()[0]]
+        k = max(range(len(v)), key=lambda m: _norm2(v[m]))
+        check(who, "speed", math.sqrt(_norm2(v[k])), kv, k)
+        k = max(range(len(a)), key=lambda m: _norm2(a[m]))
+        check(who, "acceleration", math.sqrt(_norm2(a[k])), ka, k + 1)
+    c = params["wheel_contacts"]
+    track = math.hypot(c[1][0] - c[2][0], c[1][1] - c[2][1])
+    for j in range(N_BASES):
+        th = _unwrap([traj["bases"][k][j][2] for k in range(len(t))])
+        w, dw = _diff_quotients(t, [[v] for v in th])
+        k = max(range(len(w)), key=lambda m: abs(w[m][0]))
+        check(f"base {j}", "turn rate", abs(w[k][0]), "max_turn_rate", k)
+        k = max(range(len(dw)), key=lambda m: abs(dw[m][0]))
+        check(f"base {j}", "turn acceleration", abs(dw[k][0]), "max_turn_accel", k + 1)
+        for k in range(len(t) - 1):  # wheels from the differences, axle speed along the heading
+            mid = 0.5 * (th[k] + th[k + 1])
+            dx = [(traj["bases"][k + 1][j][i] - traj["bases"][k][j][i]) / (t[k + 1] - t[k])
+                  for i in range(2)]
+            fwd = math.cos(mid) * dx[0] + math.sin(mid) * dx[1]
+            for sign in (-1.0, 1.0):
+                ws = abs(fwd + sign * w[k][0] * track / 2.0) / lim["wheel_radius"]
+                check(f"base {j}", "wheel speed (from differences)", ws, "max_wheel_speed", k,
+                      WHEEL_FD_TOL)
+    if "wheel_speeds" in traj:
+        ws = max((abs(float(v)) for row in traj["wheel_speeds"] for b in row for v in b),
+                 default=0.0)
+        check("a wheel", "speed (plan file)", ws, "max_wheel_speed", 0)
+    lengths = [_cable_lengths(params, traj["bases"][k], traj["ee"][k]) for k in range(len(t))]
+    v, _ = _diff_quotients(t, lengths)
+    for i in range(N_CABLES):
+        k = max(range(len(v)), key=lambda m: abs(v[m][i]))
+        check(f"cable {i}", "rate", abs(v[k][i]), "max_cable_speed", k)
+    return out
+
+
+def _norm2(v):
+    return sum(c * c for c in v)
+
+
 # --- entry points ------------------------------------------------------------------------------
 def recheck_plan(doc: dict) -> list[str]:
     """All violations found in a ``mcdpr-plan/1`` document (empty list: the plan is OK).
@@ -505,6 +606,11 @@ def recheck_plan(doc: dict) -> list[str]:
         errs += turning_violations(params, way["t"], way["bases"])
     if traj:
         errs += _endpoint_violations(scenario, traj)
+        if any(k in params for k in LIMIT_KEYS):  # a plan timed within motion limits
+            missing = [k for k in LIMIT_KEYS if k not in params]
+            errs += [f"params: missing {k}" for k in missing]
+            if not missing:
+                errs += limit_violations(params, traj)
     return errs
 
 
