@@ -24,7 +24,10 @@ PARAM_UNITS = {
     "t_min": "N", "t_max": "N", "exit_heights": "m", "ee_size": "m", "ee_mass": "kg",
     "ee_anchors": "m", "base_mass": "kg", "com_offset": "m", "wheel_contacts": "m",
     "gravity": "m/s²", "eta": "m", "r_c": "m", "r_gc": "m", "dt": "s", "goal_bias": "-",
-    "grid_step": "m",
+    "grid_step": "m", "tip_margin": "N·m", "clearance": "m", "wheel_radius": "m",
+    "max_base_speed": "m/s", "max_base_accel": "m/s²", "max_turn_rate": "rad/s",
+    "max_turn_accel": "rad/s²", "max_wheel_speed": "rad/s", "max_ee_speed": "m/s",
+    "max_ee_accel": "m/s²", "max_cable_speed": "m/s",
 }
 
 

@@ -23,10 +23,36 @@ SCHEMA = "mcdpr-scenario/1"
 FORMATION_SIGNS = np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]])
 
 
+# Limits of a scenario (docs/model.md, "Limits"): far beyond any real arena, small enough that
+# validation stays fast and no arithmetic overflows.
+MAX_ABS = 1.0e4  # largest magnitude of any coordinate or size [m]
+MAX_OBSTACLES = 500  # obstacles per scenario (the overlap check is quadratic)
+
+
+def only_numbers(value: Any, depth: int = 3) -> bool:
+    """Whether ``value`` is a number or nested lists of numbers (at most ``depth`` levels);
+    booleans and strings are not numbers, although NumPy would convert them, and neither are
+    integers beyond the float range."""
+    if isinstance(value, (bool, np.bool_)):
+        return False
+    if isinstance(value, int):
+        return abs(value) <= 2**1023
+    if isinstance(value, (float, np.integer, np.floating)):
+        return True
+    if isinstance(value, np.ndarray):
+        return value.dtype.kind in "iuf" and value.ndim <= depth
+    if isinstance(value, (list, tuple)) and depth > 0:
+        return all(only_numbers(v, depth - 1) for v in value)
+    return False
+
+
 def _array(name: str, value: Any, shape: tuple[int | None, ...]) -> np.ndarray:
+    if not only_numbers(value, len(shape)):
+        raise ValueError(f"scenario.{name}: expected numbers of shape {shape} (not strings or "
+                         "booleans)")
     try:
         arr = np.array(value, dtype=float)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise ValueError(f"scenario.{name}: expected numbers of shape {shape}") from None
     ok = arr.ndim == len(shape) and all(s is None or s == n for s, n in zip(shape, arr.shape,
                                                                               strict=False))
@@ -35,6 +61,10 @@ def _array(name: str, value: Any, shape: tuple[int | None, ...]) -> np.ndarray:
         raise ValueError(f"scenario.{name}: expected shape {want}, got {arr.shape}")
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"scenario.{name}: expected finite numbers")
+    if np.any(np.abs(arr) > MAX_ABS):
+        raise ValueError(f"scenario.{name}: expected numbers within ±{MAX_ABS:g} m")
+    if shape[0] is None and len(arr) > MAX_OBSTACLES:
+        raise ValueError(f"scenario.{name}: {len(arr)} rows, at most {MAX_OBSTACLES} allowed")
     arr.setflags(write=False)
     return arr
 
@@ -71,6 +101,12 @@ class Scenario:
         set_(self, "target_obstacle", int(t))
         if not isinstance(self.params, dict):
             raise ValueError("scenario.params: expected an object of parameter overrides")
+        for key, value in self.params.items():
+            if not only_numbers(value, 2):
+                raise ValueError(f"scenario.params.{key}: expected a number or a list of "
+                                 "numbers (not strings or booleans)")
+        if not isinstance(self.preset, str):
+            raise ValueError(f"scenario.preset = {self.preset!r}: expected a preset name")
 
     def resolve(self) -> Preset:
         """The preset with this scenario's parameter overrides applied."""

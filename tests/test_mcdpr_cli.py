@@ -91,3 +91,45 @@ def test_scenario_and_plot_check_out_first(tmp_path, capsys):
     assert "--out" in capsys.readouterr().err
     deep = tmp_path / "new" / "dirs" / "s.json"  # a missing parent is made
     assert main(["scenario", "--seed", "0", "--out", str(deep)]) == 0 and deep.is_file()
+
+
+# -- bad input files: exit 2 with one line naming the file (issue 18, items 14-17) --------------
+
+def _scenario_with(tmp_path, name, change):
+    from mcdpr_gym.scenario import scenario_from_seed
+
+    doc = scenario_from_seed(1).to_dict()
+    change(doc)
+    path = tmp_path / name
+    path.write_text(json.dumps(doc))
+    return path
+
+
+def test_bad_scenario_files_exit_2_naming_the_file(tmp_path, capsys):
+    from mcdpr_gym.cli import main
+
+    def obstacles(n):
+        return lambda d: d.update(obstacles=[[0.1 * k, 0.0, 0.01, 0.4] for k in range(n)])
+
+    cases = {
+        "string.json": (lambda d: d["arena"].__setitem__(2, "10.0"), "not strings"),
+        "bool.json": (lambda d: d["ee_start"].__setitem__(2, True), "not strings or booleans"),
+        "huge.json": (lambda d: d["ee_start"].__setitem__(2, 1e308), "within"),
+        "bigint.json": (lambda d: d["params"].update(r_m=10**400), "params.r_m"),
+        "preset.json": (lambda d: d.update(preset=["paper"]), "preset"),
+        "many.json": (obstacles(600), "at most 500"),
+    }
+    for name, (change, needle) in cases.items():
+        path = _scenario_with(tmp_path, name, change)
+        assert main(["scenario", "--check", str(path)]) == 2, name
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and name in err[0] and needle in err[0], (name, err)
+    raw = {"deep.json": b"[" * 100_000, "latin1.json": b'{"arena": "\xe9"}',
+           "nan.json": b'{"arena": NaN}'}
+    for name, data in raw.items():
+        (tmp_path / name).write_bytes(data)
+        assert main(["scenario", "--check", str(tmp_path / name)]) == 2, name
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and name in err[0], (name, err)
+    assert main(["scenario", "--check", "/dev/zero"]) == 2  # bounded read, no MemoryError
+    assert "/dev/zero: larger than the limit" in capsys.readouterr().err
