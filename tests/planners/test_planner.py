@@ -104,12 +104,21 @@ def test_bad_input_raises_value_error():
         plan_scenario(scn, "ompl-rrt", sampler=object())
 
 
+# Scenarios 20-29 at 30 s each: required share solved. Measured on a loaded 2-core machine:
+# adaptive-rrt 9/10, goal-bias-rrt 4/10 (the paper's point: adaptive sampling solves more).
+SHARE_SEEDS = range(20, 30)
+REQUIRED_SOLVED = {"adaptive-rrt": 7, "goal-bias-rrt": 2}
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("planner", ["adaptive-rrt", "goal-bias-rrt"])
-@pytest.mark.parametrize("seed", range(20, 30))
-def test_more_scenarios_recheck(planner, seed):
-    plan = plan_scenario(scenario_from_seed(seed), planner, seed=seed, time_limit=30)
-    if plan.success:
-        assert recheck_plan(plan.to_dict()) == []
-    else:
-        assert plan.message
+@pytest.mark.parametrize("planner", sorted(REQUIRED_SOLVED))
+def test_a_stated_share_of_scenarios_is_solved_and_rechecks(planner):
+    solved = 0
+    for seed in SHARE_SEEDS:
+        plan = plan_scenario(scenario_from_seed(seed), planner, seed=seed, time_limit=30)
+        if plan.success:
+            assert recheck_plan(plan.to_dict()) == [], seed
+            solved += 1
+        else:
+            assert plan.message
+    assert solved >= REQUIRED_SOLVED[planner], f"{planner}: {solved}/{len(SHARE_SEEDS)} solved"

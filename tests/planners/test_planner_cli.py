@@ -30,6 +30,8 @@ from planners.batch import (
     table_markdown,
 )
 
+PLAN_SEED = 28  # an easy scenario: the default planner solves it in under a second when idle
+
 
 def mcdpr(*args, cwd=None, timeout=120):
     return subprocess.run([sys.executable, "-m", "mcdpr_gym.cli", *args], capture_output=True,
@@ -46,9 +48,10 @@ def one_line_error(r) -> str:
 
 @pytest.fixture(scope="module")
 def plan_run(tmp_path_factory):
-    """One short real plan: (completed process, path of the plan file)."""
+    """One real plan of an easy scenario (under a second when idle) with a generous budget:
+    (completed process, path of the plan file). It must succeed."""
     out = tmp_path_factory.mktemp("plan") / "plan.json"
-    return mcdpr("plan", "--seed", "0", "--time-limit", "0.5", "--out", str(out)), out
+    return mcdpr("plan", "--seed", str(PLAN_SEED), "--time-limit", "30", "--out", str(out)), out
 
 
 @pytest.fixture(scope="module")
@@ -71,10 +74,10 @@ def test_help_lists_the_planner_commands():
 
 def test_plan_writes_a_plan_file_and_exit_code_matches_success(plan_run):
     r, out = plan_run
-    assert r.returncode in (0, 1), r.stderr
+    assert r.returncode == 0, r.stderr
     doc = json.loads(out.read_text())
     assert doc["schema"] == "mcdpr-plan/1" and doc["planner"] == "adaptive-rrt"
-    assert doc["seed"] == 0
+    assert doc["seed"] == PLAN_SEED
     assert (r.returncode == 1) == (doc["success"] is False)
     assert "planning time" in r.stdout and str(out) in r.stdout
     if r.returncode == 1:
