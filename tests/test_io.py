@@ -71,11 +71,11 @@ def test_a_folder_is_never_replaced(tmp_path):
 def test_output_checks_name_the_flag_and_the_problem(tmp_path):
     (tmp_path / "f").write_text("")
     (tmp_path / "d").mkdir()
-    with pytest.raises(ValueError, match="--out .*: is a folder"):
+    with pytest.raises(ValueError, match=r"--out .*: is a folder"):
         check_output_file(tmp_path / "d", "--out")
-    with pytest.raises(ValueError, match="--out .*: exists and is not a folder"):
+    with pytest.raises(ValueError, match=r"--out .*: exists and is not a folder"):
         check_output_file(tmp_path / "f" / "plan.json", "--out")
-    with pytest.raises(ValueError, match="--out .*: exists and is not a folder"):
+    with pytest.raises(ValueError, match=r"--out .*: exists and is not a folder"):
         check_writable_dir(tmp_path / "f", "--out")
     assert check_output_file(tmp_path / "new" / "plan.json", "--out")  # the parent is made
     assert (tmp_path / "new").is_dir()

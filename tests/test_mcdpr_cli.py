@@ -67,7 +67,6 @@ def _bad_outs(tmp_path):
 
 def test_plan_checks_out_before_planning(tmp_path, monkeypatch, capsys):
     import planners.collaborative
-
     from mcdpr_gym.cli import main
 
     def never(*args, **kwargs):
