@@ -72,13 +72,14 @@ def cube_corner_anchors(size: float) -> tuple[tuple[float, float, float], ...]:
 
 
 # Sanity bounds of the motion limits (a plausible MCDPR cannot exceed them); a limit must lie in
-# (0, bound]. Units: m/s, m/s², rad/s, rad/s², rad/s, m/s, m/s², m/s.
+# (0, bound]. Units in the comments.
 MOTION_LIMIT_BOUNDS: dict[str, float] = {
     "max_base_speed": 1.5,  # [m/s]
     "max_base_accel": 2.0,  # [m/s²]
     "max_turn_rate": 2.0 * math.pi,  # [rad/s]
     "max_turn_accel": 4.0 * math.pi,  # [rad/s²]
     "max_wheel_speed": 100.0,  # [rad/s]
+    "max_wheel_accel": 200.0,  # [rad/s²]
     "max_ee_speed": 1.5,  # [m/s]
     "max_ee_accel": 3.0,  # [m/s²]
     "max_cable_speed": 2.0,  # [m/s]
@@ -114,6 +115,7 @@ class RobotConfig:
     max_turn_rate: float = 1.5  # yaw rate of a base [rad/s]
     max_turn_accel: float = 3.0  # yaw acceleration of a base [rad/s²]
     max_wheel_speed: float = 12.0  # angular speed of a driven wheel [rad/s]
+    max_wheel_accel: float = 8.0  # angular acceleration of a driven wheel [rad/s²]
     max_ee_speed: float = 0.4  # magnitude of the end-effector's velocity [m/s]
     max_ee_accel: float = 0.5  # magnitude of the end-effector's acceleration [m/s²]
     max_cable_speed: float = 0.5  # reel-in / pay-out speed of every winch [m/s]

@@ -28,7 +28,7 @@ from planners.rrt import BaseRRT
 from planners.samplers import Sampler
 from planners.shortcut import shortcut_path
 from planners.smoothing import Trajectory, insert_midpoints, sample_trajectory
-from planners.timing import TimingError, timed_trajectory
+from planners.timing import TimedTrajectory, TimingError, timed_trajectory
 from planners.validity import ROBUST_SLACK, Checker
 
 DENSE_DT = 0.1  # sample interval of the timed trajectory and its dense re-check [s] (the env's
@@ -169,7 +169,7 @@ def dense_violations(checker: Checker, traj: Trajectory) -> tuple[np.ndarray, st
 
 def smooth_and_check(checker: Checker, t: np.ndarray, bases_xy: np.ndarray, ee: np.ndarray,
                      theta0: np.ndarray, deadline: float = np.inf
-                     ) -> tuple[Trajectory, np.ndarray, np.ndarray, int, str]:
+                     ) -> tuple[TimedTrajectory, np.ndarray, np.ndarray, int, str]:
     """Splines, time parameterisation within the robot's motion limits
     (:func:`planners.timing.timed_trajectory`), dense re-check (with the inertial load of the
     timed accelerations) and repair by extra knots; returns the trajectory, the (possibly
@@ -185,7 +185,6 @@ def smooth_and_check(checker: Checker, t: np.ndarray, bases_xy: np.ndarray, ee: 
             return traj, bases_xy, ee, round_, ""
         if round_ == REPAIR_ROUNDS or time.perf_counter() > deadline:
             break
-        assert traj.s is not None
         seg = np.unique(np.clip(np.floor(traj.s[bad] / dt).astype(int), 0, len(t) - 2))
         seg = np.unique(np.concatenate([seg, np.clip(seg - 1, 0, None),
                                         np.clip(seg + 1, None, len(t) - 2)]))
@@ -335,11 +334,10 @@ def _attempt(plan: Plan, checker: Checker, rrt_planner: BaseRRT, rng: np.random.
         plan.success, plan.message = True, ""
 
 
-def _fill_waypoints(plan: Plan, checker: Checker, traj: Trajectory, bases_xy: np.ndarray,
+def _fill_waypoints(plan: Plan, checker: Checker, traj: TimedTrajectory, bases_xy: np.ndarray,
                     ee: np.ndarray) -> None:
     """Waypoints (with headings taken from the trajectory at their times) and the trajectory."""
     robot = checker.preset.robot
-    assert traj.waypoint_t is not None
     t_way = traj.waypoint_t
     idx = np.clip(np.searchsorted(traj.t, t_way - 1e-9), 0, len(traj.t) - 1)
     theta = traj.bases[idx, :, 2]

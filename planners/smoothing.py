@@ -96,12 +96,6 @@ class Trajectory:
     ee_vel: np.ndarray  # (N, 3) end-effector velocity [m/s]
     ee_acc: np.ndarray  # (N, 3) end-effector acceleration [m/s²]
     wheel: np.ndarray  # (N, 4, 2) left, right wheel angular speeds [rad/s]
-    # of a timed trajectory (planners.timing); None for the waypoint clock of sample_trajectory
-    s: np.ndarray | None = None  # (N,) path parameter of each sample [s of the waypoint clock]
-    turn_rate: np.ndarray | None = None  # (N, 4) heading rates [rad/s]
-    turn_acc: np.ndarray | None = None  # (N, 4) heading accelerations [rad/s²]
-    cable_rate: np.ndarray | None = None  # (N, 8) cable length rates [m/s]
-    waypoint_t: np.ndarray | None = None  # (Q,) times at which the waypoints are passed [s]
 
 
 def waypoint_times(n_waypoints: int, dt: float) -> np.ndarray:

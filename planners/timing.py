@@ -18,8 +18,8 @@ Every limit is a constraint on a *virtual coordinate* ``q(u)`` of the path, of t
 ``|q'(u) u̇| ≤ v`` and ``|q'(u) ü + q''(u) u̇²| ≤ a``:
 
 * base forward speed: ``q' = |p_j'|``; end-effector speed: ``q' = |P'|``;
-* wheel speeds: ``q' = (p_j'·h_j ∓ θ_j' b/2) / r`` (``p_j'·h_j`` is the axle's speed; track
-  ``b``, wheel radius ``r``);
+* wheel speeds and accelerations: ``q' = (p_j'·h_j ∓ θ_j' b/2) / r`` (``p_j'·h_j`` is the
+  axle's speed; track ``b``, wheel radius ``r``);
 * cable rates: ``q' = u_ij·(P' − p_j')`` (exit points ride on the column's axis);
 * turn rate and turn acceleration: ``q = θ_j``;
 * base acceleration: its projections on four directions 45° apart, each bounded by
@@ -36,6 +36,7 @@ Units: metres, seconds, radians; speeds [m/s], [rad/s]; accelerations [m/s²], [
 from __future__ import annotations
 
 import itertools
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -66,6 +67,19 @@ _OCTAGON = np.cos(np.pi / 8)  # inscribed share of the disk
 
 class TimingError(ValueError):
     """The path cannot be timed within the limits (toppra found no parameterisation)."""
+
+
+@dataclass(frozen=True, eq=False)
+class TimedTrajectory(Trajectory):
+    """A :class:`~planners.smoothing.Trajectory` on the robot's own clock, with the rates the
+    motion limits bound (N samples, Q waypoints)."""
+
+    s: np.ndarray  # (N,) path parameter of each sample [s of the waypoint clock]
+    turn_rate: np.ndarray  # (N, 4) heading rates [rad/s]
+    turn_acc: np.ndarray  # (N, 4) heading accelerations [rad/s²]
+    wheel_acc: np.ndarray  # (N, 4, 2) wheel angular accelerations [rad/s²]
+    cable_rate: np.ndarray  # (N, 8) cable length rates [m/s]
+    waypoint_t: np.ndarray  # (Q,) times at which the waypoints are passed [s]
 
 
 class TrailerHeadings:
@@ -134,7 +148,7 @@ class MotionPath:
 
     @property
     def dof(self) -> int:
-        return 4 + 8 + 1 + 8 + 16 + 4 + 5
+        return 4 + 1 + 8 + 8 + 16 + 4 + 5
 
     @property
     def path_interval(self) -> np.ndarray:
@@ -165,37 +179,48 @@ class MotionPath:
         h = np.stack([np.cos(st["th"]), np.sin(st["th"])], axis=-1)
         return np.sum(st["dp"] * h, axis=-1)
 
+    def wheels(self, st: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+        """Wheel angular speeds per path unit (N, 8) [rad] (left, right per base, ``(p'·h ∓
+        θ' b/2) / r``) and their derivatives w.r.t. ``u``."""
+        c, s = np.cos(st["th"]), np.sin(st["th"])
+        dp, ddp, dth = st["dp"], st["ddp"], st["dth"]
+        fwd = c * dp[..., 0] + s * dp[..., 1]
+        dfwd = dth * (-s * dp[..., 0] + c * dp[..., 1]) + c * ddp[..., 0] + s * ddp[..., 1]
+        half, r = 0.5 * self.track, self.robot.wheel_radius
+        w1 = np.stack([fwd - half * dth, fwd + half * dth], axis=-1) / r
+        w2 = np.stack([dfwd - half * st["ddth"], dfwd + half * st["ddth"]], axis=-1) / r
+        return w1.reshape(len(fwd), -1), w2.reshape(len(fwd), -1)
+
     def __call__(self, u: np.ndarray | float, order: int = 0) -> np.ndarray:
         u = np.atleast_1d(np.asarray(u, dtype=float))
         if order == 0:
             return np.zeros((u.shape[0], self.dof))
         st = self.state(u)
         n = u.shape[0]
-        half = 0.5 * self.track / self.robot.wheel_radius
+        w1, w2 = self.wheels(st)
         if order == 1:
-            fwd = self.forward(st) / self.robot.wheel_radius
             return np.concatenate([
                 np.linalg.norm(st["dp"], axis=-1),  # base speeds
-                fwd - half * st["dth"], fwd + half * st["dth"],  # wheels
                 np.linalg.norm(st["dP"], axis=-1)[:, None],  # end-effector speed
                 self.cable_rates(st),
+                w1,  # wheels
                 (st["dp"] @ _DIRS.T).reshape(n, 16),  # base acceleration octagons
                 st["dth"],  # headings
                 st["dP"][:, :2] @ _DIRS.T, st["dP"][:, 2:]], axis=1)
         if order == 2:
-            z = np.zeros((n, 4 + 8 + 1 + 8))
-            return np.concatenate([z, (st["ddp"] @ _DIRS.T).reshape(n, 16), st["ddth"],
+            return np.concatenate([np.zeros((n, 4 + 1 + 8)), w2,
+                                   (st["ddp"] @ _DIRS.T).reshape(n, 16), st["ddth"],
                                    st["ddP"][:, :2] @ _DIRS.T, st["ddP"][:, 2:]], axis=1)
         raise ValueError(f"order = {order!r}: expected 0, 1 or 2")
 
     def limits(self, share: float) -> tuple[np.ndarray, np.ndarray]:
         """toppra's velocity and acceleration bounds ``(dof, 2)`` at ``share`` of the limits."""
         r = self.robot
-        v = np.r_[np.full(4, r.max_base_speed), np.full(8, r.max_wheel_speed), r.max_ee_speed,
-                  np.full(8, r.max_cable_speed), np.full(16, BIG), np.full(4, r.max_turn_rate),
+        v = np.r_[np.full(4, r.max_base_speed), r.max_ee_speed, np.full(8, r.max_cable_speed),
+                  np.full(8, r.max_wheel_speed), np.full(16, BIG), np.full(4, r.max_turn_rate),
                   np.full(5, BIG)]
-        a = np.r_[np.full(21, BIG), np.full(16, r.max_base_accel * _OCTAGON),
-                  np.full(4, r.max_turn_accel),
+        a = np.r_[np.full(13, BIG), np.full(8, r.max_wheel_accel),
+                  np.full(16, r.max_base_accel * _OCTAGON), np.full(4, r.max_turn_accel),
                   np.full(4, r.max_ee_accel * _OCTAGON / np.sqrt(2.0)),
                   r.max_ee_accel / np.sqrt(2.0)]
         v, a = v * share, a * share
@@ -282,7 +307,7 @@ def _clock(grid: np.ndarray, sd: np.ndarray) -> np.ndarray:
     return np.r_[0.0, np.cumsum(dt)]
 
 
-def limit_violations(traj: Trajectory, robot: RobotConfig, tol: float = 1e-6
+def limit_violations(traj: TimedTrajectory, robot: RobotConfig, tol: float = 1e-6
                      ) -> dict[str, float]:
     """Largest value / limit − 1 of every motion limit over the samples, where above ``tol``.
 
@@ -295,6 +320,7 @@ def limit_violations(traj: Trajectory, robot: RobotConfig, tol: float = 1e-6
         "max_turn_rate": np.abs(traj.turn_rate),
         "max_turn_accel": np.abs(traj.turn_acc),
         "max_wheel_speed": np.abs(traj.wheel),
+        "max_wheel_accel": np.abs(traj.wheel_acc),
         "max_ee_speed": np.linalg.norm(traj.ee_vel, axis=-1),
         "max_ee_accel": np.linalg.norm(traj.ee_acc, axis=-1),
         "max_cable_speed": np.abs(traj.cable_rate),
@@ -307,7 +333,7 @@ def limit_violations(traj: Trajectory, robot: RobotConfig, tol: float = 1e-6
     return out
 
 
-def _bad_samples(traj: Trajectory, robot: RobotConfig, tol: float = 1e-6) -> np.ndarray:
+def _bad_samples(traj: TimedTrajectory, robot: RobotConfig, tol: float = 1e-6) -> np.ndarray:
     """Samples (N,) at which some motion limit is exceeded by more than ``tol`` (relative)."""
     r, k = robot, 1.0 + tol
     return ((np.linalg.norm(traj.base_vel, axis=-1) > k * r.max_base_speed).any(-1)
@@ -315,6 +341,7 @@ def _bad_samples(traj: Trajectory, robot: RobotConfig, tol: float = 1e-6) -> np.
             | (np.abs(traj.turn_rate) > k * r.max_turn_rate).any(-1)
             | (np.abs(traj.turn_acc) > k * r.max_turn_accel).any(-1)
             | (np.abs(traj.wheel) > k * r.max_wheel_speed).any((-1, -2))
+            | (np.abs(traj.wheel_acc) > k * r.max_wheel_accel).any((-1, -2))
             | (np.linalg.norm(traj.ee_vel, axis=-1) > k * r.max_ee_speed)
             | (np.linalg.norm(traj.ee_acc, axis=-1) > k * r.max_ee_accel)
             | (np.abs(traj.cable_rate) > k * r.max_cable_speed).any(-1))
@@ -329,7 +356,8 @@ def _densify(grid: np.ndarray, u_bad: np.ndarray) -> np.ndarray:
 
 
 def timed_trajectory(t_way: np.ndarray, bases_xy: np.ndarray, ee: np.ndarray,
-                     theta0: np.ndarray, robot: RobotConfig, dt_sample: float) -> Trajectory:
+                     theta0: np.ndarray, robot: RobotConfig, dt_sample: float
+                     ) -> TimedTrajectory:
     """The fastest rest-to-rest motion along the planned path within ``robot``'s limits.
 
     ``t_way (Q,)`` [s] the waypoints' path parameters, ``bases_xy (Q, 4, 2)`` [m], ``ee (Q, 3)``
@@ -357,7 +385,7 @@ def timed_trajectory(t_way: np.ndarray, bases_xy: np.ndarray, ee: np.ndarray,
 
 
 def _sample(path: MotionPath, grid: np.ndarray, sd: np.ndarray, t_grid: np.ndarray,
-            t_way: np.ndarray, dt_sample: float) -> Trajectory:
+            t_way: np.ndarray, dt_sample: float) -> TimedTrajectory:
     """The timed motion sampled every ``dt_sample`` [s] (and at its end)."""
     t = sample_times(0.0, float(t_grid[-1]), dt_sample)
     i = np.clip(np.searchsorted(t_grid, t, side="right") - 1, 0, len(grid) - 2)
@@ -370,15 +398,16 @@ def _sample(path: MotionPath, grid: np.ndarray, sd: np.ndarray, t_grid: np.ndarr
     st = path.state(u)
     vel = st["dp"] * ud[:, None, None]
     acc = st["ddp"] * (ud**2)[:, None, None] + st["dp"] * sdd[:, None, None]
-    fwd = path.forward(st) * ud[:, None]
     omega = st["dth"] * ud[:, None]
-    half = 0.5 * path.track
-    wheel = np.stack([fwd - half * omega, fwd + half * omega], axis=-1) / path.robot.wheel_radius
+    w1, w2 = path.wheels(st)
+    wheel = (w1 * ud[:, None]).reshape(-1, 4, 2)
+    wheel_acc = (w2 * (ud**2)[:, None] + w1 * sdd[:, None]).reshape(-1, 4, 2)
     bases = np.concatenate([st["p"], st["th"][..., None]], axis=-1)
     k = np.searchsorted(grid, t_way)
-    return Trajectory(
+    return TimedTrajectory(
         t=t, bases=bases, ee=st["P"], base_vel=vel, base_acc=acc,
         ee_vel=st["dP"] * ud[:, None],
         ee_acc=st["ddP"] * (ud**2)[:, None] + st["dP"] * sdd[:, None], wheel=wheel,
         s=u, turn_rate=omega, turn_acc=st["ddth"] * (ud**2)[:, None] + st["dth"] * sdd[:, None],
-        cable_rate=path.cable_rates(st) * ud[:, None], waypoint_t=t_grid[k])
+        cable_rate=path.cable_rates(st) * ud[:, None], waypoint_t=t_grid[k],
+        wheel_acc=wheel_acc)

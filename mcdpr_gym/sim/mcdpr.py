@@ -28,8 +28,6 @@ K_LENGTH = 400.0  # cable-length feedback gain [N/m]: ~60 rad/s with the 0.4 kg 
 D_LENGTH = 8.0  # length-error-rate feedback gain [N·s/m]: about critically damped
 FF_MARGIN = 5.0  # feed-forward tensions closer to tipping a base than this come from the
 # maximum-margin LP instead of the closed form [N·m]
-WHEEL_ACCEL = 0.3  # ramp of the wheels' ground speeds [m/s²] (40 kg · 0.3 m/s² at the
-# centre of mass, 0.36 m up, is a 4.3 N·m tipping moment)
 EE_INERTIA = 1.0e3  # rotational inertia of the cube [kg·m²]: the model's translation-only
 # end-effector (its cable moments are not balanced, so a light cube would spin)
 
@@ -129,7 +127,8 @@ class MCDPRSim:
     def drive(self, speed: np.ndarray, turn: np.ndarray) -> None:
         """Differential drive: forward ``speed (4,)`` [m/s] and ``turn (4,)`` rate [rad/s] per
         base, turned into wheel ground speeds ``v − ω·y_wheel``; :meth:`step` ramps the wheels
-        towards them at :data:`WHEEL_ACCEL` (a tall base jerked to speed would tip)."""
+        towards them at ``RobotConfig.max_wheel_accel`` (the motors' ramp; a tall base jerked
+        to speed would tip)."""
         left, right = self._track
         v, w = np.asarray(speed, dtype=float), np.asarray(turn, dtype=float)
         self._wheel_goal = np.column_stack([v - w * left, v - w * right])
@@ -137,7 +136,7 @@ class MCDPRSim:
     def _ramp_wheels(self) -> None:
         if np.array_equal(self._wheels, self._wheel_goal):
             return
-        dv = WHEEL_ACCEL * self.world.timestep
+        dv = self.robot.max_wheel_accel * self.robot.wheel_radius * self.world.timestep
         self._wheels = self._wheels + np.clip(self._wheel_goal - self._wheels, -dv, dv)
         for j in range(4):
             self.world.set_wheel_speeds(base_name(j), *self._wheels[j])

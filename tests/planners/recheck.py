@@ -487,8 +487,8 @@ def _structure(doc: Any) -> tuple[list[str], dict, dict]:
 
 # --- motion limits (from the samples alone) -----------------------------------------------------
 LIMIT_KEYS = ("wheel_radius", "max_base_speed", "max_base_accel", "max_turn_rate",
-              "max_turn_accel", "max_wheel_speed", "max_ee_speed", "max_ee_accel",
-              "max_cable_speed")
+              "max_turn_accel", "max_wheel_speed", "max_wheel_accel", "max_ee_speed",
+              "max_ee_accel", "max_cable_speed")
 LIMIT_TOL = 1e-6  # relative
 WHEEL_FD_TOL = 0.05  # the wheel speeds estimated from differences, relative
 
@@ -571,6 +571,11 @@ def limit_violations(params: dict[str, Any], traj: dict) -> list[str]:
         ws = max((abs(float(v)) for row in traj["wheel_speeds"] for b in row for v in b),
                  default=0.0)
         check("a wheel", "speed (plan file)", ws, "max_wheel_speed", 0)
+        flat = [[float(v) for b in row for v in b] for row in traj["wheel_speeds"]]
+        dw, _ = _diff_quotients(t, flat)
+        k = max(range(len(dw)), key=lambda m: max(abs(v) for v in dw[m]))
+        check("a wheel", "acceleration (plan file)", max(abs(v) for v in dw[k]),
+              "max_wheel_accel", k)
     lengths = [_cable_lengths(params, traj["bases"][k], traj["ee"][k]) for k in range(len(t))]
     v, _ = _diff_quotients(t, lengths)
     for i in range(N_CABLES):
