@@ -22,7 +22,7 @@ from mcdpr_gym.model.statics import tension_distribution
 from mcdpr_gym.model.tipping import inertial_tipping_moments
 from mcdpr_gym.plan import Plan
 from mcdpr_gym.scenario import Scenario, scenario_problems, validate_scenario
-from planners.ee_search import EMPTY, Cells, dp_path, near_point, search_many
+from planners.ee_search import EE_STEP_WEIGHT, EMPTY, Cells, dp_path, near_point, search_many
 from planners.registry import PLANNERS, make_base_planner
 from planners.rrt import BaseRRT
 from planners.samplers import Sampler
@@ -42,6 +42,7 @@ class PlanOptions:
     ee_mode: str = "dp"  # "dp" (whole path at once) or "greedy" (Algorithm 4 per waypoint)
     ee_candidates: int = 6  # cells kept per waypoint for the DP
     ee_max_step: float = 0.2  # bound on the end-effector step between waypoints (DP) [m]
+    ee_step_weight: float = EE_STEP_WEIGHT  # the DP's cost of squared steps [1/m²]
     shortcut: bool = True  # shortcut the RRT path before smoothing (planners.shortcut)
     slack: tuple[float, float, float] = ROBUST_SLACK  # kept at waypoints: eq. 5, 6 [m], 7 [N]
     # every base kept this far from tipping, dense re-check too [N·m], and the bases this much
@@ -132,7 +133,7 @@ def ee_path(checker: Checker, bases: np.ndarray, options: PlanOptions,
         return None, f"no feasible end-effector cell at waypoint {missing[0]} (eq. 5–7)"
     if options.ee_mode == "dp":
         for bound in (options.ee_max_step, 2 * options.ee_max_step, np.inf):
-            idx = dp_path(cands, scn.ee_start, scn.ee_goal, bound)
+            idx = dp_path(cands, scn.ee_start, scn.ee_goal, bound, options.ee_step_weight)
             if idx is not None:
                 return np.array([c.P[i] for c, i in zip(cands, idx, strict=True)]), ""
     return np.array([c.P[0] for c in cands]), ""

@@ -206,19 +206,26 @@ def near_point(checker: Checker, bases: np.ndarray, p: np.ndarray, step: float) 
     return cells.P[0] if len(cells.P) else p
 
 
-def dp_path(cands: list[Cells], start: np.ndarray, goal: np.ndarray | None, max_step: float
-            ) -> np.ndarray | None:
-    """Indices of the chosen cell per waypoint maximising Σγ under ``‖ΔP‖ ≤ max_step``.
+EE_STEP_WEIGHT = 5.0  # cost of the end-effector's squared step in the DP [1/m²] (docs/planner.md)
+
+
+def dp_path(cands: list[Cells], start: np.ndarray, goal: np.ndarray | None, max_step: float,
+            step_weight: float = EE_STEP_WEIGHT) -> np.ndarray | None:
+    """Indices of the chosen cell per waypoint maximising ``Σγ − step_weight Σ‖ΔP‖²`` under
+    ``‖ΔP‖ ≤ max_step`` [m] (``step_weight`` [1/m²]: the squared steps keep the end-effector
+    from zig-zagging between γ maxima; a straight, evenly paced path has the smallest sum).
 
     Waypoint 0 is fixed at ``start`` and, when ``goal`` is given, the last at ``goal``; their
     candidate lists must then hold just that point. Returns None when no sequence meets the bound.
     """
     del start, goal  # the caller puts them in the candidate lists
+    if not (np.isfinite(step_weight) and step_weight >= 0.0):
+        raise ValueError(f"step_weight = {step_weight!r}: expected a finite number >= 0")
     score = cands[0].gamma.astype(float).copy()
     back: list[np.ndarray] = []
     for q in range(1, len(cands)):
         d = np.linalg.norm(cands[q].P[:, None, :] - cands[q - 1].P[None, :, :], axis=-1)
-        total = np.where(d <= max_step, score[None, :], -np.inf)
+        total = np.where(d <= max_step, score[None, :] - step_weight * d**2, -np.inf)
         prev = np.argmax(total, axis=1)
         score = total[np.arange(len(prev)), prev] + cands[q].gamma
         back.append(prev)

@@ -33,6 +33,7 @@ class ReplayResult:
     base_errors: np.ndarray = field(repr=False)  # worst base per env step
     ee_errors: np.ndarray = field(repr=False)
     frames: int = 0
+    cause: str = ""  # why a failed replay failed (:func:`failure_cause`); "" on success
 
     def summary(self) -> dict[str, float]:
         return {"base_max": float(self.base_errors.max(initial=0.0)),
@@ -59,6 +60,8 @@ def replay_plan(plan: Plan, backend: str = "bullet", video: str | Path | None = 
         tracker = PlanTracker(plan, env.active_preset, env.config)
         steps = int(np.ceil((tracker.duration + SETTLE_S) / env.config.control_dt))
         base, ee, frames, end = [], [], [], "time limit"
+        sim = getattr(getattr(env, "_robot", None), "sim", None)
+        spikes: list[float] = []  # applied − feed-forward tensions, largest per env step [N]
         for k in tqdm(range(steps), desc="replay", unit="step", disable=not progress):
             if video and k % every == 0:
                 frames.append(env.render())
@@ -66,15 +69,74 @@ def replay_plan(plan: Plan, backend: str = "bullet", video: str | Path | None = 
             b, e = tracker.errors(env.state["time"], env.state)
             base.append(b)
             ee.append(e)
+            if sim is not None:
+                spikes.append(float(np.max(np.abs(sim.tensions - sim.feedforward_tensions))))
             if terminated:
                 end = info["termination"]
                 break
         if video:
             frames.append(env.render())
             _write_video(Path(video), frames, fps=env.metadata["render_fps"] / every)
-        return ReplayResult(end, env.state["time"], np.array(base), np.array(ee), len(frames))
+        result = ReplayResult(end, env.state["time"], np.array(base), np.array(ee), len(frames))
+        if end != "success":
+            result.cause = failure_cause(plan, tracker, result, np.array(spikes),
+                                         env.config.control_dt)
+        return result
     finally:
         env.close()
+
+
+WINDOW_S = 1.0  # the causes are looked for in this last stretch before a failure [s]
+TRACKING_LIMIT = 0.03  # a base tracking error above this is a "tracking error" [m]
+SPIKE_LIMIT = 8.0  # applied tensions this far above the feed-forward: a "tension spike" [N]
+PLAN_TIP_LIMIT = 2.0  # the plan itself this close to tipping: "plan near tipping" [N·m]
+
+
+def plan_tipping_margin(plan: Plan, t0: float, t1: float) -> float:
+    """Smallest eq. 7 tipping margin [N·m] of the plan's own trajectory on ``[t0, t1]`` [s], with
+    the inertial load of its accelerations (the largest ``s`` with every tipping moment below
+    ``−s`` for some tensions in equilibrium, by the LP of :mod:`mcdpr_gym.model.statics`)."""
+    from mcdpr_gym.model.indices import cable_state
+    from mcdpr_gym.model.statics import wrench_feasibility
+    from mcdpr_gym.model.tipping import inertial_tipping_moments
+
+    robot = plan.scenario.resolve().robot
+    t = np.asarray(plan.trajectory["t"], dtype=float)
+    B = np.asarray(plan.trajectory["bases"], dtype=float)
+    P = np.asarray(plan.trajectory["ee"], dtype=float)
+    idx = np.flatnonzero((t >= t0) & (t <= t1))
+    if idx.size == 0:
+        return float("inf")
+    acc = np.gradient(np.gradient(B[..., :2], t, axis=0), t, axis=0)
+    worst = float("inf")
+    for k in idx:
+        cs = cable_state(B[k], P[k], robot)
+        c0 = cs.c0 + inertial_tipping_moments(B[k], acc[k], robot)
+        worst = min(worst, wrench_feasibility(cs.u, c0, cs.C, robot).margin)
+    return worst
+
+
+def failure_cause(plan: Plan, tracker: PlanTracker, result: ReplayResult, spikes: np.ndarray,
+                  dt: float) -> str:
+    """Why a replay failed, from its last :data:`WINDOW_S` seconds: "tracking error" (a base
+    more than :data:`TRACKING_LIMIT` off its reference), "plan near tipping" (the plan itself
+    within :data:`PLAN_TIP_LIMIT` of tipping), "tension spike" (the cable controller's length
+    feedback more than :data:`SPIKE_LIMIT` above the feed-forward), else "dynamics" (tipping
+    with the plan, the tracking and the tensions in order: the bases' own dynamics, wheel slip)
+    or "grazing" (a collision with the tracking in order: the plan left too little room)."""
+    n = max(round(WINDOW_S / dt), 1)
+    if result.termination == "time limit":
+        return "did not settle"
+    if result.base_errors[-n:].max(initial=0.0) > TRACKING_LIMIT:
+        return "tracking error"
+    if result.termination != "tipping":
+        return "grazing"
+    t1 = result.sim_time
+    if plan_tipping_margin(plan, t1 - WINDOW_S, t1) < PLAN_TIP_LIMIT:
+        return "plan near tipping"
+    if spikes.size and spikes[-n:].max() > SPIKE_LIMIT:
+        return "tension spike"
+    return "dynamics"
 
 
 def _write_video(path: Path, frames: list[Any], fps: float) -> None:  # imageio: ArrayLike

@@ -73,6 +73,7 @@ class MCDPRSim:
         world.add_box("ee", np.asarray(scenario.ee_start, dtype=float), robot.ee_size,
                       robot.ee_mass, inertia=EE_INERTIA, color=EE_COLOR)
         self.tensions = np.zeros(8)
+        self.feedforward_tensions = np.zeros(8)
         self.feasible = True
         self._prev_error: np.ndarray | None = None
         self._wheels = np.zeros((4, 2))  # wheel ground speeds now, left and right [m/s]
@@ -185,6 +186,8 @@ class MCDPRSim:
         commanded lengths). The feed-forward tensions are those at ``P_cmd``."""
         P_cmd = np.asarray(P_cmd, dtype=float)
         t_ff = self.feedforward(P_cmd)
+        self.feedforward_tensions = t_ff  # what the controller aims at; :attr:`tensions` is
+        # what it applied last (plus the length feedback, clipped) [N]
         start = P_cmd if P_from is None else np.asarray(P_from, dtype=float)
         for k in range(n):
             self._ramp_wheels()
