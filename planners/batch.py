@@ -51,18 +51,23 @@ class RunSpec:
     time_limit: float  # planner budget [s]
     preset: str = "paper"
     max_iterations: int | None = None  # work budget: RRT iterations (None: the time limit only)
+    tip_margin: float | None = None  # planning margin [N·m] (None: the preset's)
+    clearance: float | None = None  # planning clearance of the bases [m] (None: the preset's)
 
     def __post_init__(self) -> None:  # one journal key for 10 and 10.0
         object.__setattr__(self, "seed", int(self.seed))
         object.__setattr__(self, "time_limit", float(self.time_limit))
         if self.max_iterations is not None:
             object.__setattr__(self, "max_iterations", int(self.max_iterations))
+        for name in ("tip_margin", "clearance"):
+            if getattr(self, name) is not None:
+                object.__setattr__(self, name, float(getattr(self, name)))
 
     def key(self) -> dict[str, Any]:
-        """The run's identity in a journal (without an unset work budget, as before it
+        """The run's identity in a journal (without the unset options, as before they
         existed)."""
         return {k: v for k, v in self.__dict__.items()
-                if not (k == "max_iterations" and v is None)}
+                if not (k in ("max_iterations", "tip_margin", "clearance") and v is None)}
 
 
 # -- running ------------------------------------------------------------------------------
@@ -101,12 +106,13 @@ def run_one(spec: RunSpec) -> dict[str, Any]:
     failing run: the exception's text goes into ``message``."""
     try:
         from mcdpr_gym.scenario import scenario_from_seed
-        from planners.collaborative import plan_scenario
+        from planners.collaborative import PlanOptions, plan_scenario
 
         scenario = scenario_from_seed(spec.seed, spec.preset)
+        options = PlanOptions(tip_margin=spec.tip_margin, clearance=spec.clearance)
         cpu0, wall0 = time.process_time(), time.perf_counter()
         plan = plan_scenario(scenario, spec.planner, seed=spec.seed, time_limit=spec.time_limit,
-                             max_iterations=spec.max_iterations)
+                             max_iterations=spec.max_iterations, options=options)
         cpu_s, wall_s = time.process_time() - cpu0, time.perf_counter() - wall0
     except Exception as exc:
         return failed_row(spec, f"{type(exc).__name__}: {exc}")

@@ -41,6 +41,29 @@ def check_max_iterations(value: int | None) -> int | None:
     return value
 
 
+def check_margin(value: float | None, flag: str, hi: float) -> float | None:
+    """``value`` if it is None or a number in [0, hi]; ``ValueError`` naming ``flag``."""
+    if value is not None and not (math.isfinite(value) and 0.0 <= value <= hi):
+        raise ValueError(f"{flag} = {value:g}: expected a number in [0, {hi:g}]")
+    return value
+
+
+def add_margin_args(p: argparse.ArgumentParser) -> None:
+    """``--tip-margin`` and ``--clearance`` (docs/planner.md, "Robust margins")."""
+    p.add_argument("--tip-margin", type=float, default=None, metavar="NM",
+                   help="keep every base this far from tipping [N·m] (default: the preset's, "
+                   "paper 14, paper-exact 0)")
+    p.add_argument("--clearance", type=float, default=None, metavar="M",
+                   help="plan the bases this much beyond eq. 2 and 3 [m] (default: the "
+                   "preset's, paper 0.03, paper-exact 0)")
+
+
+def check_margin_args(args: argparse.Namespace) -> tuple[float | None, float | None]:
+    """The validated ``--tip-margin`` [N·m] and ``--clearance`` [m]."""
+    return (check_margin(args.tip_margin, "--tip-margin", 100.0),
+            check_margin(args.clearance, "--clearance", 0.5))
+
+
 def check_seed(value: int, flag: str = "--seed") -> int:
     """``value`` if it is a non-negative integer; ``ValueError`` otherwise."""
     if value < 0:
@@ -129,8 +152,10 @@ def cmd_plan(args: argparse.Namespace) -> int:
     check_output_file(args.out, "--out")  # before the planning budget is spent
     scenario = _problem(args)
     t0 = time.perf_counter()
+    tip_margin, clearance = check_margin_args(args)
     plan = plan_scenario(scenario, args.planner, seed=seed, time_limit=time_limit,
-                         options=PlanOptions(ee_mode=args.ee_mode),
+                         options=PlanOptions(ee_mode=args.ee_mode, tip_margin=tip_margin,
+                                             clearance=clearance),
                          max_iterations=check_max_iterations(args.max_iterations))
     wall_s = time.perf_counter() - t0
     plan.write(args.out, record_time=args.record_time)
@@ -228,6 +253,7 @@ def _check_batch_args(args: argparse.Namespace) -> list[str]:
     check_seed(args.first_seed, "--first-seed")
     check_time_limit(args.time_limit)
     check_max_iterations(args.max_iterations)
+    check_margin_args(args)
     get_preset(args.preset)
     names = parse_planner_list(args.planners, known_planners())
     check_writable_dir(args.out, "--out")
@@ -248,7 +274,8 @@ def cmd_batch(args: argparse.Namespace) -> int:
     planners = _check_batch_args(args)
     seeds = range(args.first_seed, args.first_seed + args.runs)
     # seed-major: a batch stopped early still has every planner on the same seeds
-    specs = [batch.RunSpec(p, s, args.time_limit, args.preset, args.max_iterations)
+    specs = [batch.RunSpec(p, s, args.time_limit, args.preset, args.max_iterations,
+                           args.tip_margin, args.clearance)
              for s in seeds for p in planners]
     out = Path(args.out)
     rows = batch.run_batch(specs, journal=out / JOURNAL, **execution_kwargs(args))
@@ -290,6 +317,7 @@ def _add_plan(sub: Any) -> None:
                    help=f"planning budget [s] (default: {DEFAULT_TIME_LIMIT:g})")
     p.add_argument("--max-iterations", type=int, default=None, metavar="N",
                    help=MAX_ITERATIONS_HELP)
+    add_margin_args(p)
     p.add_argument("--ee-mode", choices=("dp", "greedy"), default="dp",
                    help="end-effector search: whole path at once (dp) or per waypoint (greedy)")
     p.add_argument("--record-time", action="store_true",
@@ -326,6 +354,7 @@ def _add_batch(sub: Any) -> None:
                    help=f"planning budget per run [s] (default: {DEFAULT_TIME_LIMIT:g})")
     p.add_argument("--max-iterations", type=int, default=None, metavar="N",
                    help=MAX_ITERATIONS_HELP)
+    add_margin_args(p)
     p.add_argument("--first-seed", type=int, default=0, metavar="S0",
                    help="first scenario seed (default: 0)")
     p.add_argument("--preset", default="paper", help="parameter preset (default: paper)")

@@ -87,17 +87,19 @@ def replay_plan(plan: Plan, backend: str = "bullet", video: str | Path | None = 
 
 
 WINDOW_S = 1.0  # the causes are looked for in this last stretch before a failure [s]
+ONSET_S = 0.5  # ... ending this long before it (a base tilts for ~0.3 s before it counts) [s]
 TRACKING_LIMIT = 0.03  # a base tracking error above this is a "tracking error" [m]
 SPIKE_LIMIT = 8.0  # applied tensions this far above the feed-forward: a "tension spike" [N]
 PLAN_TIP_LIMIT = 2.0  # the plan itself this close to tipping: "plan near tipping" [N·m]
 
 
 def plan_tipping_margin(plan: Plan, t0: float, t1: float) -> float:
-    """Smallest eq. 7 tipping margin [N·m] of the plan's own trajectory on ``[t0, t1]`` [s], with
-    the inertial load of its accelerations (the largest ``s`` with every tipping moment below
-    ``−s`` for some tensions in equilibrium, by the LP of :mod:`mcdpr_gym.model.statics`)."""
+    """Smallest tipping margin [N·m] of the plan's own trajectory on ``[t0, t1]`` [s], with the
+    inertial load of its accelerations: the largest ``m`` with every tipping moment below ``−m``
+    for some tensions within their bounds in equilibrium (eq. 7,
+    :func:`mcdpr_gym.model.statics.upright_tensions`)."""
     from mcdpr_gym.model.indices import cable_state
-    from mcdpr_gym.model.statics import wrench_feasibility
+    from mcdpr_gym.model.statics import upright_tensions
     from mcdpr_gym.model.tipping import inertial_tipping_moments
 
     robot = plan.scenario.resolve().robot
@@ -112,7 +114,7 @@ def plan_tipping_margin(plan: Plan, t0: float, t1: float) -> float:
     for k in idx:
         cs = cable_state(B[k], P[k], robot)
         c0 = cs.c0 + inertial_tipping_moments(B[k], acc[k], robot)
-        worst = min(worst, wrench_feasibility(cs.u, c0, cs.C, robot).margin)
+        worst = min(worst, upright_tensions(cs.u, c0, cs.C, robot, np.zeros(8), 1e3)[1])
     return worst
 
 
@@ -125,9 +127,11 @@ def failure_cause(plan: Plan, tracker: PlanTracker, result: ReplayResult, spikes
     with the plan, the tracking and the tensions in order: the bases' own dynamics, wheel slip)
     or "grazing" (a collision with the tracking in order: the plan left too little room)."""
     n = max(round(WINDOW_S / dt), 1)
+    lead = max(round(ONSET_S / dt), 0)  # a tipping base leaves its track: look before that
     if result.termination == "time limit":
         return "did not settle"
-    if result.base_errors[-n:].max(initial=0.0) > TRACKING_LIMIT:
+    before = result.base_errors[: max(len(result.base_errors) - lead, 1)]
+    if before[-n:].max(initial=0.0) > TRACKING_LIMIT:
         return "tracking error"
     if result.termination != "tipping":
         return "grazing"

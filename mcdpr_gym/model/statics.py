@@ -73,6 +73,42 @@ def wrench_feasibility(u: np.ndarray, c0: np.ndarray, C: np.ndarray,
     return LPResult(margin > 0.0, margin, np.asarray(res.x[:8]))
 
 
+def upright_tensions(u: np.ndarray, c0: np.ndarray, C: np.ndarray, robot: RobotConfig,
+                     t_ref: np.ndarray, target: float) -> tuple[np.ndarray, float]:
+    """Tensions (8,) [N] in equilibrium and within ``[t_min, t_max]`` that keep every tipping
+    moment at most ``−m`` with ``m = min(target, m*)`` [N·m] (``m*``: the largest such margin,
+    eq. 7), and among those the closest to ``t_ref`` (8,) [N] in the L1 norm; and ``m``.
+
+    Two LPs (HiGHS): the margin first, then the tensions, which keeps them continuous along a
+    motion when ``t_ref`` is (a controller's feed-forward that does not jump between vertices).
+    ``m = -inf`` and ``t_ref`` clipped when no tensions hold the end-effector at all.
+    """
+    W = np.asarray(u, dtype=float).T  # (3, 8)
+    f = -robot.ee_weight
+    tip = np.zeros((12, 8))
+    for j in range(4):
+        tip[3 * j: 3 * j + 3, 2 * j: 2 * j + 2] = C[j]
+    c0 = np.asarray(c0, dtype=float).reshape(12)
+    bounds_t = [(robot.t_min, robot.t_max)] * 8
+    # 1. x = [t, m]: maximise m ≤ target with C t + m ≤ −c0
+    res = linprog(np.r_[np.zeros(8), -1.0], A_ub=np.hstack([tip, np.ones((12, 1))]), b_ub=-c0,
+                  A_eq=np.hstack([W, np.zeros((3, 1))]), b_eq=f,
+                  bounds=bounds_t + [(MARGIN_FLOOR, target)], method="highs")
+    if res.status != 0:
+        return np.clip(t_ref, robot.t_min, robot.t_max), -np.inf
+    m = float(res.x[8]) - 1e-9 * max(1.0, abs(float(res.x[8])))
+    # 2. x = [t, e]: minimise Σ e with |t − t_ref| ≤ e and C t ≤ −c0 − m
+    eye = np.eye(8)
+    A = np.vstack([np.hstack([tip, np.zeros((12, 8))]), np.hstack([eye, -eye]),
+                   np.hstack([-eye, -eye])])
+    b = np.r_[-c0 - m, t_ref, -t_ref]
+    res2 = linprog(np.r_[np.zeros(8), np.ones(8)], A_ub=A, b_ub=b,
+                   A_eq=np.hstack([W, np.zeros((3, 8))]), b_eq=f,
+                   bounds=bounds_t + [(0.0, None)] * 8, method="highs")
+    t = res2.x[:8] if res2.status == 0 else res.x[:8]
+    return np.clip(np.asarray(t, dtype=float), robot.t_min, robot.t_max), m
+
+
 def wrench_margin(u: np.ndarray, c0: np.ndarray, C: np.ndarray, robot: RobotConfig
                   ) -> np.ndarray:
     """LP margins ``s*`` [N] for a batch: ``u (..., 8, 3)`` → ``(...)`` (one LP per state)."""

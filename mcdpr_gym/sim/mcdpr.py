@@ -7,9 +7,9 @@ the cube, which may rotate in the physics) towards each other with tension
 
 ``t = clip(t_ff + K_LENGTH·e + D_LENGTH·de/dt, t_min, t_max)``,  ``e = l − l_cmd``,
 
-where ``t_ff`` is the model's tension distribution (:func:`mcdpr_gym.model.statics.
-tension_distribution`) at the commanded end-effector position ``P_cmd`` and the bases' current
-poses, ``l_cmd`` the lengths from the actual exit points to the anchors at ``P_cmd`` (a loaded
+where ``t_ff`` is the model's feed-forward at the commanded end-effector position ``P_cmd`` and
+the bases' current poses (:meth:`MCDPRSim.feedforward`: the closed-form tensions, or the closest
+to them that keep every base :data:`FF_MARGIN` from tipping), ``l_cmd`` the lengths from the actual exit points to the anchors at ``P_cmd`` (a loaded
 base leans a little on its contacts), and ``l`` the simulated lengths.
 Units: metres, seconds, newtons, radians.
 """
@@ -20,14 +20,15 @@ import numpy as np
 
 from mcdpr_gym.config import RobotConfig
 from mcdpr_gym.model.indices import cable_state
-from mcdpr_gym.model.statics import tension_distribution
+from mcdpr_gym.model.statics import closed_form_upright, upright_tensions
 from mcdpr_gym.scenario import Scenario
 from mcdpr_gym.sim.bullet import BulletWorld, rotation_matrix
 
 K_LENGTH = 400.0  # cable-length feedback gain [N/m]: ~60 rad/s with the 0.4 kg cube
 D_LENGTH = 8.0  # length-error-rate feedback gain [N·s/m]: about critically damped
-FF_MARGIN = 5.0  # feed-forward tensions closer to tipping a base than this come from the
-# maximum-margin LP instead of the closed form [N·m]
+FF_MARGIN = 16.0  # the feed-forward keeps every base this far from tipping where the state
+# allows [N·m]: the closed form when it does, else the tensions closest to it that do (two LPs,
+# :func:`mcdpr_gym.model.statics.upright_tensions`); measured in docs/env.md
 EE_INERTIA = 1.0e3  # rotational inertia of the cube [kg·m²]: the model's translation-only
 # end-effector (its cable moments are not balanced, so a light cube would spin)
 
@@ -147,9 +148,13 @@ class MCDPRSim:
         poses, at least :data:`FF_MARGIN` from tipping where the state allows; sets
         :attr:`feasible` (False: no equilibrium without tipping, per the model)."""
         cmd = cable_state(self.base_poses(), np.asarray(P_cmd, dtype=float), self.robot)
-        res = tension_distribution(cmd.u, cmd.c0, cmd.C, self.robot, min_margin=FF_MARGIN)
-        self.feasible = bool(res.feasible)
-        return res.tensions
+        t_ref, ok = closed_form_upright(cmd.u, cmd.c0, cmd.C, self.robot, FF_MARGIN)
+        if bool(ok):
+            self.feasible = True
+            return t_ref
+        t, margin = upright_tensions(cmd.u, cmd.c0, cmd.C, self.robot, t_ref, FF_MARGIN)
+        self.feasible = margin > 0.0
+        return t
 
     def cable_forces(self, P_cmd: np.ndarray, t_ff: np.ndarray | None = None) -> np.ndarray:
         """Tensions ``(8,)`` [N] for this physics step, towards ``P_cmd (3,)``; applies the

@@ -116,6 +116,9 @@ def test_list_planners():
     (("plan", "--preset", "nope", "--out", "p.json"), "preset 'nope'"),
     (("plan", "--scenario", "missing.json", "--out", "p.json"), "missing.json: cannot read"),
     (("plan", "--time-limit", "1"), "--out"),
+    (("plan", "--tip-margin", "-1", "--out", "p.json"), "--tip-margin"),
+    (("plan", "--tip-margin", "nan", "--out", "p.json"), "--tip-margin"),
+    (("plan", "--clearance", "0.6", "--out", "p.json"), "--clearance"),
     (("plot", "missing.json", "--out", "figs"), "missing.json: cannot read"),
 ])
 def test_bad_input_exits_2_with_one_line(tmp_path, args, needle):
@@ -196,6 +199,8 @@ def test_batch_writes_runs_in_order_and_the_table(tmp_path):
     (("--runs", "1", "--planners", "adaptive-rrt,adaptive-rrt"), "more than once"),
     (("--runs", "1", "--planners", "adaptive-rrt", "--jobs", "0"), "--jobs"),
     (("--runs", "1", "--planners", "adaptive-rrt", "--time-limit", "-1"), "--time-limit"),
+    (("--runs", "1", "--planners", "adaptive-rrt", "--tip-margin", "-2"), "--tip-margin"),
+    (("--runs", "1", "--planners", "adaptive-rrt", "--clearance", "inf"), "--clearance"),
 ])
 def test_batch_bad_input_exits_2(tmp_path, args, needle):
     line = one_line_error(mcdpr("batch", *args, "--out", str(tmp_path / "b")))
@@ -343,3 +348,16 @@ def test_batch_journal_resumes_without_running_recorded_runs_again(tmp_path):
     assert [r["seed"] for r in rows] == [0, 1, 2]
     assert rows[:2] == first or all(
         a["message"] == b["message"] for a, b in zip(rows[:2], first, strict=True))
+
+
+def test_margins_reach_the_plan_file_and_the_batch(tmp_path):
+    r = mcdpr("plan", "--seed", "3", "--tip-margin", "3.5", "--clearance", "0", "--out",
+              "p.json", cwd=tmp_path, timeout=300)
+    assert r.returncode in (0, 1), r.stderr  # the margins are recorded either way
+    params = json.loads((tmp_path / "p.json").read_text())["params"]
+    assert params["tip_margin"] == 3.5 and params["clearance"] == 0.0
+    from planners.batch import RunSpec, run_one
+    row = run_one(RunSpec("adaptive-rrt", 3, 1e-3, tip_margin=3.5, clearance=0.0))
+    assert row["success"] is False  # too little time, but it ran with the margins
+    assert RunSpec("adaptive-rrt", 3, 10, tip_margin=3).key()["tip_margin"] == 3.0
+    assert "tip_margin" not in RunSpec("adaptive-rrt", 3, 10).key()  # old journals still match

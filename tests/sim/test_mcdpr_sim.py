@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from mcdpr_gym.model.indices import cable_state
-from mcdpr_gym.model.statics import tension_distribution
+from mcdpr_gym.model.statics import closed_form_upright, upright_tensions
+from mcdpr_gym.model.tipping import tipping_moments
 from mcdpr_gym.scenario import scenario_from_seed
 from mcdpr_gym.sim.mcdpr import FF_MARGIN, MCDPRSim
 
@@ -19,8 +21,12 @@ def test_end_effector_hangs_at_the_commanded_position_with_the_models_tensions()
         assert np.linalg.norm(sim.ee_position() - P) < 1e-3
         assert np.all(sim.tensions >= robot.t_min) and np.all(sim.tensions <= robot.t_max)
         cs = cable_state(np.asarray(scn.bases_start), P, robot)
-        model = tension_distribution(cs.u, cs.c0, cs.C, robot, min_margin=FF_MARGIN).tensions
+        t_ref, ok = closed_form_upright(cs.u, cs.c0, cs.C, robot, FF_MARGIN)
+        model, margin = (t_ref, FF_MARGIN) if ok else \
+            upright_tensions(cs.u, cs.c0, cs.C, robot, t_ref, FF_MARGIN)
         assert np.allclose(sim.tensions, model, atol=0.5)
+        # the feed-forward keeps every base FF_MARGIN (or the most the state allows) from tipping
+        assert tipping_moments(cs.c0, cs.C, model).max() <= -min(margin, FF_MARGIN) + 1e-6
         assert np.all(sim.tilts() < np.radians(1.0))
         # the wheels' velocity motors brake softly: the bases creep by millimetres
         drift = sim.base_poses() - scn.bases_start
@@ -69,3 +75,22 @@ def test_render_is_an_rgb_image_and_build_resets_the_world():
         sim.build(scn)
         assert np.allclose(sim.base_poses(), scn.bases_start, atol=1e-9)
         assert np.allclose(sim.ee_position(), scn.ee_start, atol=1e-9)
+
+
+def test_upright_tensions_reach_the_target_margin_closest_to_the_reference():
+    scn = scenario_from_seed(3)
+    robot = scn.resolve().robot
+    cs = cable_state(np.asarray(scn.bases_start), np.asarray(scn.ee_start, dtype=float), robot)
+    t_ref, _ = closed_form_upright(cs.u, cs.c0, cs.C, robot)
+    _, best = upright_tensions(cs.u, cs.c0, cs.C, robot, t_ref, 1e3)
+    assert best > 0.0
+    for target in (0.25 * best, 0.75 * best, 2.0 * best):
+        t, m = upright_tensions(cs.u, cs.c0, cs.C, robot, t_ref, target)
+        assert m == pytest.approx(min(target, best), rel=1e-6, abs=1e-6)
+        np.testing.assert_allclose(cs.u.T @ t, -robot.ee_weight, atol=1e-6)  # equilibrium
+        assert np.all(t >= robot.t_min - 1e-9) and np.all(t <= robot.t_max + 1e-9)
+        assert tipping_moments(cs.c0, cs.C, t).max() <= -m + 1e-6
+    # a lower target leaves the tensions nearer the reference (L1)
+    t_lo, _ = upright_tensions(cs.u, cs.c0, cs.C, robot, t_ref, 0.25 * best)
+    t_hi, _ = upright_tensions(cs.u, cs.c0, cs.C, robot, t_ref, 0.75 * best)
+    assert np.abs(t_lo - t_ref).sum() <= np.abs(t_hi - t_ref).sum() + 1e-9
