@@ -39,6 +39,8 @@ import itertools
 from dataclasses import dataclass
 
 import numpy as np
+import toppra.algorithm as algo  # imported here (≈ 2 s, it loads matplotlib), not in a time limit
+import toppra.constraint as constraint
 
 from mcdpr_gym.config import RobotConfig
 from mcdpr_gym.envs.backends import axle_offset
@@ -256,9 +258,6 @@ class _Window:
 
 def _toppra(path: MotionPath, grid: np.ndarray, share: float) -> np.ndarray:
     """Path speeds ``u̇`` (len(grid),) at the grid points, or :class:`TimingError`."""
-    import toppra.algorithm as algo
-    import toppra.constraint as constraint
-
     vlim, alim = path.limits(share)
     cons = [constraint.JointVelocityConstraint(vlim),
             constraint.JointAccelerationConstraint(
