@@ -223,7 +223,7 @@ class PlannerConfig:
     goal_bias: float = 0.5  # goal probability of the fixed goal-bias variant [-], paper
     grid_step: float = 0.1  # end-effector grid spacing (Algorithm 4) [m]
     # robust margins (our choice, measured in PyBullet: docs/planner.md "Robust margins")
-    tip_margin: float = 8.0  # every base kept this far from tipping, eq. 7 [N·m]
+    tip_margin: float = 17.0  # every base kept this far from tipping, eq. 7 [N·m]
     clearance: float = 0.03  # bases kept this far beyond eq. 2 and eq. 3 [m]
 
     def __post_init__(self) -> None:

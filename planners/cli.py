@@ -52,7 +52,7 @@ def add_margin_args(p: argparse.ArgumentParser) -> None:
     """``--tip-margin`` and ``--clearance`` (docs/planner.md, "Robust margins")."""
     p.add_argument("--tip-margin", type=float, default=None, metavar="NM",
                    help="keep every base this far from tipping [N·m] (default: the preset's, "
-                   "paper 14, paper-exact 0)")
+                   "paper 17, paper-exact 0)")
     p.add_argument("--clearance", type=float, default=None, metavar="M",
                    help="plan the bases this much beyond eq. 2 and 3 [m] (default: the "
                    "preset's, paper 0.03, paper-exact 0)")

@@ -18,6 +18,7 @@ from tqdm import tqdm
 from mcdpr_gym.envs.mcdpr_v0 import MCDPREnv
 from mcdpr_gym.io import atomic_target
 from mcdpr_gym.plan import Plan
+from mcdpr_gym.sim.mcdpr import FB_LIMIT
 from planners.expert import PlanTracker
 
 VIDEO_SUFFIXES = (".gif", ".mp4")
@@ -89,7 +90,7 @@ def replay_plan(plan: Plan, backend: str = "bullet", video: str | Path | None = 
 WINDOW_S = 1.0  # the causes are looked for in this last stretch before a failure [s]
 ONSET_S = 0.5  # ... ending this long before it (a base tilts for ~0.3 s before it counts) [s]
 TRACKING_LIMIT = 0.03  # a base tracking error above this is a "tracking error" [m]
-SPIKE_LIMIT = 8.0  # applied tensions this far above the feed-forward: a "tension spike" [N]
+SPIKE_LIMIT = 0.95 * FB_LIMIT  # the length feedback at its limit: a "tension spike" [N]
 PLAN_TIP_LIMIT = 2.0  # the plan itself this close to tipping: "plan near tipping" [N·m]
 
 
@@ -123,7 +124,7 @@ def failure_cause(plan: Plan, tracker: PlanTracker, result: ReplayResult, spikes
     """Why a replay failed, from its last :data:`WINDOW_S` seconds: "tracking error" (a base
     more than :data:`TRACKING_LIMIT` off its reference), "plan near tipping" (the plan itself
     within :data:`PLAN_TIP_LIMIT` of tipping), "tension spike" (the cable controller's length
-    feedback more than :data:`SPIKE_LIMIT` above the feed-forward), else "dynamics" (tipping
+    feedback at its limit, :data:`SPIKE_LIMIT`), else "dynamics" (tipping
     with the plan, the tracking and the tensions in order: the bases' own dynamics, wheel slip)
     or "grazing" (a collision with the tracking in order: the plan left too little room)."""
     n = max(round(WINDOW_S / dt), 1)

@@ -5,12 +5,14 @@ Cables are never rigid constraints (that would hide tipping): before every physi
 cable pulls its exit point ``A_ij`` (on the base's column) and its anchor ``B_ij`` (a corner of
 the cube, which may rotate in the physics) towards each other with tension
 
-``t = clip(t_ff + K_LENGTH·e + D_LENGTH·de/dt, t_min, t_max)``,  ``e = l − l_cmd``,
+``t = clip(t_ff + clip(K_LENGTH·e + D_LENGTH·de/dt, ±FB_LIMIT), t_min, t_max)``,
+``e = l − l_cmd``,
 
 where ``t_ff`` is the model's feed-forward at the commanded end-effector position ``P_cmd`` and
 the bases' current poses (:meth:`MCDPRSim.feedforward`: the closed-form tensions, or the closest
-to them that keep every base :data:`FF_MARGIN` from tipping), ``l_cmd`` the lengths from the actual exit points to the anchors at ``P_cmd`` (a loaded
-base leans a little on its contacts), and ``l`` the simulated lengths.
+to them that keep every base :data:`FF_MARGIN` from tipping), ``l_cmd`` the lengths from the
+actual exit points to the anchors at ``P_cmd`` (a loaded base leans a little on its contacts),
+and ``l`` the simulated lengths. The length feedback is bounded by :data:`FB_LIMIT`.
 Units: metres, seconds, newtons, radians.
 """
 
@@ -26,6 +28,8 @@ from mcdpr_gym.sim.bullet import BulletWorld, rotation_matrix
 
 K_LENGTH = 400.0  # cable-length feedback gain [N/m]: ~60 rad/s with the 0.4 kg cube
 D_LENGTH = 8.0  # length-error-rate feedback gain [N·s/m]: about critically damped
+FB_LIMIT = 8.0  # the length feedback adds at most this to a cable's feed-forward tension [N]: an
+# unbounded one pulled bases over (docs/env.md, "Plans in PyBullet")
 FF_MARGIN = 16.0  # the feed-forward keeps every base this far from tipping where the state
 # allows [N·m]: the closed form when it does, else the tensions closest to it that do (two LPs,
 # :func:`mcdpr_gym.model.statics.upright_tensions`); measured in docs/env.md
@@ -174,7 +178,8 @@ class MCDPRSim:
         rate = np.zeros(8) if self._prev_error is None else \
             (error - self._prev_error) / self.world.timestep
         self._prev_error = error
-        t = np.clip(t_ff + K_LENGTH * error + D_LENGTH * rate, robot.t_min, robot.t_max)
+        feedback = np.clip(K_LENGTH * error + D_LENGTH * rate, -FB_LIMIT, FB_LIMIT)
+        t = np.clip(t_ff + feedback, robot.t_min, robot.t_max)
         f = (t[:, None] * u).tolist()
         fb = (-t[:, None] * u).tolist()
         A, B = A.tolist(), B.tolist()
