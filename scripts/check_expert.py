@@ -2,7 +2,7 @@
 
 For each scenario seed: plan at reset (``expert="adaptive-rrt"``), then follow
 ``env.unwrapped.expert_action()`` until the episode ends. Reports the outcome, the episode's
-simulated time, and the tracking errors against the retimed plan: the worst base column and the
+simulated time, and the tracking errors against the plan (at its own timing): the worst base column and the
 end-effector [cm] (max and mean over the episode), next to the paper's CoppeliaSim figures
 (max 2.8 cm bases, 4.1 cm end-effector).
 
@@ -26,7 +26,7 @@ IDS = {"bullet": "mcdpr_gym/MCDPR-v0", "kinematic": "mcdpr_gym/MCDPRKinematic-v0
 
 def run(env_id: str, seed: int, planner: str, margins: dict | None = None) -> dict:
     """One expert episode; ``margins``: the expert's planning margins (``tip_margin`` [N·m],
-    ``wrench_slack`` [N]) where not its defaults for the backend."""
+    ``wrench_slack`` [N]) where not its defaults."""
     env = gym.make(env_id, expert=planner, expert_options=margins or {})
     t0 = time.perf_counter()
     env.reset(seed=seed, options={"scenario_seed": seed})
@@ -57,9 +57,9 @@ def main() -> None:
     ap.add_argument("--backend", choices=sorted(IDS), default="bullet")
     ap.add_argument("--planner", default="adaptive-rrt")
     ap.add_argument("--tip-margin", type=float, default=None,
-                    help="expert's tipping margin [N·m] (default: 15 in PyBullet, 0 kinematic)")
+                    help="expert's tipping margin [N·m] (default: the preset's, 17)")
     ap.add_argument("--wrench-slack", type=float, default=None,
-                    help="expert's wrench slack [N] (default: 6 in PyBullet, 3 kinematic)")
+                    help="expert's wrench slack [N] (default: 6)")
     args = ap.parse_args()
     margins = {k: v for k, v in (("tip_margin", args.tip_margin),
                                  ("wrench_slack", args.wrench_slack)) if v is not None}
