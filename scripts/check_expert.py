@@ -2,9 +2,9 @@
 
 For each scenario seed: plan at reset (``expert="adaptive-rrt"``), then follow
 ``env.unwrapped.expert_action()`` until the episode ends. Reports the outcome, the episode's
-simulated time, and the tracking errors against the plan (at its own timing): the worst base column and the
-end-effector [cm] (max and mean over the episode), next to the paper's CoppeliaSim figures
-(max 2.8 cm bases, 4.1 cm end-effector).
+simulated time, and the tracking errors against the plan (at its own timing): the worst base
+column and the end-effector [cm] (max and mean over the episode), next to the paper's
+CoppeliaSim figures (max 2.8 cm bases, 4.1 cm end-effector).
 
     python scripts/check_expert.py --seeds 0-9 --backend bullet
 """
