@@ -20,8 +20,15 @@ from typing import Any
 
 import numpy as np
 
+from mcdpr_gym.config import PARAM_FIELDS, Preset, get_preset
 from mcdpr_gym.io import read_json, write_json_atomic
-from mcdpr_gym.scenario import Scenario
+from mcdpr_gym.scenario import (
+    MAX_ABS,
+    Scenario,
+    only_numbers,
+    scenario_problems,
+    state_problems,
+)
 
 SCHEMA = "mcdpr-plan/1"
 
@@ -32,6 +39,7 @@ TRAJECTORY_SHAPES: dict[str, tuple[int, ...]] = {
     "t": (), "bases": (4, 3), "ee": (3,), "wheel_speeds": (4, 2),
 }
 TRAJECTORY_REQUIRED = ("t", "bases", "ee")
+MAX_DURATION_S = 3600.0  # longest plan a file may hold [s] (docs/model.md, "Limits")
 
 
 def _block(name: str, data: Any, shapes: dict[str, tuple[int, ...]],
@@ -65,6 +73,31 @@ def _block(name: str, data: Any, shapes: dict[str, tuple[int, ...]],
     if "t" in out and len(out["t"]) > 1 and not np.all(np.diff(out["t"]) > 0):
         raise ValueError(f"{name}.t: expected strictly increasing times")
     return out
+
+
+def _file_numbers(name: str, data: Any, shapes: dict[str, tuple[int, ...]]) -> None:
+    """The checks of a block read from a file, before it becomes arrays: JSON numbers only (no
+    strings, booleans or null), finite, within ±``MAX_ABS``, and at most ``MAX_DURATION_S``
+    long; ``ValueError`` naming the field otherwise."""
+    if not isinstance(data, dict):
+        raise ValueError(f"{name}: expected an object")
+    for key, value in data.items():
+        if key not in shapes:
+            continue  # _block names the unknown fields
+        if not only_numbers(value, len(shapes[key]) + 1):
+            raise ValueError(f"{name}.{key}: expected numbers (not strings, booleans or null)")
+        try:
+            arr = np.array(value, dtype=float)
+        except (TypeError, ValueError, OverflowError):
+            raise ValueError(f"{name}.{key}: expected numbers of row shape "
+                             f"{shapes[key]}") from None
+        if not np.all(np.isfinite(arr)):
+            raise ValueError(f"{name}.{key}: expected finite numbers")
+        if arr.size and np.max(np.abs(arr)) > MAX_ABS:
+            raise ValueError(f"{name}.{key}: expected numbers within ±{MAX_ABS:g}")
+        if key == "t" and arr.ndim == 1 and len(arr) > 1 and arr[-1] - arr[0] > MAX_DURATION_S:
+            raise ValueError(f"{name}.t: spans {arr[-1] - arr[0]:g} s, at most "
+                             f"{MAX_DURATION_S:g} s allowed")
 
 
 def _empty(shapes: dict[str, tuple[int, ...]], keys: tuple[str, ...]) -> dict[str, np.ndarray]:
@@ -137,33 +170,143 @@ class Plan:
 
     @classmethod
     def from_dict(cls, doc: Any) -> Plan:
-        """Parse a ``mcdpr-plan/1`` document; ``ValueError`` naming the field otherwise."""
-        if not isinstance(doc, dict):
-            raise ValueError("plan: expected a JSON object")
-        if doc.get("schema") != SCHEMA:
-            raise ValueError(f"schema = {doc.get('schema')!r}: expected {SCHEMA!r}")
-        missing = [k for k in ("planner", "success", "scenario", "params", "waypoints",
-                               "trajectory") if k not in doc]
-        if missing:
-            raise ValueError(f"plan: missing field(s) {', '.join(missing)}")
-        if not isinstance(doc["params"], dict):
-            raise ValueError("params: expected an object")
-        stats = doc.get("stats") or {}
-        timing = {}
-        if stats.get("planning_time_s") is not None:
-            timing["planning_time_s"] = float(stats["planning_time_s"])
-        stats = {k: v for k, v in stats.items() if k != "planning_time_s"}
-        scenario = Scenario.from_dict({**doc["scenario"], "seed": doc.get("seed")})
-        return cls(planner=str(doc["planner"]), scenario=scenario, params=doc["params"],
-                   success=bool(doc["success"]), message=str(doc.get("message", "")),
-                   seed=doc.get("seed"), waypoints=doc["waypoints"],
-                   trajectory=doc["trajectory"], stats=stats, timing=timing)
+        """Parse a ``mcdpr-plan/1`` document; ``ValueError`` naming the field otherwise.
+
+        Checks the types of every field (``success`` a boolean, ``planner`` a string, ...), the
+        numbers of the waypoints and the trajectory (finite, within ±``MAX_ABS``, at most
+        ``MAX_DURATION_S`` long), the scenario block as a scenario (its arrays; obstacles of
+        positive size in an ordered arena) and ``params`` against the preset. Whether the plan
+        satisfies the constraints is :func:`plan_problems`' question.
+        """
+        _check_fields(doc)
+        stats, timing = _stats(doc.get("stats"))
+        seed, message = doc.get("seed"), doc.get("message", "")
+        if not isinstance(doc["scenario"], dict):
+            raise ValueError("scenario: expected an object")
+        scenario = Scenario.from_dict({**doc["scenario"], "seed": seed})
+        _check_scene(scenario)
+        plan_params(scenario, doc["params"])
+        _file_numbers("waypoints", doc["waypoints"], WAYPOINT_SHAPES)
+        _file_numbers("trajectory", doc["trajectory"], TRAJECTORY_SHAPES)
+        return cls(planner=doc["planner"], scenario=scenario, params=doc["params"],
+                   success=doc["success"], message=message, seed=seed,
+                   waypoints=doc["waypoints"], trajectory=doc["trajectory"], stats=stats,
+                   timing=timing)
 
 
-def read_plan(path: str | os.PathLike[str]) -> Plan:
-    """Read a plan file; every problem raises ``ValueError`` prefixed with the file name."""
+def _check_fields(doc: Any) -> None:
+    """The top level of a plan document: an object of the known fields, each of its type."""
+    if not isinstance(doc, dict):
+        raise ValueError("plan: expected a JSON object")
+    if doc.get("schema") != SCHEMA:
+        raise ValueError(f"schema = {doc.get('schema')!r}: expected {SCHEMA!r}")
+    missing = [k for k in ("planner", "success", "scenario", "params", "waypoints",
+                           "trajectory") if k not in doc]
+    if missing:
+        raise ValueError(f"plan: missing field(s) {', '.join(missing)}")
+    known = {"schema", "planner", "seed", "success", "message", "scenario", "params",
+             "waypoints", "trajectory", "stats"}
+    unknown = sorted(set(doc) - known)
+    if unknown:
+        raise ValueError(f"plan: unknown field(s) {', '.join(unknown)}")
+    if not isinstance(doc["planner"], str):
+        raise ValueError(f"planner = {doc['planner']!r}: expected a planner name")
+    if not isinstance(doc["success"], bool):
+        raise ValueError(f"success = {doc['success']!r}: expected true or false")
+    message = doc.get("message", "")
+    if not isinstance(message, str):
+        raise ValueError(f"message = {message!r}: expected a string")
+    seed = doc.get("seed")
+    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int)
+                             or not 0 <= seed < 2**64):
+        raise ValueError(f"seed = {seed!r}: expected a non-negative integer or null")
+    if not isinstance(doc["params"], dict):
+        raise ValueError("params: expected an object")
+    for key, value in doc["params"].items():
+        if key in PARAM_FIELDS and not only_numbers(value, 2):
+            raise ValueError(f"params.{key}: expected a number or a list of numbers "
+                             "(not strings or booleans)")
+
+
+def _stats(stats: Any) -> tuple[dict[str, Any], dict[str, float]]:
+    """The ``stats`` object of a plan document, and its ``planning_time_s`` as the timing."""
+    if stats is None:
+        stats = {}
+    if not isinstance(stats, dict):
+        raise ValueError("stats: expected an object")
+    timing: dict[str, float] = {}
+    spent = stats.get("planning_time_s")
+    if spent is not None:
+        if not (only_numbers(spent, 0) and np.isfinite(spent) and spent >= 0):
+            raise ValueError(f"stats.planning_time_s = {spent!r}: expected a non-negative "
+                             "number or null")
+        timing["planning_time_s"] = float(spent)
+    return {k: v for k, v in stats.items() if k != "planning_time_s"}, timing
+
+
+def _check_scene(scn: Scenario) -> None:
+    """What a plot or a simulation cannot draw: obstacles of non-positive size, an arena whose
+    corners are out of order (``ValueError`` naming the field)."""
+    xmin, ymin, xmax, ymax = scn.arena
+    if not (xmin < xmax and ymin < ymax):
+        raise ValueError(f"scenario.arena = {scn.arena.tolist()}: expected xmin < xmax and "
+                         "ymin < ymax")
+    for q, (_, _, r, h) in enumerate(scn.obstacles):
+        if r <= 0 or h <= 0:
+            raise ValueError(f"scenario.obstacles[{q}]: radius and height must be > 0, got "
+                             f"r = {r:g}, h = {h:g}")
+
+
+def plan_params(scenario: Scenario, params: dict[str, Any]) -> Preset:
+    """The preset of a plan: its scenario's preset with the plan's ``params`` applied (keys that
+    are not parameters ignored); ``ValueError`` naming the parameter otherwise."""
+    known = {k: v for k, v in params.items() if k in PARAM_FIELDS}
+    try:
+        return get_preset(scenario.preset).with_params(known)
+    except (TypeError, ValueError) as exc:
+        text = str(exc)
+        raise ValueError(text if text.startswith("params") else f"params: {text}") from None
+
+
+def plan_problems(plan: Plan, trajectory: bool | None = None) -> list[str]:
+    """Everything that breaks a constraint in ``plan``, as messages (empty when it is valid):
+    the scenario as a scenario file is checked (:func:`mcdpr_gym.scenario.scenario_problems`),
+    every waypoint (eq. 2, 3, 5–7 and the arena) and, for a successful plan (or with
+    ``trajectory=True``), the bases of every trajectory sample (eq. 2, 3 and the arena; the
+    rest is the planner's dense re-check, with the inertial loads). Eq. 4 is not checked.
+    """
+    preset = plan_params(plan.scenario, plan.params)
+    out = scenario_problems(plan.scenario, preset)
+    if out:
+        return [f"scenario: {p}" for p in out]
+    wp = plan.waypoints
+    for k in range(len(wp["t"])):
+        out += state_problems(f"waypoints[{k}]", wp["bases"][k], wp["ee"][k], plan.scenario,
+                              preset)
+        if out:
+            return out
+    if plan.success if trajectory is None else trajectory:
+        tr = plan.trajectory
+        for k in range(len(tr["t"])):
+            out += state_problems(f"trajectory[{k}]", tr["bases"][k], None, plan.scenario,
+                                  preset)
+            if out:
+                return out
+    return out
+
+
+def read_plan(path: str | os.PathLike[str], verify: bool = False) -> Plan:
+    """Read a plan file (checked as in :meth:`Plan.from_dict`; with ``verify``, also against
+    the constraints, :func:`plan_problems`); every problem raises ``ValueError`` prefixed with
+    the file name."""
     doc = read_json(path)
     try:
-        return Plan.from_dict(doc)
+        plan = Plan.from_dict(doc)
+        if verify:
+            problems = plan_problems(plan)
+            if problems:
+                more = f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""
+                raise ValueError(problems[0] + more)
     except ValueError as exc:
         raise ValueError(f"{path}: {exc}") from None
+    return plan

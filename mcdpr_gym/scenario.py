@@ -277,9 +277,11 @@ def _obstacle_problems(scn: Scenario) -> list[str]:
     return out
 
 
-def _state_problems(label: str, bases: np.ndarray, ee: np.ndarray | None, scn: Scenario,
-                    preset: Preset) -> list[str]:
-    """Problems of one state, each naming the base / cable / obstacle and the constraint."""
+def state_problems(label: str, bases: np.ndarray, ee: np.ndarray | None, scn: Scenario,
+                   preset: Preset) -> list[str]:
+    """Problems of one state (base poses ``(4, 3)``, end-effector ``(3,)`` or None for the
+    bases only), each starting with ``label`` and naming the base / cable / obstacle and the
+    constraint."""
     P = ee if ee is not None else np.mean(bases[:, :2], axis=0).tolist() + [1.0]
     m = state_margins(bases, np.asarray(P, dtype=float), preset.robot, preset.constraints,
                       scn.obstacles, scn.arena, with_wrench=ee is not None)
@@ -320,10 +322,10 @@ def scenario_problems(scn: Scenario, preset: Preset | None = None) -> list[str]:
     out = _obstacle_problems(scn)
     if out:
         return out
-    out += _state_problems("start", scn.bases_start, scn.ee_start, scn, preset)
+    out += state_problems("start", scn.bases_start, scn.ee_start, scn, preset)
     goal_heading = headings_towards(scn.bases_start[:, :2], scn.bases_goal)
     goal = np.column_stack([scn.bases_goal, goal_heading])
-    out += _state_problems("goal", goal, scn.ee_goal, scn, preset)
+    out += state_problems("goal", goal, scn.ee_goal, scn, preset)
     return out
 
 

@@ -171,16 +171,20 @@ def cmd_plan(args: argparse.Namespace) -> int:
 # -- mcdpr plot ---------------------------------------------------------------------------
 
 def cmd_plot(args: argparse.Namespace) -> int:
-    """Write the figures of a plan file as PNG files into --out and print their paths."""
+    """Write the figures of a plan file as PNG files into --out and print their paths. The plan
+    is checked against the constraints first (``--no-verify``: not)."""
+    from mcdpr_gym.plan import read_plan
+
     try:
-        from planners.plot import plot_plan_file
+        from planners.plot import plot_plan
     except ModuleNotFoundError as exc:
         if exc.name and exc.name.split(".")[0] in ("matplotlib", "mpl_toolkits"):
             raise ValueError("plot: matplotlib is not installed; "
                              "pip install 'mcdpr-gym[plot]'") from None
         raise
     check_writable_dir(args.out, "--out")
-    for path in plot_plan_file(args.plan, args.out, waypoint=args.waypoint):
+    plan = read_plan(args.plan, verify=not args.no_verify)
+    for path in plot_plan(plan, args.out, waypoint=args.waypoint):
         print(path)
     return 0
 
@@ -336,6 +340,9 @@ def _add_plot(sub: Any) -> None:
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
     p.add_argument("--waypoint", type=int, default=None, metavar="K",
                    help="waypoint of the γ map (default: the middle one)")
+    p.add_argument("--no-verify", action="store_true",
+                   help="do not check the plan against the constraints (the file's types and "
+                   "numbers are checked still): to look at a broken plan")
     p.set_defaults(func=cmd_plot)
 
 
@@ -402,11 +409,12 @@ def _add_arena(sub: Any) -> None:
 # -- mcdpr replay -------------------------------------------------------------------------
 
 def cmd_replay(args: argparse.Namespace) -> int:
-    """Replay a plan in the env, print the tracking errors (exit 1 if the goal is not reached)."""
+    """Replay a plan in the env, print the tracking errors (exit 1 if the goal is not reached).
+    The plan is checked against the constraints first (``--no-verify``: not)."""
     from mcdpr_gym.plan import read_plan
     from planners.replay import replay_plan
 
-    plan = read_plan(args.plan)
+    plan = read_plan(args.plan, verify=not args.no_verify)
     if args.video:
         check_output_file(args.video, "--video")
     res = replay_plan(plan, backend=args.backend, video=args.video, every=args.every,
@@ -439,6 +447,9 @@ def _add_replay(sub: Any) -> None:
     p.add_argument("--width", type=int, default=320, help="video width [px]")
     p.add_argument("--height", type=int, default=240, help="video height [px]")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--no-verify", action="store_true",
+                   help="do not check the plan against the constraints (the file's types and "
+                   "numbers are checked still): to look at a broken plan")
     p.set_defaults(func=cmd_replay)
 
 

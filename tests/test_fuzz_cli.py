@@ -175,7 +175,9 @@ def test_a_thousand_mutated_files_exit_0_1_or_2_and_write_only_the_temp_folder(
             path = root / f"m{k}.json"
             path.write_bytes(_mutate(rng, doc, other))
             if is_plan and k // 2 < N_PLOTS:
-                argv = ["plot", str(path), "--out", str(root / f"fig{k}")]
+                # --no-verify: the fuzz's plan cuts through obstacles; the types and numbers
+                # are checked still, and the figures drawn
+                argv = ["plot", str(path), "--out", str(root / f"fig{k}"), "--no-verify"]
             else:
                 argv = ["scenario", "--check", str(path)]
             try:
