@@ -7,6 +7,7 @@ import argparse
 import importlib
 from typing import Any
 
+from mcdpr_gym.cli import user_input
 from planners.cli import (
     add_execution_args,
     check_execution_args,
@@ -37,18 +38,20 @@ def _need_learn_extra(*modules: str) -> None:
 
 def cmd_demos(args: argparse.Namespace) -> int:
     """Collect expert demonstrations into a Minari dataset."""
-    seeds = _check_episodes(args)
-    if "/" not in args.out or "-v" not in args.out.rsplit("/", 1)[-1]:
-        raise ValueError(f"--out {args.out!r}: expected a Minari dataset id with a version, "
-                         "e.g. mcdpr/paper/expert-v0")
-    check_execution_args(args)
-    _need_learn_extra("minari", "h5py")
-    from agents.demos import collect_demos, default_work_dir
+    with user_input():
+        seeds = _check_episodes(args)
+        if "/" not in args.out or "-v" not in args.out.rsplit("/", 1)[-1]:
+            raise ValueError(f"--out {args.out!r}: expected a Minari dataset id with a "
+                             "version, e.g. mcdpr/paper/expert-v0")
+        check_execution_args(args)
+        _need_learn_extra("minari", "h5py")
+        from agents.demos import collect_demos, default_work_dir
 
-    work = check_writable_dir(args.work or str(default_work_dir(args.out)), "--work")
-    st = collect_demos(args.out, seeds, env_id=args.env, planner=args.planner,
-                       expert_options={"time_limit": args.time_limit}, progress=not args.quiet,
-                       work_dir=work, **execution_kwargs(args))
+        work = check_writable_dir(args.work or str(default_work_dir(args.out)), "--work")
+        # collect_demos checks the dataset id, the env and the planner before it runs
+        st = collect_demos(args.out, seeds, env_id=args.env, planner=args.planner,
+                           expert_options={"time_limit": args.time_limit},
+                           progress=not args.quiet, work_dir=work, **execution_kwargs(args))
     print(f"mcdpr demos: wrote dataset {st.dataset_id}: {st.episodes} episodes, {st.steps} steps; "
           f"planner found a plan in {st.expert_successes}, goal reached in {st.goal_reached}")
     for seed, error in st.errors.items():
@@ -69,16 +72,17 @@ def _key_value(text: str) -> tuple[str, Any]:
 
 def cmd_train(args: argparse.Namespace) -> int:
     """Train an SB3 agent; print the run folder."""
-    _need_learn_extra()
-    from agents.train import TrainConfig, load_hyperparams, train
+    with user_input():
+        _need_learn_extra()
+        from agents.train import TrainConfig, load_hyperparams, train
 
-    load_hyperparams(args.algo, args.env)  # bad --algo / --env: exit 2 before anything starts
-    overrides = dict(_key_value(text) for text in args.hp)
-    cfg = TrainConfig(algo=args.algo, env_id=args.env, steps=args.steps, seed=args.seed,
-                      eval_freq=args.eval_freq, eval_episodes=args.eval_episodes,
-                      checkpoint_freq=args.checkpoint_freq,
-                      max_episode_steps=args.max_episode_steps, runs_dir=args.runs_dir,
-                      progress_bar=not args.quiet, init=args.init, overrides=overrides)
+        load_hyperparams(args.algo, args.env)  # bad --algo / --env: exit 2 before any work
+        overrides = dict(_key_value(text) for text in args.hp)
+        cfg = TrainConfig(algo=args.algo, env_id=args.env, steps=args.steps, seed=args.seed,
+                          eval_freq=args.eval_freq, eval_episodes=args.eval_episodes,
+                          checkpoint_freq=args.checkpoint_freq,
+                          max_episode_steps=args.max_episode_steps, runs_dir=args.runs_dir,
+                          progress_bar=not args.quiet, init=args.init, overrides=overrides)
     out = train(cfg)
     print(f"mcdpr train: {args.algo} on {args.env} for {args.steps} steps; run folder {out}")
     print(f"  model {out / 'model.zip'}; TensorBoard: tensorboard --logdir {out / 'tb'}")
@@ -87,17 +91,18 @@ def cmd_train(args: argparse.Namespace) -> int:
 
 def cmd_bc(args: argparse.Namespace) -> int:
     """Behaviour cloning from a Minari dataset into an SB3 policy."""
-    _need_learn_extra()
-    import gymnasium as gym
+    with user_input():
+        _need_learn_extra()
+        import gymnasium as gym
 
-    import mcdpr_gym  # noqa: F401
-    from agents.bc import load_demos, save_bc, train_bc
+        import mcdpr_gym  # noqa: F401
+        from agents.bc import load_demos, save_bc, train_bc
 
-    if args.epochs < 1:
-        raise ValueError(f"--epochs = {args.epochs}: expected an integer >= 1")
-    obs, actions = load_demos(args.dataset)
-    res = train_bc(obs, actions, gym.make(args.env), algo=args.algo, epochs=args.epochs,
-                   seed=args.seed)
+        if args.epochs < 1:
+            raise ValueError(f"--epochs = {args.epochs}: expected an integer >= 1")
+        obs, actions = load_demos(args.dataset)
+        env = gym.make(args.env)
+    res = train_bc(obs, actions, env, algo=args.algo, epochs=args.epochs, seed=args.seed)
     path = save_bc(res, args.out)
     print(f"mcdpr bc: {len(obs)} expert steps, loss {res.losses[0]:.4f} -> {res.losses[-1]:.4f} "
           f"over {args.epochs} epochs; wrote {path}")
@@ -112,12 +117,13 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
     from agents import benchmark as bm
     from mcdpr_gym.io import write_text_atomic
 
-    seeds = list(_check_episodes(args))
-    agents = bm.parse_agents(args.agents)
-    check_execution_args(args)
-    if any(a.kind in bm.SB3_KINDS for a in agents):
-        _need_learn_extra()
-    out = check_writable_dir(args.out, "--out")
+    with user_input():
+        seeds = list(_check_episodes(args))
+        agents = bm.parse_agents(args.agents)
+        check_execution_args(args)
+        if any(a.kind in bm.SB3_KINDS for a in agents):
+            _need_learn_extra()
+        out = check_writable_dir(args.out, "--out")
     rows = bm.run_benchmark(agents, seeds, args.env, progress=not args.quiet,
                             max_steps=args.max_episode_steps, journal=out / "episodes.jsonl",
                             **execution_kwargs(args))

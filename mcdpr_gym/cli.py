@@ -4,15 +4,19 @@ Each layer contributes its sub-commands through an ``add_commands(subparsers)`` 
 own ``cli`` module (``mcdpr_gym.cli``, then ``planners.cli`` and ``agents.cli`` when installed);
 this module only discovers them by name, so the model never imports the planners.
 
-Errors in user input (``ValueError``) exit with code 2 and one line on stderr, no traceback.
+Errors in user input (:class:`UserError`) exit with code 2 and one line on stderr, no
+traceback. A command checks its input inside :func:`user_input`, which makes every
+``ValueError`` raised there (a flag, a file, a preset) a :class:`UserError`; a ``ValueError``
+from the work that follows is a bug and shows as one (a traceback, exit 1).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import sys
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from typing import Any, NoReturn
 
 import numpy as np
@@ -27,12 +31,24 @@ PARAM_UNITS = {
     "grid_step": "m", "tip_margin": "N·m", "clearance": "m", "wheel_radius": "m",
     "max_base_speed": "m/s", "max_base_accel": "m/s²", "max_turn_rate": "rad/s",
     "max_turn_accel": "rad/s²", "max_wheel_speed": "rad/s", "max_ee_speed": "m/s",
-    "max_ee_accel": "m/s²", "max_cable_speed": "m/s",
+    "max_ee_accel": "m/s²", "max_cable_speed": "m/s", "max_wheel_accel": "rad/s²",
 }
 
 
 class UserError(ValueError):
     """A problem with what the user typed or gave (exit code 2)."""
+
+
+@contextlib.contextmanager
+def user_input() -> Iterator[None]:
+    """Checks of the user's input: a ``ValueError`` raised in the block becomes a
+    :class:`UserError` (exit 2, one line)."""
+    try:
+        yield
+    except UserError:
+        raise
+    except ValueError as exc:
+        raise UserError(str(exc)) from None
 
 
 class _Parser(argparse.ArgumentParser):
@@ -56,7 +72,9 @@ def cmd_info(args: argparse.Namespace) -> int:
     from mcdpr_gym.model.statics import tension_distribution
     from mcdpr_gym.scenario import scenario_from_seed
 
-    preset = get_preset(args.preset)
+    with user_input():
+        preset = get_preset(args.preset)
+        scn = scenario_from_seed(args.seed, preset)
     print(f"mcdpr-gym preset '{preset.name}': 4 differential-drive bases, 8 cables, "
           "translational end-effector")
     print("\nparameters (docs/model.md explains each):")
@@ -64,7 +82,6 @@ def cmd_info(args: argparse.Namespace) -> int:
         if key == "ee_anchors":
             value = f"cube corners, ±{preset.robot.ee_size / 2:g}"
         print(f"  {key:<14} {_fmt(value):<34} [{PARAM_UNITS[key]}]")
-    scn = scenario_from_seed(args.seed, preset)
     print(f"\nscenario (seed {args.seed}): arena {_fmt(scn.arena.tolist())} m, "
           f"{len(scn.obstacles)} obstacles, target obstacle {scn.target_obstacle}")
     for q, ob in enumerate(scn.obstacles):
@@ -97,14 +114,15 @@ def cmd_scenario(args: argparse.Namespace) -> int:
     from mcdpr_gym.io import check_output_file
     from mcdpr_gym.scenario import load_scenario, save_scenario, scenario_from_seed
 
-    if args.check:
-        scn = load_scenario(args.check)
-        print(f"{args.check}: valid scenario ({len(scn.obstacles)} obstacles)")
-        return 0
-    if not args.out:
-        raise UserError("scenario: give --out FILE to write a scenario, or --check FILE")
-    check_output_file(args.out, "--out")
-    scn = scenario_from_seed(args.seed, args.preset)
+    with user_input():
+        if args.check:
+            scn = load_scenario(args.check)
+            print(f"{args.check}: valid scenario ({len(scn.obstacles)} obstacles)")
+            return 0
+        if not args.out:
+            raise UserError("scenario: give --out FILE to write a scenario, or --check FILE")
+        check_output_file(args.out, "--out")
+        scn = scenario_from_seed(args.seed, args.preset)
     save_scenario(args.out, scn)
     print(f"wrote {args.out} (preset {args.preset}, seed {args.seed})")
     return 0
@@ -153,7 +171,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     try:
         return int(args.func(args))
-    except ValueError as exc:  # bad user input: one line, no traceback
+    except UserError as exc:  # bad user input: one line, no traceback
         print(f"mcdpr {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
@@ -161,5 +179,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
 
 
-if __name__ == "__main__":
-    sys.exit(main())
+if __name__ == "__main__":  # python -m: the module's own classes, not this copy's (UserError)
+    from mcdpr_gym.cli import main as _main
+
+    sys.exit(_main())

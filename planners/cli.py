@@ -1,8 +1,10 @@
 """The planner layer's commands for ``mcdpr`` (found by :mod:`mcdpr_gym.cli`): ``plan``,
 ``plot`` and ``batch``.
 
-Exit codes: 0 success, 1 no plan found (``plan``; the file is still written), 2 bad input (every
-``ValueError`` becomes one line on stderr in :func:`mcdpr_gym.cli.main`). The planner, matplotlib
+Exit codes: 0 success, 1 no plan found (``plan``; the file is still written), 2 bad input (a
+:class:`~mcdpr_gym.cli.UserError`, one line on stderr in :func:`mcdpr_gym.cli.main`: every
+``ValueError`` of the checks a command runs in :func:`~mcdpr_gym.cli.user_input` before its
+work). The planner, matplotlib
 and tqdm are imported inside the command functions, so ``mcdpr --help`` stays fast.
 Times in seconds, lengths in metres.
 """
@@ -10,12 +12,14 @@ Times in seconds, lengths in metres.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import sys
 import time
 from pathlib import Path
 from typing import Any
 
+from mcdpr_gym.cli import UserError, user_input
 from mcdpr_gym.io import check_output_file, check_writable_dir, write_text_atomic
 
 DEFAULT_PLANNER = "adaptive-rrt"
@@ -28,23 +32,23 @@ MAX_ITERATIONS_HELP = ("work budget: RRT iterations per plan, besides the time l
 # -- checks of user input -----------------------------------------------------------------
 
 def check_time_limit(value: float) -> float:
-    """``value`` [s] if it is a positive finite number; ``ValueError`` otherwise."""
+    """``value`` [s] if it is a positive finite number; ``UserError`` otherwise."""
     if not (math.isfinite(value) and value > 0):
-        raise ValueError(f"--time-limit = {value:g}: expected a positive number of seconds")
+        raise UserError(f"--time-limit = {value:g}: expected a positive number of seconds")
     return float(value)
 
 
 def check_max_iterations(value: int | None) -> int | None:
-    """``value`` (RRT iterations) if it is None or an integer ≥ 1; ``ValueError`` otherwise."""
+    """``value`` (RRT iterations) if it is None or an integer ≥ 1; ``UserError`` otherwise."""
     if value is not None and value < 1:
-        raise ValueError(f"--max-iterations = {value}: expected an integer ≥ 1")
+        raise UserError(f"--max-iterations = {value}: expected an integer ≥ 1")
     return value
 
 
 def check_margin(value: float | None, flag: str, hi: float) -> float | None:
-    """``value`` if it is None or a number in [0, hi]; ``ValueError`` naming ``flag``."""
+    """``value`` if it is None or a number in [0, hi]; ``UserError`` naming ``flag``."""
     if value is not None and not (math.isfinite(value) and 0.0 <= value <= hi):
-        raise ValueError(f"{flag} = {value:g}: expected a number in [0, {hi:g}]")
+        raise UserError(f"{flag} = {value:g}: expected a number in [0, {hi:g}]")
     return value
 
 
@@ -65,9 +69,9 @@ def check_margin_args(args: argparse.Namespace) -> tuple[float | None, float | N
 
 
 def check_seed(value: int, flag: str = "--seed") -> int:
-    """``value`` if it is a non-negative integer; ``ValueError`` otherwise."""
+    """``value`` if it is a non-negative integer; ``UserError`` otherwise."""
     if value < 0:
-        raise ValueError(f"{flag} = {value}: expected a non-negative integer")
+        raise UserError(f"{flag} = {value}: expected a non-negative integer")
     return int(value)
 
 
@@ -84,10 +88,19 @@ def known_planners() -> dict[str, Any]:
     return PLANNERS
 
 
+def check_planner_extra(name: str) -> None:
+    """``UserError`` naming the extra when planner ``name`` needs a package that is not
+    installed (OMPL, CasADi): refused before any run, rather than failing every run."""
+    requires = known_planners()[name].requires
+    if requires is not None:
+        with user_input():
+            requires()
+
+
 def check_planner(name: str, known: dict[str, Any]) -> str:
-    """``name`` if it is a known planner; ``ValueError`` listing the known names otherwise."""
+    """``name`` if it is a known planner; ``UserError`` listing the known names otherwise."""
     if name not in known:
-        raise ValueError(f"planner {name!r}: unknown; expected one of {', '.join(known)}")
+        raise UserError(f"planner {name!r}: unknown; expected one of {', '.join(known)}")
     return name
 
 
@@ -105,7 +118,7 @@ def _fmt(value: Any, fmt: str, unit: str = "") -> str:
 
 # -- mcdpr plan ---------------------------------------------------------------------------
 
-def _problem(args: argparse.Namespace) -> Any:
+def _problem(args: argparse.Namespace) -> Any:  # in user_input
     """The scenario to plan: the file of ``--scenario`` (validated) or the seed's scenario."""
     from mcdpr_gym.scenario import load_scenario, scenario_from_seed
 
@@ -113,7 +126,7 @@ def _problem(args: argparse.Namespace) -> Any:
         return scenario_from_seed(args.seed, args.preset or "paper")
     scn = load_scenario(args.scenario)
     if args.preset is not None and args.preset != scn.preset:
-        raise ValueError(f"{args.scenario}: the scenario uses preset {scn.preset!r}, "
+        raise UserError(f"{args.scenario}: the scenario uses preset {scn.preset!r}, "
                          f"not --preset {args.preset!r}")
     return scn
 
@@ -143,20 +156,23 @@ def cmd_plan(args: argparse.Namespace) -> int:
             print(f"{name:<16} {text}")
         return 0
     if not args.out:
-        raise ValueError("plan: give --out PLAN.json (or --list-planners)")
+        raise UserError("plan: give --out PLAN.json (or --list-planners)")
     from planners.collaborative import PlanOptions, plan_scenario
 
-    check_planner(args.planner, known_planners())
-    time_limit = check_time_limit(args.time_limit)
-    seed = check_seed(args.seed)
-    check_output_file(args.out, "--out")  # before the planning budget is spent
-    scenario = _problem(args)
+    with user_input():  # everything before the planning budget is spent
+        check_planner(args.planner, known_planners())
+        check_planner_extra(args.planner)
+        time_limit = check_time_limit(args.time_limit)
+        seed = check_seed(args.seed)
+        check_output_file(args.out, "--out")
+        scenario = _problem(args)
+        tip_margin, clearance = check_margin_args(args)
+        max_iterations = check_max_iterations(args.max_iterations)
     t0 = time.perf_counter()
-    tip_margin, clearance = check_margin_args(args)
     plan = plan_scenario(scenario, args.planner, seed=seed, time_limit=time_limit,
                          options=PlanOptions(ee_mode=args.ee_mode, tip_margin=tip_margin,
                                              clearance=clearance),
-                         max_iterations=check_max_iterations(args.max_iterations))
+                         max_iterations=max_iterations)
     wall_s = time.perf_counter() - t0
     plan.write(args.out, record_time=args.record_time)
     print(f"mcdpr plan: {'plan found' if plan.success else 'no plan found'}")
@@ -176,14 +192,19 @@ def cmd_plot(args: argparse.Namespace) -> int:
     from mcdpr_gym.plan import read_plan
 
     try:
-        from planners.plot import plot_plan
+        from planners.plot import check_waypoint, plot_plan
     except ModuleNotFoundError as exc:
         if exc.name and exc.name.split(".")[0] in ("matplotlib", "mpl_toolkits"):
-            raise ValueError("plot: matplotlib is not installed; "
-                             "pip install 'mcdpr-gym[plot]'") from None
+            raise UserError("plot: matplotlib is not installed; "
+                            "pip install 'mcdpr-gym[plot]'") from None
         raise
-    check_writable_dir(args.out, "--out")
-    plan = read_plan(args.plan, verify=not args.no_verify)
+    with user_input():
+        check_writable_dir(args.out, "--out")
+        plan = read_plan(args.plan, verify=not args.no_verify)
+        try:
+            check_waypoint(plan, args.waypoint)
+        except ValueError as exc:
+            raise ValueError(f"--waypoint: {exc}") from None
     for path in plot_plan(plan, args.out, waypoint=args.waypoint):
         print(path)
     return 0
@@ -195,12 +216,12 @@ def parse_planner_list(text: str, known: dict[str, Any]) -> list[str]:
     """``a,b,…`` → the names, checked: known, at least one, no repeats."""
     names = [p.strip() for p in text.split(",") if p.strip()]
     if not names:
-        raise ValueError("--planners: expected a comma-separated list of planner names")
+        raise UserError("--planners: expected a comma-separated list of planner names")
     for name in names:
         check_planner(name, known)
     repeated = sorted({n for n in names if names.count(n) > 1})
     if repeated:
-        raise ValueError(f"--planners: {', '.join(repeated)} given more than once")
+        raise UserError(f"--planners: {', '.join(repeated)} given more than once")
     return names
 
 
@@ -252,7 +273,7 @@ def _check_batch_args(args: argparse.Namespace) -> list[str]:
     from mcdpr_gym.config import get_preset
 
     if args.runs < 1:
-        raise ValueError(f"--runs = {args.runs}: expected an integer ≥ 1")
+        raise UserError(f"--runs = {args.runs}: expected an integer ≥ 1")
     check_execution_args(args)
     check_seed(args.first_seed, "--first-seed")
     check_time_limit(args.time_limit)
@@ -260,6 +281,8 @@ def _check_batch_args(args: argparse.Namespace) -> list[str]:
     check_margin_args(args)
     get_preset(args.preset)
     names = parse_planner_list(args.planners, known_planners())
+    for name in names:
+        check_planner_extra(name)
     check_writable_dir(args.out, "--out")
     if args.arena_db:
         check_output_file(args.arena_db, "--arena-db")
@@ -273,16 +296,21 @@ def cmd_batch(args: argparse.Namespace) -> int:
     """Run every planner on the same N seeded scenarios; write runs.csv and table.md. Every
     finished run is recorded in ``--out/runs.jsonl`` at once; the same command run again skips
     the runs recorded there (resume after an interruption)."""
+    from mcdpr_gym.execution import backend_session
     from planners import batch
 
-    planners = _check_batch_args(args)
+    with user_input():
+        planners = _check_batch_args(args)
     seeds = range(args.first_seed, args.first_seed + args.runs)
     # seed-major: a batch stopped early still has every planner on the same seeds
     specs = [batch.RunSpec(p, s, args.time_limit, args.preset, args.max_iterations,
                            args.tip_margin, args.clearance)
              for s in seeds for p in planners]
     out = Path(args.out)
-    rows = batch.run_batch(specs, journal=out / JOURNAL, **execution_kwargs(args))
+    with contextlib.ExitStack() as stack:
+        with user_input():  # a bad --ray-address: exit 2 before any run
+            stack.enter_context(backend_session(args.backend, args.jobs, args.ray_address))
+        rows = batch.run_batch(specs, journal=out / JOURNAL, **execution_kwargs(args))
     csv_path = write_text_atomic(out / "runs.csv", batch.rows_to_csv(rows))
     summaries = batch.summarize(rows, planners)
     footer = batch.machine_line(args.runs, args.time_limit, args.first_seed,
@@ -378,15 +406,16 @@ def cmd_arena(args: argparse.Namespace) -> int:
     from planners.arena import write_arena_db
 
     check_time_limit(args.time_limit)
-    check_output_file(args.out, "--out")
+    with user_input():
+        check_output_file(args.out, "--out")
     try:
         rows = batch.read_runs_csv(args.runs_csv)
     except OSError as exc:
-        raise ValueError(f"{args.runs_csv}: cannot read ({exc.strerror})") from None
+        raise UserError(f"{args.runs_csv}: cannot read ({exc.strerror})") from None
     except (ValueError, UnicodeDecodeError) as exc:
-        raise ValueError(f"{args.runs_csv}: not a runs.csv of mcdpr batch ({exc})") from None
+        raise UserError(f"{args.runs_csv}: not a runs.csv of mcdpr batch ({exc})") from None
     if not rows or "planner" not in rows[0]:
-        raise ValueError(f"{args.runs_csv}: expected the runs.csv of mcdpr batch "
+        raise UserError(f"{args.runs_csv}: expected the runs.csv of mcdpr batch "
                          "(a header with planner, seed, success, ...) and at least one run")
     db = write_arena_db(rows, args.out, experiment=args.experiment, time_limit=args.time_limit)
     print(f"wrote {db} ({len(rows)} runs; view it with: plannerarena {db})")
@@ -412,11 +441,20 @@ def cmd_replay(args: argparse.Namespace) -> int:
     """Replay a plan in the env, print the tracking errors (exit 1 if the goal is not reached).
     The plan is checked against the constraints first (``--no-verify``: not)."""
     from mcdpr_gym.plan import read_plan
-    from planners.replay import replay_plan
+    from planners.replay import VIDEO_SUFFIXES, replay_plan
 
-    plan = read_plan(args.plan, verify=not args.no_verify)
-    if args.video:
-        check_output_file(args.video, "--video")
+    with user_input():
+        plan = read_plan(args.plan, verify=not args.no_verify)
+        if not plan.success:
+            raise UserError(f"{args.plan}: not a successful plan (success = false); nothing "
+                            "to replay")
+        if args.video:
+            check_output_file(args.video, "--video")
+            if Path(args.video).suffix.lower() not in VIDEO_SUFFIXES:
+                raise UserError(f"--video {args.video}: expected a "
+                                f"{' or '.join(VIDEO_SUFFIXES)} file")
+        if args.every < 1:
+            raise UserError(f"--every = {args.every}: expected an integer ≥ 1")
     res = replay_plan(plan, backend=args.backend, video=args.video, every=args.every,
                       width=args.width, height=args.height, progress=not args.quiet)
     s = res.summary()

@@ -463,7 +463,7 @@ def gamma_figure(plan: Plan) -> Figure:
 
 # -- entry points -------------------------------------------------------------------------
 
-def _check_waypoint(plan: Plan, waypoint: int | None) -> int | None:
+def check_waypoint(plan: Plan, waypoint: int | None) -> int | None:
     """The γ-map waypoint index (default the middle one); ``None`` if there are no waypoints."""
     n = len(plan.waypoints["t"])
     if n == 0:
@@ -488,7 +488,7 @@ def plot_plan(plan: Plan, out_dir: str | os.PathLike[str], waypoint: int | None 
     this plan does not draw are removed, so afterwards the folder holds this plan's figures only.
     Returns the paths written.
     """
-    wp_index = _check_waypoint(plan, waypoint)
+    wp_index = check_waypoint(plan, waypoint)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     preset = plan_preset(plan)

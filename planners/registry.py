@@ -10,11 +10,21 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 from mcdpr_gym.config import Preset
-from planners.baselines.direct_transcription import DirectTranscriptionPlanner, DTSampler
+from planners.baselines.direct_transcription import (
+    DirectTranscriptionPlanner,
+    DTSampler,
+    casadi_module,
+)
 from planners.baselines.iterative import IterativePlanner, IterativeSampler
-from planners.baselines.ompl_bases import OMPL_PLANNERS, OMPLBasePlanner, OMPLSampler
+from planners.baselines.ompl_bases import (
+    OMPL_PLANNERS,
+    OMPLBasePlanner,
+    OMPLSampler,
+    ompl_modules,
+)
 from planners.rrt import BaseRRT
 from planners.samplers import AdaptiveSampler, GoalBiasSampler, Sampler
 from planners.validity import Checker
@@ -29,6 +39,7 @@ class PlannerSpec:
     description: str
     make: Factory
     accepts_sampler: bool = True  # whether a custom sampler can replace the default one
+    requires: Callable[[], Any] | None = None  # imports the optional extra (ValueError if none)
 
 
 def _rrt(default: Callable[[Preset], Sampler]) -> Factory:
@@ -60,10 +71,10 @@ PLANNERS["direct-transcription"] = PlannerSpec(
     "Direct Transcription (Rasheed et al. 2019, our reading): bases, end-effector and tensions "
     "as one NLP (CasADi/IPOPT)",
     lambda checker, preset, sampler: DirectTranscriptionPlanner(checker, preset, DTSampler()),
-    accepts_sampler=False)
+    accepts_sampler=False, requires=casadi_module)
 PLANNERS.update({
     name: PlannerSpec(f"OMPL's {cls} for the bases (optional 'ompl' extra), shared rest",
-                      _ompl(cls), accepts_sampler=False)
+                      _ompl(cls), accepts_sampler=False, requires=ompl_modules)
     for name, cls in OMPL_PLANNERS.items()
 })
 

@@ -36,13 +36,17 @@ def register_expert(name: str, factory: Callable[..., Expert]) -> None:
 
 
 def make_expert(name: str, **options: Any) -> Expert:
-    """The expert ``name``, built with ``options``; ``ValueError`` for an unknown name."""
+    """The expert ``name``, built with ``options``; ``ValueError`` for an unknown name. A
+    provider that is not installed registers nothing; an ``ImportError`` inside one that is
+    (a dependency it lacks) is raised as it is."""
     if name not in EXPERTS:
         for module in EXPERT_PROVIDERS:
             try:
                 importlib.import_module(module)
-            except ImportError:  # the planners package is optional for the env
-                pass
+            except ImportError as exc:  # the planners package is optional for the env ...
+                missing = exc.name or ""
+                if not missing or not (module == missing or module.startswith(missing + ".")):
+                    raise  # ... but an import that fails inside it is a real error
     if name not in EXPERTS:
         known = ", ".join(sorted(EXPERTS)) or "none registered (is the planners package installed?)"
         raise ValueError(f"expert {name!r}: unknown; expected one of {known}")
