@@ -174,12 +174,14 @@ def cmd_plan(args: argparse.Namespace) -> int:
                                              clearance=clearance),
                          max_iterations=max_iterations)
     wall_s = time.perf_counter() - t0
+    if not plan.success and not plan.message.strip():  # say why, in the file too
+        plan.message = (f"the time limit of {time_limit:g} s ran out before the first attempt"
+                        if not plan.stats.get("attempts") else "the planner gave no reason")
     plan.write(args.out, record_time=args.record_time)
     print(f"mcdpr plan: {'plan found' if plan.success else 'no plan found'}")
     print("\n".join(plan_summary(plan, wall_s, args.out)))
     if not plan.success:
-        msg = " ".join((plan.message or "no plan found").split())
-        print(f"mcdpr plan: no plan found: {msg}", file=sys.stderr)
+        print(f"mcdpr plan: no plan found: {' '.join(plan.message.split())}", file=sys.stderr)
         return 1
     return 0
 
@@ -243,10 +245,17 @@ def add_execution_args(p: argparse.ArgumentParser) -> None:
 
 
 def check_execution_args(args: argparse.Namespace) -> None:
-    """``ValueError`` naming the flag for bad execution flags (or Ray missing)."""
-    from mcdpr_gym.execution import check_backend
+    """``ValueError`` naming the flag for bad execution flags (or Ray missing). ``--jobs`` beyond
+    the CPUs available (local workers, or a local Ray) is capped at them, with a note on
+    stderr: more single-threaded workers than CPUs only share them."""
+    from mcdpr_gym.execution import available_cpus, check_backend
 
     check_backend(args.backend, args.jobs, args.ray_address, args.chunk_size)
+    cpus = available_cpus()
+    if args.jobs is not None and args.jobs > cpus and not args.ray_address:
+        print(f"mcdpr: --jobs {args.jobs}: capped at the {cpus} CPU(s) available",
+              file=sys.stderr)
+        args.jobs = cpus
 
 
 def execution_kwargs(args: argparse.Namespace) -> dict[str, Any]:

@@ -76,3 +76,28 @@ def test_a_planner_whose_extra_is_missing_is_refused_before_running(tmp_path, ca
     line = one_line(*_run(capsys, *argv))
     assert "ompl" in line and "pip install" in line
     assert not out.exists()  # nothing run, nothing journaled
+
+
+# -- item 17 ------------------------------------------------------------------------------
+
+def test_a_time_limit_too_short_for_any_attempt_says_so(tmp_path, capsys):
+    out = tmp_path / "p.json"
+    rc, err = _run(capsys, "plan", "--seed", "1", "--time-limit", "1e-9", "--out", str(out))
+    assert rc == 1 and "no plan found: no plan found" not in err, err
+    assert "ran out before the first attempt" in err
+    import json
+
+    assert "ran out before the first attempt" in json.loads(out.read_text())["message"]
+
+
+def test_jobs_beyond_the_cpus_are_capped_and_the_label_says_so(capsys):
+    import argparse
+
+    from mcdpr_gym.execution import available_cpus
+    from planners.cli import check_execution_args, execution_label
+
+    args = argparse.Namespace(backend="local", jobs=1000, ray_address=None, chunk_size=None)
+    check_execution_args(args)
+    cpus = available_cpus()
+    assert args.jobs == cpus and "capped" in capsys.readouterr().err
+    assert "1000" not in execution_label(args)
