@@ -272,6 +272,8 @@ def plan_scenario(scenario: Scenario, planner: str = "adaptive-rrt", seed: int =
         _attempt(plan, checker, rrt_planner, rng, remaining, options, t_start, time_limit)
         if plan.success or plan.stats.get("stage") == "rrt":
             break
+    if plan.stats["attempts"] == 0 and not plan.message:
+        _fail(plan, f"the time limit of {time_limit:g} s ran out before the first attempt")
     return finish(plan)
 
 
