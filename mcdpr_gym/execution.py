@@ -310,6 +310,48 @@ def json_value(value: Any) -> Any:
     return None if isinstance(value, float) and not math.isfinite(value) else value
 
 
+def _journal_line(raw: bytes) -> dict[str, Any] | None:
+    """One journal line as ``{"spec": dict, "row": dict}``, or None when it is not UTF-8 JSON of
+    that shape (a cut line, a hand edit, another program's output)."""
+    try:
+        doc = json.loads(raw.decode("utf-8"))
+    except (UnicodeDecodeError, ValueError, RecursionError):
+        return None
+    if not (isinstance(doc, dict) and isinstance(doc.get("spec"), dict)
+            and isinstance(doc.get("row"), dict)):
+        return None
+    try:
+        spec_key(doc["spec"])
+    except (TypeError, ValueError):
+        return None
+    return doc
+
+
+class JournalInUse(ValueError):
+    """Another run holds the journal's lock (two runs on one output folder)."""
+
+
+@contextlib.contextmanager
+def journal_lock(path: str | os.PathLike[str]) -> Iterator[None]:
+    """Hold ``PATH.lock`` (an advisory ``flock``) while the block runs: a second run on the same
+    journal raises :class:`JournalInUse` at once instead of running everything twice. The lock
+    goes with the process, so a killed run leaves none behind."""
+    import fcntl
+
+    lock_path = os.fspath(path) + ".lock"
+    os.makedirs(os.path.dirname(os.path.abspath(lock_path)), exist_ok=True)
+    fd = os.open(lock_path, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise JournalInUse(f"{os.path.dirname(os.path.abspath(lock_path))}: in use by "
+                               f"another run (lock {lock_path})") from None
+        yield
+    finally:
+        os.close(fd)
+
+
 class Journal:
     """Finished tasks of a run, one JSON line each (``{"spec": {...}, "row": {...}}``), appended
     and fsync-ed as they come; a truncated last line (a killed run) is ignored on reading. Specs
@@ -325,13 +367,22 @@ class Journal:
                 if fh.tell():
                     fh.seek(-1, os.SEEK_END)
                     self._cut = fh.read(1) != b"\n"
-            with open(self.path, encoding="utf-8") as fh:
-                for line in fh:
-                    try:
-                        doc = json.loads(line)
-                        self.rows[spec_key(doc["spec"])] = doc["row"]
-                    except (ValueError, KeyError, TypeError):
-                        continue
+            with open(self.path, "rb") as fh:
+                lines = fh.read().split(b"\n")
+            skipped = []
+            for number, raw in enumerate(lines, start=1):
+                if not raw.strip():
+                    continue
+                doc = _journal_line(raw)
+                if doc is None:
+                    if not (number == len(lines) and self._cut):  # a cut last line is expected
+                        skipped.append(number)
+                    continue
+                self.rows[spec_key(doc["spec"])] = doc["row"]
+            if skipped:
+                shown = ", ".join(map(str, skipped[:5])) + (" …" if len(skipped) > 5 else "")
+                print(f"{self.path}: {len(skipped)} unreadable line(s) ({shown}) ignored; their "
+                      "runs are run again", file=sys.stderr)
 
     def __contains__(self, spec: dict[str, Any]) -> bool:
         return spec_key(spec) in self.rows
@@ -375,6 +426,19 @@ def run_journaled(fn: Callable[[Any], Any], tasks: Sequence[Any], specs: Sequenc
     if len(specs) != len(tasks):
         raise ValueError(f"specs: {len(specs)} for {len(tasks)} tasks, expected one per task")
     check_backend(backend, jobs, ray_address, chunk_size)
+    with contextlib.ExitStack() as stack:
+        if journal is not None:
+            stack.enter_context(journal_lock(journal))
+        return _run_journaled(fn, tasks, specs, failed, journal, desc, unit, progress,
+                              backend, jobs, ray_address, chunk_size, arrived)
+
+
+def _run_journaled(fn: Callable[[Any], Any], tasks: Sequence[Any],
+                   specs: Sequence[dict[str, Any]], failed: Callable[[int, str], dict[str, Any]],
+                   journal: str | os.PathLike[str] | None, desc: str, unit: str,
+                   progress: bool, backend: str, jobs: int | None, ray_address: str | None,
+                   chunk_size: int | None, arrived: Callable[[int, Any], dict[str, Any]] | None
+                   ) -> list[dict[str, Any]]:
     book = Journal(journal) if journal is not None else None
     rows: list[dict[str, Any] | None] = [
         book.get(s) if book is not None and s in book else None for s in specs]

@@ -305,7 +305,7 @@ def cmd_batch(args: argparse.Namespace) -> int:
     """Run every planner on the same N seeded scenarios; write runs.csv and table.md. Every
     finished run is recorded in ``--out/runs.jsonl`` at once; the same command run again skips
     the runs recorded there (resume after an interruption)."""
-    from mcdpr_gym.execution import backend_session
+    from mcdpr_gym.execution import JournalInUse, backend_session
     from planners import batch
 
     with user_input():
@@ -319,7 +319,10 @@ def cmd_batch(args: argparse.Namespace) -> int:
     with contextlib.ExitStack() as stack:
         with user_input():  # a bad --ray-address: exit 2 before any run
             stack.enter_context(backend_session(args.backend, args.jobs, args.ray_address))
-        rows = batch.run_batch(specs, journal=out / JOURNAL, **execution_kwargs(args))
+        try:
+            rows = batch.run_batch(specs, journal=out / JOURNAL, **execution_kwargs(args))
+        except JournalInUse as exc:  # raised before any run: another batch on this --out
+            raise UserError(str(exc)) from None
     csv_path = write_text_atomic(out / "runs.csv", batch.rows_to_csv(rows))
     summaries = batch.summarize(rows, planners)
     footer = batch.machine_line(args.runs, args.time_limit, args.first_seed,
