@@ -101,6 +101,7 @@ class RobotConfig:
     com_offset: tuple[float, float, float] = (0.0, 0.0, 0.36)  # g_j in the base frame [m]
     wheel_contacts: tuple[tuple[float, float], ...] = (
         (0.15, 0.0), (-0.08, 0.16), (-0.08, -0.16))  # C_1..3 in the base frame [m]
+    column_radius: float = 0.03  # radius of a base's lifting column, up to h_2 [m]
     ee_size: float = 0.1  # side s_e of the end-effector cube [m]
     ee_mass: float = 0.4  # m_e [kg], paper
     ee_anchors: tuple[tuple[float, float, float], ...] | None = None  # b_ij [m]; None: corners
@@ -138,6 +139,7 @@ class RobotConfig:
         if not _inside_triangle(com[:2], contacts):
             raise ValueError(f"{owner}.com_offset = {com.tolist()}: expected the centre of mass "
                              "to lie strictly inside the support triangle of wheel_contacts")
+        _check_range(owner, "column_radius", self.column_radius, 0.0, float(self.base_radius))
         _check_range(owner, "ee_size", self.ee_size, 0.0)
         _check_range(owner, "ee_mass", self.ee_mass, 0.0, lo_open=True)
         if self.ee_anchors is not None:
@@ -292,6 +294,7 @@ PARAM_FIELDS: dict[str, tuple[str, str]] = {
     "tip_margin": ("planner", "tip_margin"),
     "clearance": ("planner", "clearance"),
     "wheel_radius": ("robot", "wheel_radius"),
+    "column_radius": ("robot", "column_radius"),
     **{name: ("robot", name) for name in MOTION_LIMIT_BOUNDS},
 }
 

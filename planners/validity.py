@@ -23,6 +23,7 @@ from mcdpr_gym.model.constraints import (
     arena_margin,
     cable_length_margin,
     cable_obstacle_margin,
+    column_clearance_margin,
 )
 from mcdpr_gym.model.indices import cable_state
 from mcdpr_gym.model.statics import wrench_capacity_margin
@@ -149,7 +150,9 @@ class Checker:
         position ``P (N, 3)`` for base poses ``bases (4, 3)`` (or ``(N, 4, 3)``), each less its
         ``slack`` (eq. 5 [m], eq. 6 [m], eq. 7 [N]); > 0 = feasible with that much to spare.
 
-        Eq. 5 uses the certified cutoff (exact whenever below ``L_c + slack``): enough to decide.
+        Eq. 5 uses the certified cutoff (exact whenever below ``L_c + slack``): enough to decide,
+        and covers the bases' own columns too (the cube keeps ``L_c`` from them,
+        :func:`mcdpr_gym.model.constraints.column_clearance_margin`).
         Eq. 7 is only evaluated where eq. 5 and 6 hold (``-inf`` elsewhere). ``tip_load``
         ``(N, 4, 3)`` [N·m]: extra moments about every base's support edges (the inertial load of
         accelerating bases, :func:`mcdpr_gym.model.tipping.inertial_tipping_moments`), added to
@@ -158,21 +161,22 @@ class Checker:
         P = np.atleast_2d(P)
         self.ee_checks += len(P)
         lim, robot = self.preset.constraints, self.preset.robot
+        col = column_clearance_margin(bases, P, robot, lim.L_c).min(axis=-1) - slack[0]
         if self.use_kernels:
             B = np.ascontiguousarray(bases, dtype=float).reshape(-1, 4, 3)
             heights, anchors, contacts, com, weight, f, t_min, t_max, half = self._robot_args
-            return kernels.ee_margins_batch(
+            return np.minimum(col, kernels.ee_margins_batch(
                 B, np.ascontiguousarray(P, dtype=float), heights, anchors, contacts, com, weight,
                 f, t_min, t_max, half, self._obs, float(lim.L_c), float(lim.l_min),
                 float(lim.l_max), np.asarray(slack, dtype=float), float(self.tip_margin),
                 _NO_LOAD if tip_load is None else
                 np.ascontiguousarray(np.broadcast_to(tip_load, (len(P), 4, 3)), dtype=float),
-                bool(wrench))
+                bool(wrench)))
         cs = cable_state(bases, P, robot)
         m5 = cable_obstacle_margin(cs, P, robot, self._obs, lim.L_c, cutoff=slack[0])
         m5 = m5.min(axis=(-1, -2)) if m5.size else np.full(len(P), np.inf)
         m6 = cable_length_margin(cs.length, lim.l_min, lim.l_max).min(axis=-1)
-        geo = np.minimum(m5 - slack[0], m6 - slack[1] + 1e-12)  # eq. 6 accepts 0
+        geo = np.minimum(np.minimum(m5 - slack[0], m6 - slack[1] + 1e-12), col)  # eq. 6: 0 ok
         if not wrench:
             return geo
         out = np.full(len(P), -np.inf)

@@ -156,3 +156,19 @@ def violated(margins: dict[str, np.ndarray], lead_ndim: int = 0) -> dict[str, np
         worst = np.min(m, axis=axes) if axes else m
         out[name] = worst <= 0.0 if CONSTRAINTS[name].strict else worst < 0.0
     return out
+
+
+def column_clearance_margin(bases: np.ndarray, P: np.ndarray, robot: RobotConfig, L_c: float
+                            ) -> np.ndarray:
+    """Eq. 5 for the robot's own columns: the distance [m] from the end-effector cube at
+    ``P (..., 3)`` to every base's lifting column (a vertical cylinder of ``column_radius`` at the
+    base's position, from the ground to the upper exit height ``h_2``), less ``L_c``; shape
+    ``(..., 4)``, > 0 = clear. The paper's point end-effector never meets a column; our cube,
+    which may hang between a base's two exit points, does (docs/model.md, "Model choices").
+    ``bases (..., 4, 3)`` broadcasts against ``P``."""
+    bases = np.asarray(bases, dtype=float)
+    P = np.asarray(P, dtype=float)
+    xy = bases[..., :2]
+    cyl = np.concatenate([xy, np.full(xy.shape[:-1] + (1,), robot.column_radius),
+                          np.full(xy.shape[:-1] + (1,), float(robot.exit_heights[1]))], axis=-1)
+    return box_cylinder_distance(P[..., None, :], 0.5 * robot.ee_size, cyl) - L_c

@@ -34,7 +34,6 @@ from mcdpr_gym.config import RobotConfig
 WHEEL_RADIUS = 0.05  # radius of the driven wheels and of the caster ball [m]
 WHEEL_MASS = 1.0  # mass of one driven wheel, part of base_mass [kg]
 WHEEL_TORQUE = 20.0  # torque limit of a wheel motor [N·m] (400 N at the ground)
-COLUMN_RADIUS = 0.03  # radius of the lifting column's collision cylinder [m]
 FRICTION = 1.5  # lateral friction of the wheels and the ground [-]
 WHEEL_WIDTH = 0.03  # width of a driven wheel [m]
 CASTER_FRICTION = 0.1  # friction of the caster ball, which slides where a real caster swivels [-]
@@ -179,11 +178,11 @@ class BulletWorld:
         h = float(robot.exit_heights[1])
         column = [0.0, 0.0, h / 2 + r]
         chassis = p.createCollisionShapeArray(
-            [pybullet.GEOM_SPHERE, pybullet.GEOM_CYLINDER], radii=[r, COLUMN_RADIUS],
+            [pybullet.GEOM_SPHERE, pybullet.GEOM_CYLINDER], radii=[r, robot.column_radius],
             lengths=[0.0, h - 2 * r], collisionFramePositions=[caster.tolist(), column])
         visual = p.createVisualShapeArray(
             [pybullet.GEOM_SPHERE, pybullet.GEOM_CYLINDER, pybullet.GEOM_CYLINDER],
-            radii=[r, COLUMN_RADIUS, robot.base_radius], lengths=[0.0, h - 2 * r, 0.02],
+            radii=[r, robot.column_radius, robot.base_radius], lengths=[0.0, h - 2 * r, 0.02],
             visualFramePositions=[caster.tolist(), column, [0.0, 0.0, 2 * r]],
             rgbaColors=[[0.1, 0.1, 0.1, 1], [0.6, 0.6, 0.65, 1], [0.2, 0.45, 0.8, 1]])
         axle = quat_from_roll(np.pi / 2)  # a cylinder's axis is its z: turn it onto y

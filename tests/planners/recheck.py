@@ -277,6 +277,25 @@ def _check_clearance(params, obstacles, cab, P) -> list[str]:
     return out
 
 
+def column_violations(params, bases, P) -> list[str]:
+    """The cube against every base's lifting column (``column_radius``, from the ground to the
+    upper exit height), where ``params`` has a ``column_radius``: distance > ``L_c``."""
+    if "column_radius" not in params:
+        return []
+    L_c, half = float(params["L_c"]), 0.5 * float(params["ee_size"])
+    lo = (P[0] - half, P[1] - half, P[2] - half)
+    hi = (P[0] + half, P[1] + half, P[2] + half)
+    out = []
+    for j in range(N_BASES):
+        column = (bases[j][0], bases[j][1], float(params["column_radius"]),
+                  float(params["exit_heights"][1]))
+        d = box_cylinder_distance(lo, hi, column)
+        if not d > L_c:
+            out.append(f"eq. 5 end-effector – column of base {j} distance {d:.3f} m "
+                       f"<= L_c {L_c:g}")
+    return out
+
+
 def _check_statics(params, bases, P, cab) -> list[str]:
     out = []
     l_min, l_max = float(params["l_min"]), float(params["l_max"])
@@ -306,6 +325,7 @@ def check_state(params: dict[str, Any], arena, obstacles, bases, P) -> list[str]
     cab = cables(params, bases, P)
     return (_check_bases(params, arena, obstacles, bases)
             + _check_clearance(params, obstacles, cab, P)
+            + column_violations(params, bases, P)
             + _check_statics(params, bases, P, cab))
 
 

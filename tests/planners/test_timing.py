@@ -149,3 +149,27 @@ def test_inertial_tipping_term_against_first_principles():
     acc[0, 0] = -a_star
     load = inertial_tipping_moments(bases, acc, robot)
     assert load[0, rear] < 0.0 and load[0, 0] > 0.0 and load[0, 2] > 0.0
+
+
+def test_the_cube_keeps_clear_of_the_robots_own_columns(plans, tmp_path):
+    from mcdpr_gym.model.constraints import column_clearance_margin
+    from planners.validity import Checker
+
+    plan = next(p for p in plans.values() if p.success)
+    robot = get_preset("paper").robot
+    bases = np.asarray(plan.waypoints["bases"])[1]
+    # hand computation: cube centre 0.2 m from base 0's column axis, at mid height
+    P = np.r_[bases[0, :2] + [0.2, 0.0], 0.9]
+    m = column_clearance_margin(bases, P, robot, 0.05)
+    assert m[0] == pytest.approx(0.2 - 0.05 - robot.column_radius - 0.05, abs=1e-12)
+    # the checker refuses a cube at a column, and the independent re-check finds it
+    checker = Checker(plan.scenario, plan.scenario.resolve())
+    at_column = np.r_[bases[0, :2], 0.9]
+    assert checker.ee_margins(bases, at_column)[0] < 0.0
+    path = tmp_path / "plan.json"
+    plan.write(path)
+    doc = json.loads(path.read_text())
+    k = len(doc["trajectory"]["t"]) // 2
+    b0 = doc["trajectory"]["bases"][k][0]
+    doc["trajectory"]["ee"][k] = [b0[0] + 0.03, b0[1], 0.9]
+    assert any("column of base 0" in e for e in R.recheck_plan(doc))
