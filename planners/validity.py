@@ -165,13 +165,16 @@ class Checker:
         if self.use_kernels:
             B = np.ascontiguousarray(bases, dtype=float).reshape(-1, 4, 3)
             heights, anchors, contacts, com, weight, f, t_min, t_max, half = self._robot_args
-            return np.minimum(col, kernels.ee_margins_batch(
+            out = np.minimum(col, kernels.ee_margins_batch(
                 B, np.ascontiguousarray(P, dtype=float), heights, anchors, contacts, com, weight,
                 f, t_min, t_max, half, self._obs, float(lim.L_c), float(lim.l_min),
                 float(lim.l_max), np.asarray(slack, dtype=float), float(self.tip_margin),
                 _NO_LOAD if tip_load is None else
                 np.ascontiguousarray(np.broadcast_to(tip_load, (len(P), 4, 3)), dtype=float),
                 bool(wrench)))
+            if wrench:  # eq. 7 is not evaluated where the geometry fails, as on the NumPy path
+                out[col <= 0.0] = -np.inf
+            return out
         cs = cable_state(bases, P, robot)
         m5 = cable_obstacle_margin(cs, P, robot, self._obs, lim.L_c, cutoff=slack[0])
         m5 = m5.min(axis=(-1, -2)) if m5.size else np.full(len(P), np.inf)

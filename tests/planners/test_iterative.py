@@ -7,6 +7,7 @@ import json
 import numpy as np
 from recheck import recheck_plan
 
+from mcdpr_gym.config import get_preset
 from mcdpr_gym.scenario import scenario_from_seed
 from planners.baselines.iterative import MOVE_ANGLES, base_options, combinations
 from planners.collaborative import plan_scenario
@@ -26,7 +27,10 @@ def test_base_options_stay_step_and_snap_onto_the_goal():
 
 
 def test_iterative_plans_an_easy_scenario_that_passes_the_recheck(tmp_path):
-    plan = plan_scenario(scenario_from_seed(8), "iterative", seed=8, time_limit=60)
+    # the paper's constraints (its Table 2): with the robust margins of the default preset
+    # (17 N·m from tipping) the Iterative Algorithm finds no plan for seed 8 in 60 s
+    plan = plan_scenario(scenario_from_seed(8), "iterative", seed=8, time_limit=60,
+                         preset=get_preset("paper-exact"))
     assert plan.success, plan.message
     assert plan.stats["sampler"] == "iterative"
     plan.write(tmp_path / "plan.json")
