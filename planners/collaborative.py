@@ -3,9 +3,11 @@
 :func:`plan_scenario` is what ``mcdpr plan`` runs. The stages are the paper's: the adaptive
 goal-biased RRT of :mod:`planners.rrt` finds the bases' path; Algorithm 4 (or its DP variant)
 places the end-effector at every waypoint; quintic splines (:mod:`planners.smoothing`) turn the
-waypoints into a trajectory at ``ΔT`` per segment. The sampled trajectory is then checked against
-every constraint; where a spline breaks one, the segment gets an extra knot and the spline is
-fitted again. A plan is ``success`` only if its dense trajectory passes.
+waypoints into a geometric path, which toppra times within the robot's motion limits
+(:mod:`planners.timing`). The timed trajectory is then checked against every constraint, with the
+robust margins and the inertial load of its accelerations; where it breaks one, the segment gets
+an extra knot and the path is fitted and timed again. A plan is ``success`` only if its timed
+trajectory passes (docs/planner.md).
 """
 
 from __future__ import annotations
