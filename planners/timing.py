@@ -11,8 +11,9 @@ Headings. A base is a differential drive whose column (the point the path gives)
 ahead of its wheel axle (:func:`mcdpr_gym.envs.backends.axle_offset`). The axle moves along the
 heading, so the heading follows the column's path like a trailer:
 ``dθ/du = h⊥(θ)·p'(u) / d`` from the start heading — a function of the path alone, not of its
-timing. The column may then move sideways at ``d ω``, the axle never does, and the env's tracker
-(which commands exactly this point) can follow it. The ODE is integrated with RK4 on a fine grid.
+timing. The column may then move sideways at ``d ω``, the axle never does, and the env's
+tracker (which commands exactly this point) can follow it. The ODE is integrated with RK4 on a
+fine grid, whose nodes are joined by cubic Hermite pieces with the ODE's own rates.
 
 Every limit is a constraint on a *virtual coordinate* ``q(u)`` of the path, of toppra's two forms
 ``|q'(u) u̇| ≤ v`` and ``|q'(u) ü + q''(u) u̇²| ≤ a``:
@@ -41,6 +42,7 @@ from dataclasses import dataclass
 import numpy as np
 import toppra.algorithm as algo  # imported here (≈ 2 s, it loads matplotlib), not in a time limit
 import toppra.constraint as constraint
+from scipy.interpolate import CubicHermiteSpline
 
 from mcdpr_gym.config import RobotConfig
 from mcdpr_gym.envs.backends import axle_offset
@@ -111,6 +113,9 @@ class TrailerHeadings:
             k4 = self._rate(th[k] + h * k3, b)
             th[k + 1] = th[k] + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
         self.theta = th
+        # C¹ between the nodes (Hermite with the ODE's own rates): the samples' heading
+        # differences then agree with the rates (a linear interpolation has kinks at the nodes)
+        self.spline = CubicHermiteSpline(self.u, th, self._rate(th, dp[::2]), axis=0)
 
     def _rate(self, th: np.ndarray, dp: np.ndarray) -> np.ndarray:
         return (-np.sin(th) * dp[..., 0] + np.cos(th) * dp[..., 1]) / self.d
@@ -119,8 +124,7 @@ class TrailerHeadings:
                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``θ`` (N, 4) [rad], ``θ'`` and ``θ''`` w.r.t. ``u`` at ``u (N,)`` given the columns'
         ``p'`` and ``p''`` (N, 4, 2) there."""
-        th = np.stack([np.interp(u, self.u, self.theta[:, j])
-                       for j in range(self.theta.shape[1])], axis=1)
+        th = np.asarray(self.spline(np.clip(u, self.u[0], self.u[-1])))
         c, s = np.cos(th), np.sin(th)
         d1 = (-s * dp[..., 0] + c * dp[..., 1]) / self.d
         fwd = c * dp[..., 0] + s * dp[..., 1]
@@ -332,10 +336,64 @@ def limit_violations(traj: TimedTrajectory, robot: RobotConfig, tol: float = 1e-
     return out
 
 
+def _first_differences(t: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """``Δx/Δt`` per interval, shape ``(N − 1, ...)`` (the mean of ``ẋ`` over it)."""
+    return np.diff(x, axis=0) / np.diff(t).reshape((-1,) + (1,) * (x.ndim - 1))
+
+
+def _second_differences(t: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Central second difference quotients, shape ``(N − 2, ...)`` (a weighted mean of ``ẍ``)."""
+    v = _first_differences(t, x)
+    span = (t[2:] - t[:-2]).reshape((-1,) + (1,) * (x.ndim - 1))
+    return 2.0 * np.diff(v, axis=0) / span
+
+
+def _cable_lengths(traj: TimedTrajectory, robot: RobotConfig) -> np.ndarray:
+    """Cable lengths (N, 8) [m] of the samples (exit points on the columns' axes)."""
+    a = np.repeat(traj.bases[..., :2], 2, axis=1)
+    a = np.concatenate([a, np.broadcast_to(robot.heights[None, :, None], a.shape[:2] + (1,))],
+                       axis=-1)
+    return np.linalg.norm(traj.ee[:, None, :] + robot.anchors[None] - a, axis=-1)
+
+
+def _difference_violations(traj: TimedTrajectory, robot: RobotConfig, k: float) -> np.ndarray:
+    """Samples (N,) next to a difference quotient of the samples beyond a limit (× ``k``): what
+    an independent check of the plan file sees (tests/planners/recheck.py). A quotient is a mean
+    of the derivative, so it exceeds a limit only where the motion between samples does."""
+    t, r = traj.t, robot
+    th = np.unwrap(traj.bases[..., 2], axis=0)
+    first = [
+        (np.linalg.norm(_first_differences(t, traj.bases[..., :2]), axis=-1),
+         r.max_base_speed),
+        (np.abs(_first_differences(t, th)), r.max_turn_rate),
+        (np.abs(_first_differences(t, traj.wheel)).reshape(len(t) - 1, -1), r.max_wheel_accel),
+        (np.linalg.norm(_first_differences(t, traj.ee), axis=-1)[:, None], r.max_ee_speed),
+        (np.abs(_first_differences(t, _cable_lengths(traj, r))), r.max_cable_speed)]
+    second = [
+        (np.linalg.norm(_second_differences(t, traj.bases[..., :2]), axis=-1),
+         r.max_base_accel),
+        (np.abs(_second_differences(t, th)), r.max_turn_accel),
+        (np.linalg.norm(_second_differences(t, traj.ee), axis=-1)[:, None], r.max_ee_accel)]
+    bad = np.zeros(len(t), dtype=bool)
+    for values, limit in first:
+        over = (values > k * limit).any(axis=-1)
+        bad[:-1] |= over
+        bad[1:] |= over
+    for values, limit in second:
+        over = (values > k * limit).any(axis=-1)
+        bad[:-2] |= over
+        bad[1:-1] |= over
+        bad[2:] |= over
+    return bad
+
+
 def _bad_samples(traj: TimedTrajectory, robot: RobotConfig, tol: float = 1e-6) -> np.ndarray:
-    """Samples (N,) at which some motion limit is exceeded by more than ``tol`` (relative)."""
+    """Samples (N,) at which some motion limit is exceeded by more than ``tol`` (relative), by
+    the analytic rates or by the difference quotients of the samples."""
     r, k = robot, 1.0 + tol
-    return ((np.linalg.norm(traj.base_vel, axis=-1) > k * r.max_base_speed).any(-1)
+    diffs = _difference_violations(traj, robot, k) if len(traj.t) >= 3 else \
+        np.zeros(len(traj.t), dtype=bool)
+    return (diffs | (np.linalg.norm(traj.base_vel, axis=-1) > k * r.max_base_speed).any(-1)
             | (np.linalg.norm(traj.base_acc, axis=-1) > k * r.max_base_accel).any(-1)
             | (np.abs(traj.turn_rate) > k * r.max_turn_rate).any(-1)
             | (np.abs(traj.turn_acc) > k * r.max_turn_accel).any(-1)
@@ -378,6 +436,9 @@ def timed_trajectory(t_way: np.ndarray, bases_xy: np.ndarray, ee: np.ndarray,
                 return traj
             grid = _refine(path, _densify(grid, traj.s[bad]))
         worst = limit_violations(traj, robot)
+    if not worst:  # only the difference quotients: the motion between samples breaks a limit
+        raise TimingError("timed trajectory breaks a motion limit between its samples even at "
+                          f"{SAFETY[-1]:.0%} of the limits")
     name = max(worst, key=worst.__getitem__)
     raise TimingError(f"timed trajectory exceeds {name} by {100 * worst[name]:.1f} % "
                       f"even at {SAFETY[-1]:.0%} of the limits")
