@@ -96,5 +96,5 @@ def test_every_ompl_planner_plans_and_passes_the_recheck(name, tmp_path):
     plan.write(tmp_path / "plan.json")
     if plan.success:
         assert recheck_plan(json.loads((tmp_path / "plan.json").read_text())) == []
-    else:
-        assert "time limit" in plan.message or "no path" in plan.message
+    else:  # OMPL validates edges by sampling; our exact swept check may refuse its path
+        assert any(why in plan.message for why in ("time limit", "no path", "on a path edge"))
