@@ -180,11 +180,6 @@ class MotionPath:
         da = np.concatenate([np.repeat(st["dp"], 2, axis=1), np.zeros(a.shape[:2] + (1,))], -1)
         return np.sum(unit * (st["dP"][:, None, :] - da), axis=-1)
 
-    def forward(self, st: dict[str, np.ndarray]) -> np.ndarray:
-        """Forward speed per path unit ``p'·h`` (N, 4) [m]."""
-        h = np.stack([np.cos(st["th"]), np.sin(st["th"])], axis=-1)
-        return np.sum(st["dp"] * h, axis=-1)
-
     def wheels(self, st: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
         """Wheel angular speeds per path unit (N, 8) [rad] (left, right per base, ``(p'·h ∓
         θ' b/2) / r``) and their derivatives w.r.t. ``u``."""
@@ -310,14 +305,9 @@ def _clock(grid: np.ndarray, sd: np.ndarray) -> np.ndarray:
     return np.r_[0.0, np.cumsum(dt)]
 
 
-def limit_violations(traj: TimedTrajectory, robot: RobotConfig, tol: float = 1e-6
-                     ) -> dict[str, float]:
-    """Largest value / limit − 1 of every motion limit over the samples, where above ``tol``.
-
-    Uses the analytic velocities and accelerations of the record (``base_vel``, ``turn_rate``,
-    …); an empty result means every sample is within every limit.
-    """
-    checks = {
+def _sample_rates(traj: TimedTrajectory) -> dict[str, np.ndarray]:
+    """The analytic rate each motion limit bounds, largest per sample (N,), by field name."""
+    per_sample = {
         "max_base_speed": np.linalg.norm(traj.base_vel, axis=-1),
         "max_base_accel": np.linalg.norm(traj.base_acc, axis=-1),
         "max_turn_rate": np.abs(traj.turn_rate),
@@ -328,8 +318,18 @@ def limit_violations(traj: TimedTrajectory, robot: RobotConfig, tol: float = 1e-
         "max_ee_accel": np.linalg.norm(traj.ee_acc, axis=-1),
         "max_cable_speed": np.abs(traj.cable_rate),
     }
+    return {k: v.reshape(len(traj.t), -1).max(axis=1) for k, v in per_sample.items()}
+
+
+def limit_violations(traj: TimedTrajectory, robot: RobotConfig, tol: float = 1e-6
+                     ) -> dict[str, float]:
+    """Largest value / limit − 1 of every motion limit over the samples, where above ``tol``.
+
+    Uses the analytic velocities and accelerations of the record (``base_vel``, ``turn_rate``,
+    …); an empty result means every sample is within every limit.
+    """
     out = {}
-    for name, values in checks.items():
+    for name, values in _sample_rates(traj).items():
         worst = float(values.max(initial=0.0)) / getattr(robot, name) - 1.0
         if worst > tol:
             out[name] = worst
@@ -390,18 +390,12 @@ def _difference_violations(traj: TimedTrajectory, robot: RobotConfig, k: float) 
 def _bad_samples(traj: TimedTrajectory, robot: RobotConfig, tol: float = 1e-6) -> np.ndarray:
     """Samples (N,) at which some motion limit is exceeded by more than ``tol`` (relative), by
     the analytic rates or by the difference quotients of the samples."""
-    r, k = robot, 1.0 + tol
-    diffs = _difference_violations(traj, robot, k) if len(traj.t) >= 3 else \
+    k = 1.0 + tol
+    bad = _difference_violations(traj, robot, k) if len(traj.t) >= 3 else \
         np.zeros(len(traj.t), dtype=bool)
-    return (diffs | (np.linalg.norm(traj.base_vel, axis=-1) > k * r.max_base_speed).any(-1)
-            | (np.linalg.norm(traj.base_acc, axis=-1) > k * r.max_base_accel).any(-1)
-            | (np.abs(traj.turn_rate) > k * r.max_turn_rate).any(-1)
-            | (np.abs(traj.turn_acc) > k * r.max_turn_accel).any(-1)
-            | (np.abs(traj.wheel) > k * r.max_wheel_speed).any((-1, -2))
-            | (np.abs(traj.wheel_acc) > k * r.max_wheel_accel).any((-1, -2))
-            | (np.linalg.norm(traj.ee_vel, axis=-1) > k * r.max_ee_speed)
-            | (np.linalg.norm(traj.ee_acc, axis=-1) > k * r.max_ee_accel)
-            | (np.abs(traj.cable_rate) > k * r.max_cable_speed).any(-1))
+    for name, values in _sample_rates(traj).items():
+        bad |= values > k * getattr(robot, name)
+    return bad
 
 
 def _densify(grid: np.ndarray, u_bad: np.ndarray) -> np.ndarray:
