@@ -3,9 +3,11 @@ reward bookkeeping, memory, and the planner expert."""
 
 from __future__ import annotations
 
+import json
 import multiprocessing as mp
 import pickle
-import resource
+import subprocess
+import sys
 import warnings
 
 import gymnasium as gym
@@ -220,29 +222,54 @@ def test_reset_takes_a_scenario_or_a_scenario_seed_and_rejects_others():
         env.reset(options={"seed": 3})
 
 
-def _rss_kb() -> int:
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+# Run in a fresh interpreter: this process has already run torch, SB3 and PyBullet, and a peak
+# (ru_maxrss) reached by them hides any later growth. The probe reads the *current* resident set
+# (/proc/self/statm) and the live Python heap (tracemalloc) before and after the measured resets.
+_MEMORY_PROBE = """
+import gc, json, os, sys, tracemalloc
+import gymnasium as gym
+import mcdpr_gym  # registers the ids
+
+def rss_mb():
+    with open("/proc/self/statm") as f:
+        return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
+
+env_id, n = sys.argv[1], int(sys.argv[2])
+env = gym.make(env_id)
+for k in range(50):  # warm up caches and allocator pools
+    env.reset(seed=k)
+gc.collect()
+rss_before = rss_mb()
+tracemalloc.start()
+heap_before = tracemalloc.get_traced_memory()[0]
+for k in range(n):
+    env.reset(seed=k)
+gc.collect()
+heap_after = tracemalloc.get_traced_memory()[0]
+tracemalloc.stop()
+rss_after = rss_mb()
+env.close()
+print(json.dumps({"rss_mb": rss_after - rss_before, "heap_mb": (heap_after - heap_before) / 2**20}))
+"""
 
 
-def _resets_grow_memory_by(env_id: str, n: int) -> float:
-    env = gym.make(env_id)
-    for k in range(50):  # warm up caches and allocator pools
-        env.reset(seed=k)
-    before = _rss_kb()
-    for k in range(n):
-        env.reset(seed=k)
-    env.close()
-    return (_rss_kb() - before) / 1024.0  # MB
+def _resets_grow_memory_by(env_id: str, n: int) -> dict[str, float]:
+    """Growth of the current resident set and of the live Python heap over n resets, in MB."""
+    out = subprocess.run([sys.executable, "-c", _MEMORY_PROBE, env_id, str(n)],
+                         capture_output=True, text=True, timeout=600, check=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
 
 
 def test_two_hundred_kinematic_resets_do_not_grow_memory():
-    assert _resets_grow_memory_by(KINEMATIC, 200) < 5.0
+    grown = _resets_grow_memory_by(KINEMATIC, 200)
+    assert grown["heap_mb"] < 0.5 and grown["rss_mb"] < 5.0, grown
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("env_id", [KINEMATIC, BULLET])
 def test_a_thousand_resets_do_not_grow_memory(env_id):
-    assert _resets_grow_memory_by(env_id, 1000) < 5.0
+    grown = _resets_grow_memory_by(env_id, 1000)
+    assert grown["heap_mb"] < 0.5 and grown["rss_mb"] < 5.0, grown
 
 
 def test_the_registered_time_limit_truncates():
