@@ -1,4 +1,4 @@
 """Learning on top of the environment and the planners: demonstrations, imitation, RL, benchmarks.
 
-Filled by the learning issue; depends on :mod:`planners` and :mod:`mcdpr_gym`.
+Depends on :mod:`planners` and :mod:`mcdpr_gym` (docs/learning.md).
 """

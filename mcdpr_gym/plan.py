@@ -1,4 +1,4 @@
-"""The ``Plan`` record and the ``mcdpr-plan/1`` file (SPEC §5).
+"""The ``Plan`` record and the ``mcdpr-plan/1`` file (docs/planner.md, *The plan file*).
 
 Every planner returns a :class:`Plan` and writes the same file, which a controller, a plot or
 another tool can read without this package: plain JSON, lengths in metres, angles in radians

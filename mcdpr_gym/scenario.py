@@ -1,9 +1,9 @@
 """Scenarios: the seeded paper-style generator, validation, and the ``mcdpr-scenario/1`` JSON file.
 
-A scenario is the ``scenario`` block of the plan file (SPEC §5): arena, cylindrical obstacles
-``[x, y, r, h]``, the index of the target obstacle, base start poses ``(x, y, θ)`` and goal
-positions, end-effector start and (optional) goal. Lengths in metres, angles in radians. Base j
-of a formation sits at angle ``225° + 90° j`` around its centre (see
+A scenario is the ``scenario`` block of the plan file (docs/planner.md, *The plan file*): arena,
+cylindrical obstacles ``[x, y, r, h]``, the index of the target obstacle, base start poses
+``(x, y, θ)`` and goal positions, end-effector start and (optional) goal. Lengths in metres,
+angles in radians. Base j of a formation sits at angle ``225° + 90° j`` around its centre (see
 :func:`mcdpr_gym.config.cube_corner_anchors`).
 """
 
@@ -113,7 +113,7 @@ class Scenario:
         return get_preset(self.preset).with_params(self.params)
 
     def block(self) -> dict[str, Any]:
-        """The plan file's ``scenario`` block (SPEC §5)."""
+        """The plan file's ``scenario`` block (docs/planner.md, *The plan file*)."""
         return {
             "arena": self.arena.tolist(),
             "obstacles": self.obstacles.tolist(),
@@ -208,7 +208,8 @@ def _place_obstacles(rng: np.random.Generator, preset: Preset, start_c: np.ndarr
 
 def generate_scenario(rng: np.random.Generator, preset: Preset | str = "paper",
                       max_tries: int = 200) -> Scenario:
-    """A random paper-style scenario (SPEC §4), valid by :func:`scenario_problems`.
+    """A random paper-style scenario (docs/model.md, *Scene of the paper preset*), valid by
+    :func:`scenario_problems`.
 
     The start formation (a square of ``start_side``) lies near the arena's left end, the target
     obstacle near its right end with the goal formation (a square of ``goal_side``) centred on it;

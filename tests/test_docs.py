@@ -64,3 +64,35 @@ def test_env_settings_and_reward_weights_match_the_code():
     weights = {k: v for k, v in _table_rows(text, "## Reward").items() if k != "term"}
     assert list(weights) == list(REWARD_TERMS)
     assert {k: float(v) for k, v in weights.items()} == cfg.weights
+
+
+ROOT = Path(__file__).resolve().parents[1]
+# A design note outside the repository, and the folder beside the checkout that held it: a reader
+# of the repository has neither, so nothing may send them there (docs/ holds what the code uses).
+OUTSIDE = re.compile(r"\bSPEC\b|\.\./shared|shared/reference")
+# Files of work in progress elsewhere, to be changed by their owners (issue 18, item 20):
+PENDING = {"mcdpr_gym/envs/core.py", "mcdpr_gym/envs/mcdpr_v0.py"}
+
+
+def _citing_outside() -> list[str]:
+    files = [p for d in ("mcdpr_gym", "planners", "agents", "scripts", "tests")
+             for p in (ROOT / d).rglob("*.py")]
+    files += [*(ROOT / "docs").glob("*.md"), ROOT / "README.md"]
+    hits = []
+    for path in files:
+        rel = path.relative_to(ROOT).as_posix()
+        if path == Path(__file__).resolve() or rel in PENDING:
+            continue
+        for n, line in enumerate(path.read_text(encoding="utf-8").splitlines(), 1):
+            if OUTSIDE.search(line):
+                hits.append(f"{rel}:{n}: {line.strip()}")
+    return hits
+
+
+def test_no_file_cites_a_document_outside_the_repository():
+    assert _citing_outside() == []
+
+
+def test_the_citation_check_sees_a_citation(tmp_path):
+    assert OUTSIDE.search("the margins of SPEC §2") and OUTSIDE.search("see ../shared/x")
+    assert not OUTSIDE.search("_SPECS: dict = {}")  # a name, not a citation

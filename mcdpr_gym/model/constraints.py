@@ -60,7 +60,7 @@ def travel_directions(path_xy: np.ndarray, eps: float = 1e-9) -> np.ndarray:
     """Unit directions of travel of each base along a path ``(K, 4, 2)`` → ``(K−1, 4, 2)``.
 
     A base at rest on a segment keeps the direction of its last motion (zero before it first
-    moves), as its heading does (SPEC §3).
+    moves), as its heading does (docs/model.md, *Headings*).
     """
     d = np.diff(np.asarray(path_xy, dtype=float)[..., :2], axis=0)
     n = np.linalg.norm(d, axis=-1, keepdims=True)

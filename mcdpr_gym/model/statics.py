@@ -8,10 +8,11 @@ tensions, so the feasible tensions form the product of the four feasible tension
 
 Two tools:
 
-* :func:`wrench_feasibility` — the coupled static-and-tipping LP (SPEC §2 row 7) solved with
-  scipy's HiGHS. It returns a *signed margin* ``s*`` [N]: the largest ``s`` such that some
-  equilibrium tensions satisfy ``t_min + s ≤ t ≤ t_max − s`` and ``m_Cn(t) ≤ −s · 1 m``. The state
-  is feasible iff ``s* > 0``; a negative value says how far it is from feasible.
+* :func:`wrench_feasibility` — the coupled static-and-tipping LP (eq. 7 in docs/model.md,
+  *Constraints*) solved with scipy's HiGHS. It returns a *signed margin* ``s*`` [N]: the largest
+  ``s`` such that some equilibrium tensions satisfy ``t_min + s ≤ t ≤ t_max − s`` and
+  ``m_Cn(t) ≤ −s · 1 m``. The state is feasible iff ``s* > 0``; a negative value says how far it
+  is from feasible.
 * :func:`closed_form_tensions` — Pott's improved closed-form tension distribution, batched; fast,
   but it knows nothing of tipping, so :func:`tension_distribution` checks tipping and falls back to
   the LP's maximum-margin tensions when the closed form fails.

@@ -7,7 +7,8 @@ above, unit direction ``u_Cn``), the moment about the edge is affine in the base
             = c0[j, n] + C[j, n, 0] t_0j + C[j, n, 1] t_1j
 
 The paper writes ``P`` (the end-effector) where we write the exit point ``a_ij``: both lie on the
-cable's line of action, so the cross product is the same (and equals the SPEC's ``B_ij`` form).
+cable's line of action, so the cross product is the same (and equals the form with the anchor
+``B_ij``).
 The force of a cable on its base is ``−t_ij u_ij`` applied at ``a_ij``. The base is stable iff
 ``m_Cn < 0`` for n = 1, 2, 3: with the centre of mass inside the support triangle, gravity alone
 gives negative moments.

@@ -1,6 +1,6 @@
 """The Iterative Algorithm of Rasheed, Long, Marquez-Gamez, Caro (CableCon 2019), as we read it.
 
-What the paper we reproduce says of it (and SPEC §4): "traverse the pre-defined next states of
+What the paper we reproduce says of it (docs/baselines.md): "traverse the pre-defined next states of
 every base, pick the one maximising the wrench capacity". Our reading, step by step:
 
 1. From the current formation ``M`` (all bases move together, one step per iteration), every

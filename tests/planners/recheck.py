@@ -1,7 +1,8 @@
-"""Independent re-check of an ``mcdpr-plan/1`` file (SPEC §2 and §5).
+"""Independent re-check of an ``mcdpr-plan/1`` file (docs/model.md, *Constraints*;
+docs/planner.md, *The plan file*).
 
-A second, deliberately plain implementation of the constraints, written from the SPEC and the
-file format alone: it imports nothing from ``mcdpr_gym`` or ``planners`` (only numpy, scipy,
+A second, deliberately plain implementation of the constraints, written from those two documents
+alone: it imports nothing from ``mcdpr_gym`` or ``planners`` (only numpy, scipy,
 json and math), loops over bases, cables and obstacles one at a time, and uses different
 numerical methods from the package where it can:
 
@@ -19,10 +20,10 @@ numerical methods from the package where it can:
   equalities; feasible iff ``s* > 1e-9``. The moments are built from ``r × F`` about each support
   edge, with the cable force on the base ``−t u`` applied at the exit point ``A_ij``.
 
-Conventions (SPEC §5): cable index ``2 j + i`` (i = 0 lower cable at ``exit_heights[0]``,
-i = 1 upper), exit points ``A_ij = (x_j, y_j, h_i)`` on the column axis, anchors
-``B_ij = P + b_ij``, unit vectors ``u_ij`` from ``B_ij`` to ``A_ij``. Lengths in metres, angles
-in radians (``beta_max_deg`` in degrees), times in seconds, tensions in newtons.
+Conventions (docs/planner.md, *The plan file*): cable index ``2 j + i`` (i = 0 lower cable at
+``exit_heights[0]``, i = 1 upper), exit points ``A_ij = (x_j, y_j, h_i)`` on the column axis,
+anchors ``B_ij = P + b_ij``, unit vectors ``u_ij`` from ``B_ij`` to ``A_ij``. Lengths in metres,
+angles in radians (``beta_max_deg`` in degrees), times in seconds, tensions in newtons.
 
 What is checked: the structure (schema, fields, array shapes, consistent lengths, strictly
 increasing times, finite numbers, ``success``), eq. 2, 3, 5, 6, 7 and the arena on every waypoint
