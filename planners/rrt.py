@@ -18,10 +18,15 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from mcdpr_gym.config import Preset
+from mcdpr_gym.model import kernels
+from planners import rrt_kernels
 from planners.samplers import Sampler, SamplingContext
 from planners.validity import Checker
 
-SNAP = 0.5  # a base within SNAP·η of its goal moves onto it [-]
+SNAP = rrt_kernels.SNAP  # a base within SNAP·η of its goal moves onto it [-]
+
+if kernels.enabled():  # load the compiled loop now, not inside the first plan's time limit
+    rrt_kernels.warm_up()
 
 
 def _witness_grid(bases: np.ndarray) -> np.ndarray:
@@ -166,7 +171,7 @@ class BaseRRT:
         heading = np.where(moving, np.arctan2(d[:, 1], d[:, 0]), tree.heading[parent])
         return direction, heading
 
-    def _edge_ok(self, tree: Tree, parent: int, M1: np.ndarray) -> np.ndarray:
+    def _edge_violations(self, tree: Tree, parent: int, M1: np.ndarray) -> np.ndarray:
         """Per-base violation flags of the move ``parent → M1`` (eq. 2–4, arena)."""
         M0 = tree.pos[parent]
         bad = self.checker.move_violations(M0, M1)
@@ -179,7 +184,7 @@ class BaseRRT:
         witness (tried first at ``ee_guess``, default the parent's). None when appended, else
         which check failed: ``"move"`` (eq. 2–4, arena) or ``"end-effector"`` (eq. 5–7)."""
         parent = tree.n - 1
-        if self._edge_ok(tree, parent, M1).any():
+        if self._edge_violations(tree, parent, M1).any():
             return "move"
         direction, heading = self._poses(tree, parent, M1)
         guess = tree.ee[parent] if ee_guess is None else ee_guess
@@ -212,22 +217,48 @@ class BaseRRT:
                         strict=True):
             if c >= best_cost - 1e-12:
                 break
-            if not self._edge_ok(tree, int(k), M1).any():
+            if not self._edge_violations(tree, int(k), M1).any():
                 return int(k)
         return near
 
-    def solve(self, rng: np.random.Generator, time_limit: float) -> RRTResult:
-        """Grow the tree until all bases arrive, the time limit [s] or the iteration cap."""
-        t0 = time.perf_counter()
+    def _root(self) -> tuple[Tree, np.ndarray]:
+        """A tree holding the start vertex, and the base goals ``(4, 2)`` [m]."""
         scn = self.checker.scenario
         goal = np.asarray(scn.bases_goal, dtype=float)
         tree = Tree()
         start = np.asarray(scn.bases_start, dtype=float)
-        root = tree.add(start[:, :2], np.zeros((4, 2)), start[:, 2], -1, 0.0,
-                        np.linalg.norm(start[:, :2] - goal, axis=-1) < 1e-12, scn.ee_start)
-        frontier, lo = root, 0
+        tree.add(start[:, :2], np.zeros((4, 2)), start[:, 2], -1, 0.0,
+                 np.linalg.norm(start[:, :2] - goal, axis=-1) < 1e-12, scn.ee_start)
+        return tree, goal
+
+    def _add_candidate(self, tree: Tree, near: int, parent: int, M1: np.ndarray,
+                       arrived: np.ndarray) -> int | None:
+        """Witness the candidate vertex ``M1`` (child of ``parent``, extended from ``near``) and
+        append it; its index, or None (a failed extension of ``near``) without a witness."""
+        direction, heading = self._poses(tree, parent, M1)
+        final = bool(arrived.all())
+        ee = self._witness(np.column_stack([M1, heading]), tree.ee[parent], final)
+        if ee is None:
+            tree.fails[near] += ~tree.arrived[near]
+            return None
+        cost = tree.cost[parent] + float(edge_cost(tree.pos[parent], M1))
+        return tree.add(M1.copy(), direction, heading, parent, cost, arrived.copy(), ee)
+
+    def solve(self, rng: np.random.Generator, time_limit: float) -> RRTResult:
+        """Grow the tree until all bases arrive, the time limit [s] or the iteration cap.
+
+        The built-in samplers run the compiled loop of :mod:`planners.rrt_kernels` (unless
+        ``MCDPR_KERNELS=numpy``); any other sampler, the Python loop below. Both give the same
+        tree for the same generator state.
+        """
+        kind = rrt_kernels.sampler_kind(self.sampler)
+        if kind is not None and self.checker.use_kernels:
+            return self._solve_compiled(rng, time_limit, kind)
+        t0 = time.perf_counter()
+        tree, goal = self._root()
+        frontier, lo = 0, 0
         ctx = SamplingContext(goal=goal, lower=self.checker.lower, upper=self.checker.upper,
-                              r_gc=self.preset.planner.r_gc, parent=root, positions=tree.pos,
+                              r_gc=self.preset.planner.r_gc, parent=0, positions=tree.pos,
                               goal_extended=tree.goal_extended, tries=tree.tries,
                               fails=tree.fails, active_from=0)
         it = 0
@@ -249,24 +280,60 @@ class BaseRRT:
             tree.tries[near] += moving
             if np.allclose(M1, tree.pos[near]):
                 continue
-            bad = self._edge_ok(tree, near, M1)
+            bad = self._edge_violations(tree, near, M1)
             if bad.any():
                 tree.fails[near] += bad & moving
                 continue
             parent = self._choose_parent(tree, near, M1, arrived, lo)
-            direction, heading = self._poses(tree, parent, M1)
-            bases = np.column_stack([M1, heading])
-            final = bool(arrived.all())
-            ee = self._witness(bases, tree.ee[parent], final)
-            if ee is None:
-                tree.fails[near] += moving
+            k = self._add_candidate(tree, near, parent, M1, arrived)
+            if k is None:
                 continue
-            cost = tree.cost[parent] + float(edge_cost(tree.pos[parent], M1))
-            k = tree.add(M1, direction, heading, parent, cost, arrived, ee)
             frontier = k
             if np.any(arrived & ~tree.arrived[parent]):
                 lo = k  # Nearest now searches the descendants of this vertex only
-            if final:
+            if arrived.all():
                 return RRTResult(True, "", tree, tree.path(k), it, time.perf_counter() - t0)
         return RRTResult(False, f"no plan within {self.max_iterations} iterations", tree, [], it,
                          time.perf_counter() - t0)
+
+    def _solve_compiled(self, rng: np.random.Generator, time_limit: float, kind: int
+                        ) -> RRTResult:
+        """:meth:`solve` on the compiled loop: :func:`planners.rrt_kernels.grow` runs the
+        iterations, this method the witnesses (and the clock, every ``CHUNK`` iterations)."""
+        K = rrt_kernels
+        t0 = time.perf_counter()
+        tree, goal = self._root()
+        chk, pl = self.checker, self.preset.planner
+        st = np.zeros(K.STATE_SIZE, dtype=np.int64)
+        st[K.N] = tree.n
+        M1, arrived = np.empty((4, 2)), np.empty(4, dtype=bool)
+        fixed = (np.array(goal), chk.lower, chk.upper, float(pl.r_gc), float(pl.eta), float(pl.r_c),
+                 chk._obs_xy, chk._clear, float(self.preset.constraints.L_m),
+                 float(np.cos(self.preset.constraints.beta_max)), M1, arrived)
+        p_goal = float(getattr(self.sampler, "p", 0.0))
+
+        def result(success: bool, message: str, path: list[int]) -> RRTResult:
+            chk.collision_checks += 2 * int(st[K.CHECKS])
+            return RRTResult(success, message, tree, path, int(st[K.IT]),
+                             time.perf_counter() - t0)
+
+        while True:
+            if time.perf_counter() - t0 > time_limit:
+                return result(False, f"base search stopped by the time limit after "
+                                     f"{st[K.IT]} iterations, {tree.n} vertices", [])
+            out = K.grow(rng, kind, p_goal, tree.pos, tree.direction, tree.cost, tree.arrived,
+                         tree.goal_extended, tree.tries, tree.fails, st, self.max_iterations,
+                         K.CHUNK, *fixed)
+            if out == K.ITERATIONS_DONE:
+                return result(False, f"no plan within {self.max_iterations} iterations", [])
+            if out == K.CHUNK_DONE:
+                continue
+            parent = int(st[K.PARENT])
+            k = self._add_candidate(tree, int(st[K.NEAR]), parent, M1, arrived)
+            if k is None:
+                continue
+            st[K.FRONTIER], st[K.N] = k, tree.n
+            if np.any(arrived & ~tree.arrived[parent]):
+                st[K.LO] = k  # Nearest now searches the descendants of this vertex only
+            if arrived.all():
+                return result(True, "", tree.path(k))

@@ -1,0 +1,158 @@
+"""The compiled RRT loop (planners/rrt_kernels.py) against the Python loop of planners/rrt.py,
+which stays the reference: kernel by kernel on random trees, and whole searches byte for byte."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+
+from mcdpr_gym.config import get_preset
+from mcdpr_gym.scenario import scenario_from_seed
+from planners import rrt_kernels as K
+from planners.rrt import BaseRRT, Tree
+from planners.samplers import SAMPLERS, AdaptiveSampler, SamplingContext
+from planners.validity import Checker
+
+PRESET = get_preset("paper")
+
+
+def _random_tree(rng: np.random.Generator, n: int, checker: Checker) -> Tree:
+    """A tree of ``n`` random vertices with random statistics (not a grown one: the kernels
+    must agree on any contents)."""
+    tree = Tree(capacity=max(4, n))
+    lo, hi = checker.lower, checker.upper
+    goal = np.asarray(checker.scenario.bases_goal, dtype=float)
+    for k in range(n):
+        pos = rng.uniform(lo, hi, (4, 2))
+        snap = rng.uniform(size=4) < 0.2
+        pos[snap] = goal[snap]
+        d = rng.normal(size=(4, 2))
+        d /= np.linalg.norm(d, axis=-1, keepdims=True)
+        tree.add(pos, d, rng.uniform(-np.pi, np.pi, 4), max(k - 1, -1), rng.uniform(0, 20),
+                 snap, np.zeros(3))
+    tree.tries[:n] = rng.integers(0, 6, (n, 4))
+    tree.fails[:n] = np.minimum(tree.tries[:n], rng.integers(0, 6, (n, 4)))
+    tree.goal_extended[:n] = rng.uniform(size=(n, 4)) < 0.7
+    return tree
+
+
+def _fixed(checker: Checker) -> tuple:
+    pl, lim = PRESET.planner, PRESET.constraints
+    return (checker.lower, checker.upper, checker._obs_xy, checker._clear, float(lim.L_m),
+            float(np.cos(lim.beta_max)))
+
+
+@pytest.fixture(scope="module")
+def checker() -> Checker:
+    return Checker(scenario_from_seed(3), PRESET)
+
+
+def test_adaptive_sample_equals_algorithm_2(checker: Checker) -> None:
+    """Same draws from the same generator state, and the same state afterwards."""
+    rng = np.random.default_rng(0)
+    goal = np.array(checker.scenario.bases_goal, dtype=float)
+    for trial in range(300):
+        tree = _random_tree(rng, int(rng.integers(1, 30)), checker)
+        lo = int(rng.integers(0, tree.n))
+        p = int(rng.integers(lo, tree.n))
+        ctx = SamplingContext(goal=goal, lower=checker.lower, upper=checker.upper,
+                              r_gc=PRESET.planner.r_gc, parent=p, positions=tree.pos,
+                              goal_extended=tree.goal_extended, tries=tree.tries,
+                              fails=tree.fails, active_from=lo)
+        a, b = np.random.default_rng(trial), np.random.default_rng(trial)
+        want = AdaptiveSampler().sample(a, ctx)
+        got = np.empty((4, 2))
+        K.adaptive_sample_alg2(b, goal, checker.lower, checker.upper, PRESET.planner.r_gc, p,
+                               tree.pos, tree.goal_extended, tree.tries, tree.fails, lo, tree.n,
+                               got)
+        assert got.tobytes() == want.tobytes()
+        assert a.uniform() == b.uniform()
+
+
+def test_steer_equals_algorithm_3_near_the_snap_radius(checker: Checker) -> None:
+    rng = np.random.default_rng(1)
+    rrt = BaseRRT(checker, PRESET, AdaptiveSampler())
+    goal = np.array(checker.scenario.bases_goal, dtype=float)
+    eta = PRESET.planner.eta
+    for _ in range(500):
+        tree = _random_tree(rng, 1, checker)
+        # samples at and around η, and new positions around SNAP·η from the goal
+        u = rng.normal(size=(4, 2))
+        u /= np.linalg.norm(u, axis=-1, keepdims=True)
+        tree.pos[0] = goal + u * eta * rng.choice([0.49, 0.5, 0.51, 1.0, 1.5], (4, 1))
+        M_rand = tree.pos[0] + u * eta * rng.choice([0.0, 0.999999, 1.0, 1.000001, 3.0], (4, 1))
+        want_M, want_a = rrt._steer(tree, 0, M_rand, goal)
+        got_M, got_a = np.empty((4, 2)), np.empty(4, dtype=bool)
+        K.steer_alg3(tree.pos[0], M_rand, tree.arrived[0], goal, eta, got_M, got_a)
+        assert got_M.tobytes() == want_M.tobytes() and np.array_equal(got_a, want_a)
+
+
+def test_choose_parent_and_edge_checks_equal_the_python_loop(checker: Checker) -> None:
+    rng = np.random.default_rng(2)
+    rrt = BaseRRT(checker, PRESET, AdaptiveSampler())
+    pl = PRESET.planner
+    lower, upper, obs_xy, clear, L_m, cos_beta = _fixed(checker)
+    chosen_other = 0
+    for _ in range(200):
+        tree = _random_tree(rng, int(rng.integers(2, 40)), checker)
+        # a candidate close to some vertices, so that several parents are in range
+        near = int(rng.integers(0, tree.n))
+        M1 = tree.pos[near] + rng.normal(scale=0.3 * pl.eta, size=(4, 2))
+        tree.pos[: tree.n] = M1 + rng.normal(scale=0.4 * pl.eta, size=(tree.n, 4, 2))
+        arrived_new = tree.arrived[near] | (rng.uniform(size=4) < 0.3)
+        lo = int(rng.integers(0, near + 1))
+        want = rrt._choose_parent(tree, near, M1, arrived_new, lo)
+        st = np.zeros(K.STATE_SIZE, dtype=np.int64)
+        got = K.choose_parent(tree.pos, tree.direction, tree.cost, tree.arrived, lo, tree.n,
+                              near, M1, arrived_new, pl.eta, pl.r_c, lower, upper, obs_xy,
+                              clear, L_m, cos_beta, st)
+        assert got == want
+        chosen_other += got != near
+        flags = K.edge_violations(tree.pos[near], tree.direction[near], M1, lower, upper,
+                                  obs_xy, clear, L_m, cos_beta)
+        assert np.array_equal(flags, rrt._edge_violations(tree, near, M1))
+    assert chosen_other > 10  # the rewiring branch was exercised, not only "keep near"
+
+
+@pytest.mark.parametrize("sampler", ["adaptive", "goal-bias", "uniform"])
+@pytest.mark.parametrize("seed", [0, 2])
+def test_compiled_search_equals_the_python_loop_byte_for_byte(sampler: str, seed: int) -> None:
+    scn = scenario_from_seed(seed)
+    out = []
+    for use in (True, False):
+        chk = Checker(scn, PRESET, use_kernels=use)
+        res = BaseRRT(chk, PRESET, SAMPLERS[sampler](), max_iterations=2500).solve(
+            np.random.default_rng(seed), 600.0)
+        t = res.tree
+        out.append((res.success, res.message, res.iterations, tuple(res.path), t.n,
+                    *(getattr(t, f)[: t.n].tobytes() for f in
+                      ("pos", "direction", "heading", "parent", "cost", "arrived",
+                       "goal_extended", "tries", "fails", "ee")),
+                    chk.collision_checks, chk.ee_checks))
+    assert out[0] == out[1]
+    assert out[0][4] > 20  # a real search, with a tree
+
+
+def test_iteration_cap_is_exact_on_the_compiled_loop() -> None:
+    chk = Checker(scenario_from_seed(0), PRESET)
+    res = BaseRRT(chk, PRESET, SAMPLERS["uniform"](), max_iterations=777).solve(
+        np.random.default_rng(0), 600.0)
+    assert not res.success and res.iterations == 777 and "777 iterations" in res.message
+
+
+def test_other_samplers_use_the_python_loop() -> None:
+    @dataclass
+    class Tagged(AdaptiveSampler):
+        calls: int = 0
+
+        def sample(self, rng: np.random.Generator, ctx: SamplingContext) -> np.ndarray:
+            self.calls += 1
+            return super().sample(rng, ctx)
+
+    assert K.sampler_kind(Tagged()) is None and K.sampler_kind(AdaptiveSampler()) == K.ADAPTIVE
+    sampler = Tagged()
+    res = BaseRRT(Checker(scenario_from_seed(2), PRESET), PRESET, sampler,
+                  max_iterations=50).solve(np.random.default_rng(0), 600.0)
+    assert sampler.calls == res.iterations > 0
