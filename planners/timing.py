@@ -46,6 +46,7 @@ from scipy.interpolate import CubicHermiteSpline
 
 from mcdpr_gym.config import RobotConfig
 from mcdpr_gym.envs.backends import axle_offset
+from mcdpr_gym.model import kernels
 from planners.smoothing import (
     PathSpline,
     Trajectory,
@@ -103,15 +104,19 @@ class TrailerHeadings:
         half = np.linspace(u0, u1, 2 * n + 1)
         dp = np.stack([s(half, 1) for s in splines], axis=1)  # (2n + 1, 4, 2)
         th = np.empty((n + 1, len(splines)))
-        th[0] = theta0
-        h = self.u[1] - self.u[0]
-        for k in range(n):
-            a, m, b = dp[2 * k], dp[2 * k + 1], dp[2 * k + 2]
-            k1 = self._rate(th[k], a)
-            k2 = self._rate(th[k] + 0.5 * h * k1, m)
-            k3 = self._rate(th[k] + 0.5 * h * k2, m)
-            k4 = self._rate(th[k] + h * k3, b)
-            th[k + 1] = th[k] + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        h = float(self.u[1] - self.u[0])
+        if kernels.enabled():
+            kernels.trailer_headings_rk4(np.ascontiguousarray(dp), np.array(theta0, dtype=float),
+                                         h, self.d, th)
+        else:
+            th[0] = theta0
+            for k in range(n):
+                a, m, b = dp[2 * k], dp[2 * k + 1], dp[2 * k + 2]
+                k1 = self._rate(th[k], a)
+                k2 = self._rate(th[k] + 0.5 * h * k1, m)
+                k3 = self._rate(th[k] + 0.5 * h * k2, m)
+                k4 = self._rate(th[k] + h * k3, b)
+                th[k + 1] = th[k] + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
         self.theta = th
         # C¹ between the nodes (Hermite with the ODE's own rates): the samples' heading
         # differences then agree with the rates (a linear interpolation has kinks at the nodes)
@@ -255,12 +260,18 @@ class _Window:
         return self.path(u, order)
 
 
-def _toppra(path: MotionPath, grid: np.ndarray, share: float) -> np.ndarray:
-    """Path speeds ``u̇`` (len(grid),) at the grid points, or :class:`TimingError`."""
+def _constraints(path: MotionPath, share: float) -> list:
+    """toppra's velocity and acceleration constraints on the virtual coordinates, at ``share``
+    of every limit (built once per timing: their construction formats the limits for a log)."""
     vlim, alim = path.limits(share)
-    cons = [constraint.JointVelocityConstraint(vlim),
+    return [constraint.JointVelocityConstraint(vlim),
             constraint.JointAccelerationConstraint(
                 alim, discretization_scheme=constraint.DiscretizationType.Interpolation)]
+
+
+def _toppra(path: MotionPath, grid: np.ndarray, cons: list) -> np.ndarray:
+    """Path speeds ``u̇`` (len(grid),) at the grid points under the constraints ``cons``, or
+    :class:`TimingError`."""
     inst = algo.TOPPRA(cons, _Window(path, grid), gridpoints=grid, solver_wrapper="seidel")
     _, sd, _ = inst.compute_parameterization(0.0, 0.0)
     if sd is None or not np.all(np.isfinite(sd)):
@@ -290,10 +301,11 @@ def _speeds(path: MotionPath, grid: np.ndarray, share: float) -> np.ndarray:
     """``u̇`` at the grid points: toppra on every stretch between two rest points."""
     sd = np.zeros(len(grid))
     rest = _rest_points(path, grid)
+    cons = _constraints(path, share)
     for a, b in itertools.pairwise(rest):
         if b - a < 2:
             continue  # adjacent rest points: nothing moves between them (see _refine)
-        sd[a: b + 1] = _toppra(path, grid[a: b + 1], share)
+        sd[a: b + 1] = _toppra(path, grid[a: b + 1], cons)
     return sd
 
 

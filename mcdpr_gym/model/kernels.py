@@ -525,6 +525,30 @@ def turn_violations_eq4(d_prev, M0, M1, cos_beta):
     return bad
 
 
+@_jit
+def _trailer_rate(th, dpx, dpy, d):
+    """``dθ/du = (−sin θ · p'_x + cos θ · p'_y) / d`` [rad per path unit]."""
+    return (-math.sin(th) * dpx + math.cos(th) * dpy) / d
+
+
+@_jit
+def trailer_headings_rk4(dp, theta0, h, d, th):
+    """Headings ``th (n + 1, B)`` [rad] of differential-drive bases whose columns, ``d`` [m]
+    ahead of the axle, follow paths with derivatives ``dp (2n + 1, B, 2)`` at the nodes and
+    midpoints of ``n`` RK4 steps of ``h`` path units, from ``theta0 (B,)``
+    (:class:`planners.timing.TrailerHeadings`, the same operations in the same order)."""
+    th[0, :] = theta0
+    for k in range(th.shape[0] - 1):
+        a, m, b = 2 * k, 2 * k + 1, 2 * k + 2
+        for j in range(th.shape[1]):
+            t = th[k, j]
+            k1 = _trailer_rate(t, dp[a, j, 0], dp[a, j, 1], d)
+            k2 = _trailer_rate(t + 0.5 * h * k1, dp[m, j, 0], dp[m, j, 1], d)
+            k3 = _trailer_rate(t + 0.5 * h * k2, dp[m, j, 0], dp[m, j, 1], d)
+            k4 = _trailer_rate(t + h * k3, dp[b, j, 0], dp[b, j, 1], d)
+            th[k + 1, j] = t + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+
 _warm = False
 
 
@@ -547,5 +571,6 @@ def warm_up() -> float:
     move_violations_eq2_3(np.zeros((4, 2)), f2, np.zeros(2), np.ones(2), np.zeros((0, 2)),
                           np.zeros(0), 0.0)
     turn_violations_eq4(np.zeros((4, 2)), np.zeros((4, 2)), f2, 0.0)
+    trailer_headings_rk4(np.zeros((3, 4, 2)), np.zeros(4), 0.1, 1.0, np.zeros((2, 4)))
     _warm = True
     return time.perf_counter() - t0

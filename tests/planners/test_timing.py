@@ -173,3 +173,23 @@ def test_the_cube_keeps_clear_of_the_robots_own_columns(plans, tmp_path):
     b0 = doc["trajectory"]["bases"][k][0]
     doc["trajectory"]["ee"][k] = [b0[0] + 0.03, b0[1], 0.9]
     assert any("column of base 0" in e for e in R.recheck_plan(doc))
+
+
+def test_trailer_heading_kernel_equals_the_numpy_rk4(monkeypatch):
+    """The compiled heading ODE gives the NumPy loop's headings bit for bit, on random paths
+    (including sharp ones that swing the headings round)."""
+    from planners.smoothing import fit_base_path
+    from planners.timing import TrailerHeadings
+
+    rng = np.random.default_rng(7)
+    t = np.linspace(0.0, 20.0, 9)
+    for _ in range(6):
+        xy = np.cumsum(rng.normal(scale=rng.choice([0.05, 1.0, 3.0]), size=(9, 4, 2)), axis=0)
+        splines = [fit_base_path(t, xy[:, j]) for j in range(4)]
+        theta0 = rng.uniform(-np.pi, np.pi, 4)
+        monkeypatch.setenv("MCDPR_KERNELS", "numba")
+        fast = TrailerHeadings(splines, theta0, 0.15, 0.0, 20.0).theta
+        monkeypatch.setenv("MCDPR_KERNELS", "numpy")
+        ref = TrailerHeadings(splines, theta0, 0.15, 0.0, 20.0).theta
+        assert fast.tobytes() == ref.tobytes()
+        assert np.ptp(ref) > 0.1  # the headings moved
