@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import contextlib
 import functools
+import itertools
 import os
 from collections.abc import Iterator
 
@@ -113,7 +114,9 @@ class BulletWorld:
         self._apply = functools.partial(pybullet.applyExternalForce, physicsClientId=cid)
         self._pose = functools.partial(pybullet.getBasePositionAndOrientation,
                                        physicsClientId=cid)
+        self._torque = functools.partial(pybullet.applyExternalTorque, physicsClientId=cid)
         self._step = functools.partial(pybullet.stepSimulation, physicsClientId=cid)
+        self.version = 0  # changes whenever the bodies may have moved (step, restore, clear)
         self.timestep = float(timestep)
         self._gravity = float(gravity)
         self.bodies: dict[str, int] = {}
@@ -123,6 +126,7 @@ class BulletWorld:
     def clear(self) -> None:
         """Remove every body but a new ground plane (the world's settings stay)."""
         p = self._p
+        self.version += 1
         p.resetSimulation()
         p.setGravity(0.0, 0.0, -self._gravity)
         p.setTimeStep(self.timestep)
@@ -231,10 +235,35 @@ class BulletWorld:
                     else force, point.tolist() if isinstance(point, np.ndarray) else point,
                     pybullet.WORLD_FRAME)
 
+    def apply_wrenches(self, ids: list[int], force: np.ndarray, torque: np.ndarray,
+                       com_poses: np.ndarray) -> None:
+        """Apply to each body ``ids[k]`` the force ``force[k]`` [N] at its centre of mass
+        ``com_poses[k, :3]`` [m] and the torque ``torque[k]`` [N·m] (world frame) for the next
+        step: the same wrench as point forces whose resultant and moment about the centre of
+        mass these are."""
+        f, tq, at = force.tolist(), torque.tolist(), com_poses[:, :3].tolist()
+        apply, turn, world = self._apply, self._torque, pybullet.WORLD_FRAME
+        for k, body in enumerate(ids):
+            apply(body, -1, f[k], at[k], world)
+            turn(body, -1, tq[k], world)
+
     def step(self, n: int = 1) -> None:
         """Advance ``n`` physics steps."""
+        self.version += 1
         for _ in range(n):
             self._step()
+
+    def com_poses(self, ids: list[int], out: np.ndarray) -> np.ndarray:
+        """Centre-of-mass poses ``(x, y, z, qx, qy, qz, qw)`` [m, -] of bodies ``ids`` (ids of
+        :attr:`bodies`) into ``out (len(ids), 7)``, which is returned."""
+        chain = itertools.chain.from_iterable
+        out.reshape(-1)[:] = list(chain(chain(map(self._pose, ids))))  # one conversion
+        return out
+
+    def com_offset(self, name: str) -> np.ndarray:
+        """Body ``name``'s centre of mass in its frame [m], ``(3,)`` (what :meth:`frame`
+        undoes)."""
+        return np.array(self._p.getDynamicsInfo(self.bodies[name], -1)[3], dtype=float)
 
     def frame(self, name: str) -> tuple[np.ndarray, np.ndarray]:
         """Position [m] and quaternion ``(x, y, z, w)`` of body ``name``'s frame origin (the base
@@ -267,6 +296,7 @@ class BulletWorld:
         return self._p.saveState()
 
     def restore_state(self, state: int) -> None:
+        self.version += 1
         self._p.restoreState(stateId=state)
 
     def render(self, width: int, height: int, target: np.ndarray, distance: float,

@@ -14,17 +14,26 @@ to them that keep every base :data:`FF_MARGIN` from tipping), ``l_cmd`` the leng
 actual exit points to the anchors at ``P_cmd`` (a loaded base leans a little on its contacts),
 and ``l`` the simulated lengths. The length feedback is bounded by :data:`FB_LIMIT`.
 Units: metres, seconds, newtons, radians.
+
+Both the per-step cable forces and the feed-forward run as compiled kernels
+(:mod:`mcdpr_gym.sim.force_kernels`: each physics step reads the five bodies' poses once, calls
+one kernel and applies one force and one torque per body); ``MCDPR_KERNELS=numpy`` runs the
+NumPy reference below instead (16 point forces, the feed-forward's LPs in HiGHS).
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from mcdpr_gym.config import RobotConfig
 from mcdpr_gym.model.indices import cable_state
+from mcdpr_gym.model.kernels import enabled as kernels_enabled
 from mcdpr_gym.model.statics import closed_form_upright, upright_tensions
 from mcdpr_gym.scenario import Scenario
-from mcdpr_gym.sim.bullet import BulletWorld, rotation_matrix
+from mcdpr_gym.sim import force_kernels as fk
+from mcdpr_gym.sim.bullet import BulletWorld
 
 K_LENGTH = 400.0  # cable-length feedback gain [N/m]: ~60 rad/s with the 0.4 kg cube
 D_LENGTH = 8.0  # length-error-rate feedback gain [N·s/m]: about critically damped
@@ -42,8 +51,69 @@ TARGET_COLOR = (0.85, 0.35, 0.2, 1.0)
 EE_COLOR = (0.95, 0.75, 0.1, 1.0)
 
 
+EE = fk.EE  # index of the cube among the bodies (after the four bases)
+
+
 def base_name(j: int) -> str:
     return f"base{j}"
+
+
+@dataclass(frozen=True)
+class _KernelConstants:
+    """The robot's numbers as the kernels take them (contiguous float64)."""
+
+    heights: np.ndarray  # (8,) [m]
+    anchors: np.ndarray  # (8, 3) [m]
+    contacts: np.ndarray  # (3, 2) [m]
+    com: np.ndarray  # (3,) [m]
+    f: np.ndarray  # −m_e g (3,) [N]
+    base_weight: float  # [N]
+    t_min: float  # [N]
+    t_max: float  # [N]
+
+    @staticmethod
+    def of(robot: RobotConfig) -> _KernelConstants:
+        c = np.ascontiguousarray
+        return _KernelConstants(
+            c(robot.heights, dtype=float), c(robot.anchors, dtype=float),
+            c(robot.contacts, dtype=float), c(robot.com_offset, dtype=float),
+            c(-robot.ee_weight, dtype=float), float(robot.base_weight), float(robot.t_min),
+            float(robot.t_max))
+
+
+@dataclass
+class _Buffers:
+    """Arrays the kernels write each physics step (bodies: the four bases, then the cube)."""
+
+    com_poses: np.ndarray = field(default_factory=lambda: np.zeros((5, 7)))  # [m, -]
+    origins: np.ndarray = field(default_factory=lambda: np.zeros((5, 3)))  # [m]
+    rotations: np.ndarray = field(default_factory=lambda: np.zeros((5, 3, 3)))
+    A: np.ndarray = field(default_factory=lambda: np.zeros((8, 3)))  # exit points [m]
+    B: np.ndarray = field(default_factory=lambda: np.zeros((8, 3)))  # anchors [m]
+    t: np.ndarray = field(default_factory=lambda: np.zeros(8))  # tensions [N]
+    u: np.ndarray = field(default_factory=lambda: np.zeros((8, 3)))  # cube → column, unit
+    error: np.ndarray = field(default_factory=lambda: np.zeros(8))  # length errors [m]
+    force: np.ndarray = field(default_factory=lambda: np.zeros((5, 3)))  # [N]
+    torque: np.ndarray = field(default_factory=lambda: np.zeros((5, 3)))  # [N·m]
+
+
+def cable_tensions(A: np.ndarray, P: np.ndarray, B: np.ndarray, P_cmd: np.ndarray,
+                   t_ff: np.ndarray, prev_error: np.ndarray | None, dt: float,
+                   robot: RobotConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The cable controller in NumPy: tensions ``(8,)`` [N], unit vectors from the cube to the
+    columns ``(8, 3)`` and length errors ``(8,)`` [m] for exit points ``A (8, 3)``, the cube at
+    ``P (3,)`` with anchors ``B (8, 3)`` [m], the command ``P_cmd (3,)`` [m], the feed-forward
+    ``t_ff (8,)`` [N] and the last step's errors (``None``: no damping this step) ``dt`` [s]
+    ago (the reference of :func:`~mcdpr_gym.sim.force_kernels.cable_tensions_feedback`)."""
+    vec = A - B
+    length = np.sqrt(np.einsum("ij,ij->i", vec, vec))
+    u = vec / length[:, None]
+    # commanded lengths from the actual exit points (a loaded base leans a little)
+    d = A - (B - P + P_cmd)
+    error = length - np.sqrt(np.einsum("ij,ij->i", d, d))
+    rate = np.zeros(8) if prev_error is None else (error - prev_error) / dt
+    feedback = np.clip(K_LENGTH * error + D_LENGTH * rate, -FB_LIMIT, FB_LIMIT)
+    return np.clip(t_ff + feedback, robot.t_min, robot.t_max), u, error
 
 
 class MCDPRSim:
@@ -60,9 +130,12 @@ class MCDPRSim:
         self.world = BulletWorld(timestep=timestep, gravity=robot.gravity)
         left, right = robot.contacts[1, 1], robot.contacts[2, 1]
         self._track = (float(left), float(right))  # lateral wheel offsets [m]
-        self._heights = np.asarray(robot.exit_heights, dtype=float)
+        self._heights8 = robot.heights  # exit height of each cable [m], (8,)
+        self._gains = np.array([timestep, K_LENGTH, D_LENGTH, FB_LIMIT])  # the kernel's
         self._anchor_offsets = robot.anchors
         self._names = [base_name(k // 2) for k in range(8)]
+        self._consts = _KernelConstants.of(robot)
+        self._buf = _Buffers()
         self.build(scenario)
 
     def build(self, scenario: Scenario) -> None:
@@ -80,39 +153,57 @@ class MCDPRSim:
         self.tensions = np.zeros(8)
         self.feedforward_tensions = np.zeros(8)
         self.feasible = True
-        self._prev_error: np.ndarray | None = None
+        self._prev_error = np.zeros(8)  # the last physics step's length errors [m]
+        self._has_prev = False  # ... once there was one
         self._wheels = np.zeros((4, 2))  # wheel ground speeds now, left and right [m/s]
         self._wheel_goal = np.zeros((4, 2))  # and where they ramp to [m/s]
+        names = [base_name(j) for j in range(4)] + ["ee"]
+        self._ids = [world.bodies[n] for n in names]
+        self._com_offsets = np.array([world.com_offset(n) for n in names])
+        self._frames_at = -1  # world.version of the frames in self._buf
 
     # -- state ----------------------------------------------------------------------------
+    def _frames(self) -> _Buffers:
+        """The bodies' frame origins and rotations now (:attr:`_Buffers.origins`,
+        :attr:`_Buffers.rotations`), read once per physics step: with the compiled kernels from
+        the centre-of-mass poses, else from :meth:`BulletWorld.pose_matrix`."""
+        buf = self._buf
+        if self._frames_at == self.world.version:
+            return buf
+        if kernels_enabled():
+            self.world.com_poses(self._ids, buf.com_poses)
+            fk.body_frames(buf.com_poses, self._com_offsets, buf.origins, buf.rotations)
+        else:
+            for k, name in enumerate([base_name(j) for j in range(4)] + ["ee"]):
+                buf.origins[k], buf.rotations[k] = self.world.pose_matrix(name)
+        self._frames_at = self.world.version
+        return buf
+
     def base_poses(self) -> np.ndarray:
         """Base poses ``(4, 3)``: frame origin x, y [m] and heading θ [rad] (yaw)."""
-        out = np.empty((4, 3))
-        for j in range(4):
-            origin, quat = self.world.frame(base_name(j))
-            R = rotation_matrix(quat)
-            out[j] = origin[0], origin[1], np.arctan2(R[1, 0], R[0, 0])
-        return out
+        f = self._frames()
+        R = f.rotations[:4]
+        return np.column_stack([f.origins[:4, :2], np.arctan2(R[:, 1, 0], R[:, 0, 0])])
 
     def base_speeds(self) -> np.ndarray:
         """Forward speed [m/s] of each base's centre of mass along its heading and yaw rate
         [rad/s], ``(4, 2)``."""
+        R = self._frames().rotations
         out = np.empty((4, 2))
         for j in range(4):
             v, w = self.world.velocity(base_name(j))
-            _, quat = self.world.frame(base_name(j))
-            out[j] = rotation_matrix(quat)[:, 0] @ v, w[2]
+            out[j] = R[j, :, 0] @ v, w[2]
         return out
 
     def ee_position(self) -> np.ndarray:
-        return self.world.frame("ee")[0]
+        return self._frames().origins[EE].copy()
 
     def ee_velocity(self) -> np.ndarray:
         return self.world.velocity("ee")[0]
 
     def tilts(self) -> np.ndarray:
         """Tilt of every base [rad] (0 upright)."""
-        return np.array([self.world.tilt(base_name(j)) for j in range(4)])
+        return np.arccos(np.clip(self._frames().rotations[:4, 2, 2], -1.0, 1.0))
 
     def cable_points(self) -> tuple[np.ndarray, np.ndarray]:
         """Exit points ``A (8, 3)`` and anchors ``B (8, 3)`` in the world [m], from the bodies'
@@ -122,12 +213,11 @@ class MCDPRSim:
 
     def _cable_geometry(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``A (8, 3)``, the cube's centre ``P (3,)`` and ``B (8, 3)`` [m]."""
-        A = np.empty((8, 3))
-        for j in range(4):
-            origin, R = self.world.pose_matrix(base_name(j))
-            A[2 * j: 2 * j + 2] = origin + np.outer(self._heights, R[:, 2])
-        P, R = self.world.pose_matrix("ee")
-        return A, P, P + self._anchor_offsets @ R.T
+        f = self._frames()
+        A = np.repeat(f.origins[:4], 2, axis=0) + self._heights8[:, None] * \
+            np.repeat(f.rotations[:4, :, 2], 2, axis=0)
+        P = f.origins[EE].copy()
+        return A, P, P + self._anchor_offsets @ f.rotations[EE].T
 
     # -- actuation ------------------------------------------------------------------------
     def drive(self, speed: np.ndarray, turn: np.ndarray) -> None:
@@ -151,7 +241,15 @@ class MCDPRSim:
         """The model's tension distribution ``(8,)`` [N] at ``P_cmd`` and the bases' current
         poses, at least :data:`FF_MARGIN` from tipping where the state allows; sets
         :attr:`feasible` (False: no equilibrium without tipping, per the model)."""
-        cmd = cable_state(self.base_poses(), np.asarray(P_cmd, dtype=float), self.robot)
+        P_cmd = np.ascontiguousarray(P_cmd, dtype=float)
+        if kernels_enabled():
+            k, t = self._consts, np.empty(8)
+            margin = fk.feedforward_tensions(self.base_poses(), P_cmd, k.heights, k.anchors,
+                                             k.contacts, k.com, k.base_weight, k.f, k.t_min,
+                                             k.t_max, FF_MARGIN, t)
+            self.feasible = bool(margin > 0.0)
+            return t
+        cmd = cable_state(self.base_poses(), P_cmd, self.robot)
         t_ref, ok = closed_form_upright(cmd.u, cmd.c0, cmd.C, self.robot, FF_MARGIN)
         if bool(ok):
             self.feasible = True
@@ -165,21 +263,38 @@ class MCDPRSim:
         forces. ``t_ff`` defaults to :meth:`feedforward` at ``P_cmd``. The damping acts on the
         rate of the length error, so that cables paid out or reeled in at the commanded rate
         carry no extra tension."""
-        robot = self.robot
-        if t_ff is None:
-            t_ff = self.feedforward(P_cmd)
+        P_cmd = np.ascontiguousarray(P_cmd, dtype=float)
+        t_ff = self.feedforward(P_cmd) if t_ff is None else np.ascontiguousarray(t_ff, float)
+        if kernels_enabled():
+            return self._cable_forces_compiled(P_cmd, P_cmd, 1.0, t_ff)
+        return self._cable_forces_numpy(P_cmd, t_ff)
+
+    def _cable_forces_compiled(self, P_from: np.ndarray, P_to: np.ndarray, s: float,
+                               t_ff: np.ndarray) -> np.ndarray:
+        """:meth:`cable_forces` towards ``P_from + s (P_to − P_from)`` with the kernel
+        :func:`~mcdpr_gym.sim.force_kernels.substep_cable_wrenches`: one pose read per body,
+        one force and one torque applied per body."""
+        buf, k, world = self._buf, self._consts, self.world
+        world.com_poses(self._ids, buf.com_poses)
+        fk.substep_cable_wrenches(
+            buf.com_poses, self._com_offsets, k.heights, k.anchors, P_from, P_to, s, t_ff,
+            self._prev_error, self._has_prev, self._gains, k.t_min, k.t_max, buf.origins,
+            buf.rotations, buf.A, buf.B, buf.t, buf.u, buf.error, buf.force, buf.torque)
+        self._frames_at = world.version
+        world.apply_wrenches(self._ids, buf.force, buf.torque, buf.com_poses)
+        self._prev_error, buf.error = buf.error, self._prev_error
+        self._has_prev = True
+        self.tensions = buf.t.copy()
+        return self.tensions
+
+    def _cable_forces_numpy(self, P_cmd: np.ndarray, t_ff: np.ndarray) -> np.ndarray:
+        """:meth:`cable_forces` in NumPy (:func:`cable_tensions`), 16 point forces: the
+        reference of the kernels."""
         A, P, B = self._cable_geometry()
-        vec = A - B
-        length = np.sqrt(np.einsum("ij,ij->i", vec, vec))
-        u = vec / length[:, None]
-        # commanded lengths from the actual exit points (a loaded base leans a little)
-        d = A - (B - P + np.asarray(P_cmd, dtype=float))
-        error = length - np.sqrt(np.einsum("ij,ij->i", d, d))
-        rate = np.zeros(8) if self._prev_error is None else \
-            (error - self._prev_error) / self.world.timestep
-        self._prev_error = error
-        feedback = np.clip(K_LENGTH * error + D_LENGTH * rate, -FB_LIMIT, FB_LIMIT)
-        t = np.clip(t_ff + feedback, robot.t_min, robot.t_max)
+        prev = self._prev_error if self._has_prev else None
+        t, u, self._prev_error = cable_tensions(A, P, B, P_cmd, t_ff, prev, self.world.timestep,
+                                                self.robot)
+        self._has_prev = True
         f = (t[:, None] * u).tolist()
         fb = (-t[:, None] * u).tolist()
         A, B = A.tolist(), B.tolist()
@@ -194,14 +309,18 @@ class MCDPRSim:
         """``n`` physics steps with the cables pulling towards ``P_cmd``; with ``P_from`` the
         command moves linearly from there to ``P_cmd`` over the ``n`` steps (no jumps in the
         commanded lengths). The feed-forward tensions are those at ``P_cmd``."""
-        P_cmd = np.asarray(P_cmd, dtype=float)
+        P_cmd = np.ascontiguousarray(P_cmd, dtype=float)
         t_ff = self.feedforward(P_cmd)
         self.feedforward_tensions = t_ff  # what the controller aims at; :attr:`tensions` is
         # what it applied last (plus the length feedback, clipped) [N]
-        start = P_cmd if P_from is None else np.asarray(P_from, dtype=float)
+        start = P_cmd if P_from is None else np.ascontiguousarray(P_from, dtype=float)
+        compiled = kernels_enabled()
         for k in range(n):
             self._ramp_wheels()
-            self.cable_forces(start + (k + 1) / n * (P_cmd - start), t_ff)
+            if compiled:
+                self._cable_forces_compiled(start, P_cmd, (k + 1) / n, t_ff)
+            else:
+                self._cable_forces_numpy(start + (k + 1) / n * (P_cmd - start), t_ff)
             self.world.step()
 
     def render(self, width: int = 320, height: int = 240) -> np.ndarray:

@@ -37,16 +37,21 @@ def predicted_moments(case: TipCase, robot: RobotConfig) -> np.ndarray:
     return cs.c0[case.j] + cs.C[case.j] @ case.t
 
 
-def simulate_tip(case: TipCase, robot: RobotConfig, duration: float = 1.0) -> float:
-    """Largest tilt [rad] of the base within ``duration`` [s] of pulling."""
+SETTLE_S = 0.2  # the base settles on its contacts this long before the pull [s]
+
+
+def simulate_tip(case: TipCase, robot: RobotConfig, duration: float = 1.0,
+                 timestep: float = 1.0 / 240.0) -> float:
+    """Largest tilt [rad] of the base within ``duration`` [s] of pulling, in physics steps of
+    ``timestep`` [s]."""
     cs = cable_state(case.bases, case.P, robot)
     k = [2 * case.j, 2 * case.j + 1]
     forces = -case.t[:, None] * cs.u[k]  # (2, 3) on the base [N]
     local = [np.array([0.0, 0.0, h]) for h in robot.exit_heights]
     worst = 0.0
-    with BulletWorld(gravity=robot.gravity) as world:
+    with BulletWorld(timestep=timestep, gravity=robot.gravity) as world:
         world.add_base("base", case.bases[case.j], robot)
-        world.step(48)  # settle on the contacts (0.2 s)
+        world.step(max(round(SETTLE_S / timestep), 1))
         for _ in range(round(duration / world.timestep)):
             origin, quat = world.frame("base")
             R = rotation_matrix(quat)
