@@ -13,7 +13,8 @@ trajectory passes (docs/planner.md).
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -37,6 +38,7 @@ DENSE_DT = 0.1  # sample interval of the timed trajectory and its dense re-check
 # control period; at the bases' 0.4 m/s a sample every 4 cm at most)
 REPAIR_ROUNDS = 4
 
+
 @dataclass
 class PlanOptions:
     """Choices of the pipeline beyond the paper's parameters."""
@@ -55,6 +57,51 @@ class PlanOptions:
     def __post_init__(self) -> None:
         if self.ee_mode not in ("dp", "greedy"):
             raise ValueError(f"ee_mode = {self.ee_mode!r}: expected 'dp' or 'greedy'")
+
+
+@dataclass(frozen=True)
+class Deadline:
+    """The planning time budget: ``limit`` seconds from ``start``, a ``time.perf_counter()``
+    value (the moment :func:`plan_scenario` was called)."""
+
+    limit: float
+    start: float = field(default_factory=time.perf_counter)
+
+    @property
+    def at(self) -> float:
+        """The ``time.perf_counter()`` value at which the budget is spent."""
+        return self.start + self.limit
+
+    def remaining(self) -> float:
+        """Seconds left (negative once passed)."""
+        return self.at - time.perf_counter()
+
+    def passed(self) -> bool:
+        return time.perf_counter() > self.at
+
+    def ran_out(self, why: str) -> str:
+        """``why`` as the message of a search cut short by the limit."""
+        return f"no plan within the time limit of {self.limit:g} s ({why})"
+
+
+@dataclass
+class Attempt:
+    """What one search (:func:`_attempt`) gave: its work counts and times, how far it got, and
+    the waypoints and trajectory when it got as far as timing them."""
+
+    iterations: int
+    nodes: int
+    timing: dict[str, float]  # seconds of this attempt per stage: rrt_s, ee_s, smoothing_s
+    stage: str  # where it stopped: "rrt", "end-effector", "smoothing", or "done" (success)
+    message: str = ""  # why it failed ('' when it succeeded)
+    final: bool = False  # another attempt cannot help: the search failed or the time is spent
+    waypoints: dict[str, np.ndarray] | None = None
+    trajectory: TimedTrajectory | None = None
+    stats: dict[str, int] = field(default_factory=dict)  # waypoints, repair_rounds, dense_samples
+
+    @property
+    def success(self) -> bool:
+        return self.stage == "done"
 
 
 def with_margins(preset: Preset, options: PlanOptions) -> Preset:
@@ -88,22 +135,18 @@ def clearance_preset(scenario: Scenario, preset: Preset) -> Preset:
     return preset
 
 
-def _fail(plan: Plan, message: str) -> Plan:
-    plan.success, plan.message = False, message
-    return plan
-
-
 def ee_path(checker: Checker, bases: np.ndarray, options: PlanOptions,
             witness: np.ndarray | None = None, around: np.ndarray | None = None,
-            deadline: float = np.inf) -> tuple[np.ndarray | None, str]:
+            deadline: Deadline | None = None) -> tuple[np.ndarray | None, str]:
     """End-effector waypoints ``(Q, 3)`` for base waypoints ``(Q, 4, 3)``, or None and why.
 
     ``witness (Q, 3)``: the RRT's feasible end-effector per vertex, added to each search.
     ``around (Q, S, 4, 3)``: base poses of the smoothed trajectory around each waypoint; a cell
     must be feasible for all of them (the end-effector passes through while the bases turn).
-    ``deadline``: a ``time.perf_counter()`` value after which the search gives up.
+    ``deadline``: after it the search gives up (None: never).
     """
     scn, step = checker.scenario, checker.preset.planner.grid_step
+    until = np.inf if deadline is None else deadline.at
     Q = len(bases)
     k = options.ee_candidates if options.ee_mode == "dp" else 1
     fixed = {0: scn.ee_start}
@@ -117,7 +160,7 @@ def ee_path(checker: Checker, bases: np.ndarray, options: PlanOptions,
     if free.size:
         found = search_many(checker, bases[free], step, k=k,
                             extra=None if witness is None else witness[free],
-                            around=None if around is None else around[free], deadline=deadline)
+                            around=None if around is None else around[free], deadline=until)
         if found is None:
             return None, "end-effector search ran out of the time limit"
         for q, cells in zip(free, found, strict=True):
@@ -125,7 +168,7 @@ def ee_path(checker: Checker, bases: np.ndarray, options: PlanOptions,
     empty = np.array([q for q in free if len(cands[q].P) == 0], dtype=int)
     if empty.size and around is not None:  # feasible at the waypoint itself, then
         found = search_many(checker, bases[empty], step, k=k,
-                            extra=None if witness is None else witness[empty], deadline=deadline)
+                            extra=None if witness is None else witness[empty], deadline=until)
         if found is None:
             return None, "end-effector search ran out of the time limit"
         for q, cells in zip(empty, found, strict=True):
@@ -171,13 +214,13 @@ def dense_violations(checker: Checker, traj: Trajectory) -> tuple[np.ndarray, st
 
 
 def smooth_and_check(checker: Checker, t: np.ndarray, bases_xy: np.ndarray, ee: np.ndarray,
-                     theta0: np.ndarray, deadline: float = np.inf
+                     theta0: np.ndarray, deadline: Deadline | None = None
                      ) -> tuple[TimedTrajectory, np.ndarray, np.ndarray, int, str]:
     """Splines, time parameterisation within the robot's motion limits
     (:func:`planners.timing.timed_trajectory`), dense re-check (with the inertial load of the
     timed accelerations) and repair by extra knots; returns the trajectory, the (possibly
     refined) waypoints, the repair rounds used and a message ('' when the trajectory passes).
-    No new repair round starts after ``deadline`` (a ``time.perf_counter()`` value). A path
+    No new repair round starts after ``deadline`` (None: no limit). A path
     that cannot be timed within the limits raises :class:`planners.timing.TimingError`."""
     dt = checker.preset.planner.dt
     msg = ""
@@ -186,7 +229,7 @@ def smooth_and_check(checker: Checker, t: np.ndarray, bases_xy: np.ndarray, ee: 
         bad, msg = dense_violations(checker, traj)
         if not bad.any():
             return traj, bases_xy, ee, round_, ""
-        if round_ == REPAIR_ROUNDS or time.perf_counter() > deadline:
+        if round_ == REPAIR_ROUNDS or (deadline is not None and deadline.passed()):
             break
         seg = np.unique(np.clip(np.floor(traj.s[bad] / dt).astype(int), 0, len(t) - 2))
         seg = np.unique(np.concatenate([seg, np.clip(seg - 1, 0, None),
@@ -236,7 +279,7 @@ def plan_scenario(scenario: Scenario, planner: str = "adaptive-rrt", seed: int =
     iterations over all attempts besides ``time_limit`` (recorded in ``stats``); with a generous
     time limit it makes the plan independent of the machine's load.
     """
-    t_start = time.perf_counter()
+    deadline = Deadline(time_limit)
     if planner not in PLANNERS:  # checked before anything else is built
         raise ValueError(f"planner {planner!r}: unknown; expected one of {', '.join(PLANNERS)}")
     if not time_limit > 0:
@@ -248,51 +291,59 @@ def plan_scenario(scenario: Scenario, planner: str = "adaptive-rrt", seed: int =
     planning = clearance_preset(scenario, preset)
     checker = Checker(scenario, planning, slack=(*options.slack,),
                       tip_margin=preset.planner.tip_margin)
-    plan = Plan(planner=planner, scenario=scenario, params=preset.to_params(), seed=seed)
     rrt_planner = make_base_planner(planner, checker, planning, sampler)
-    plan.stats = {"sampler": rrt_planner.sampler.name, "attempts": 0, "iterations": 0, "nodes": 0}
+    stats: dict[str, Any] = {"sampler": rrt_planner.sampler.name, "attempts": 0,
+                             "iterations": 0, "nodes": 0}
     if max_iterations is not None:
-        plan.stats["max_iterations"] = int(max_iterations)
-    plan.timing = {}
-
-    def finish(p: Plan) -> Plan:
-        p.stats["collision_checks"] = checker.collision_checks + checker.ee_checks
-        p.stats["base_checks"] = checker.collision_checks
-        p.stats["ee_checks"] = checker.ee_checks
-        p.timing["planning_time_s"] = time.perf_counter() - t_start
-        return p
-
-    while True:  # a new tree when post-processing fails, while the time limit allows
-        remaining = time_limit - (time.perf_counter() - t_start)
-        if remaining <= 0:
-            break
+        stats["max_iterations"] = int(max_iterations)
+    timing: dict[str, float] = {}
+    last: Attempt | None = None  # the latest attempt
+    shown: Plan | None = None  # the latest timed trajectory: a failed plan keeps it too
+    while deadline.remaining() > 0:  # a new tree when post-processing fails
         if max_iterations is not None:  # the work budget left for this attempt
-            if plan.stats["iterations"] >= max_iterations:
+            if stats["iterations"] >= max_iterations:
                 break
-            rrt_planner.max_iterations = max_iterations - plan.stats["iterations"]
-        plan.stats["attempts"] += 1
-        _attempt(plan, checker, rrt_planner, rng, remaining, options, t_start, time_limit)
-        if plan.success or plan.stats.get("stage") == "rrt":
+            rrt_planner.max_iterations = max_iterations - stats["iterations"]
+        stats["attempts"] += 1
+        last = _attempt(checker, rrt_planner, rng, options, deadline)
+        stats["iterations"] += last.iterations
+        stats["nodes"] += last.nodes
+        for key, seconds in last.timing.items():
+            timing[key] = timing.get(key, 0.0) + seconds
+        if last.waypoints is not None and last.trajectory is not None:
+            shown = Plan(planner=planner, scenario=scenario, params=preset.to_params(),
+                         waypoints=last.waypoints, trajectory=_trajectory_block(last.trajectory))
+            stats.update(last.stats, path_length=shown.path_length, gamma_avg=shown.gamma_avg,
+                         duration_s=shown.duration)
+        stats["stage"] = last.stage
+        if last.success or last.final:
             break
-    if plan.stats["attempts"] == 0 and not plan.message:
-        _fail(plan, f"the time limit of {time_limit:g} s ran out before the first attempt")
-    return finish(plan)
+    stats["collision_checks"] = checker.collision_checks + checker.ee_checks
+    stats["base_checks"] = checker.collision_checks
+    stats["ee_checks"] = checker.ee_checks
+    timing["planning_time_s"] = time.perf_counter() - deadline.start
+    message = (last.message if last is not None else
+               f"the time limit of {time_limit:g} s ran out before the first attempt")
+    blocks = {} if shown is None else {"waypoints": shown.waypoints,
+                                       "trajectory": shown.trajectory}
+    return Plan(planner=planner, scenario=scenario, params=preset.to_params(), seed=seed,
+                success=last is not None and last.success, message=message, stats=stats,
+                timing=timing, **blocks)
 
 
-def _attempt(plan: Plan, checker: Checker, rrt_planner: BaseRRT, rng: np.random.Generator,
-             budget: float, options: PlanOptions, t_start: float, time_limit: float) -> None:
-    """One search: RRT, shortcut, end-effector, smoothing and dense check; fills ``plan``."""
+def _attempt(checker: Checker, rrt_planner: BaseRRT, rng: np.random.Generator,
+             options: PlanOptions, deadline: Deadline) -> Attempt:
+    """One search: RRT, shortcut, end-effector, smoothing and dense check."""
     preset, scenario = checker.preset, checker.scenario
-    rrt = rrt_planner.solve(rng, budget)
+    rrt = rrt_planner.solve(rng, deadline.remaining())
     tree = rrt.tree
-    plan.stats["iterations"] += rrt.iterations
-    plan.stats["nodes"] += tree.n if rrt.nodes is None else rrt.nodes
-    plan.timing["rrt_s"] = plan.timing.get("rrt_s", 0.0) + rrt.time_s
+    done = Attempt(iterations=rrt.iterations, nodes=tree.n if rrt.nodes is None else rrt.nodes,
+                   timing={"rrt_s": rrt.time_s}, stage="rrt")
     if not rrt.success:
-        plan.stats["stage"] = "rrt"
-        _fail(plan, f"no plan within the time limit of {time_limit:g} s ({rrt.message})"
-              if time.perf_counter() - t_start >= 0.999 * time_limit else rrt.message)
-        return
+        done.final = True
+        done.message = (deadline.ran_out(rrt.message)
+                        if deadline.remaining() <= 0.001 * deadline.limit else rrt.message)
+        return done
     path = np.array(rrt.path)
     theta0 = np.asarray(scenario.bases_start)[:, 2]
     pos, witness = tree.pos[path], tree.ee[path]
@@ -306,42 +357,38 @@ def _attempt(plan: Plan, checker: Checker, rrt_planner: BaseRRT, rng: np.random.
                        for k in (-1, 0, 1)], axis=1)  # (Q, 3, 4, 3): t_q − ΔT/2, t_q, t_q + ΔT/2
     t1 = time.perf_counter()
     ee, why = ee_path(checker, bases, options, witness=witness, around=around,
-                      deadline=t_start + time_limit)
-    plan.timing["ee_s"] = plan.timing.get("ee_s", 0.0) + time.perf_counter() - t1
+                      deadline=deadline)
+    done.timing["ee_s"] = time.perf_counter() - t1
     if ee is None:
-        plan.stats["stage"] = "end-effector"
-        _fail(plan, why if time.perf_counter() < t_start + time_limit else
-              f"no plan within the time limit of {time_limit:g} s ({why})")
-        return
+        done.stage = "end-effector"
+        done.message = deadline.ran_out(why) if deadline.passed() else why
+        return done
     t2 = time.perf_counter()
+    done.stage = "smoothing"
     try:
         traj, bases_xy, ee, rounds, msg = smooth_and_check(checker, t_way, pos, ee, theta0,
-                                                           deadline=t_start + time_limit)
+                                                           deadline=deadline)
     except TimingError as exc:
-        plan.timing["smoothing_s"] = plan.timing.get("smoothing_s", 0.0) + \
-            time.perf_counter() - t2
-        plan.stats["stage"] = "smoothing"
-        _fail(plan, str(exc))
-        return
-    plan.timing["smoothing_s"] = plan.timing.get("smoothing_s", 0.0) + time.perf_counter() - t2
-    _fill_waypoints(plan, checker, traj, bases_xy, ee)
-    plan.stats.update({"waypoints": len(ee), "repair_rounds": rounds,
-                       "dense_samples": len(traj.t), "path_length": plan.path_length,
-                       "gamma_avg": plan.gamma_avg, "duration_s": plan.duration})
-    if time.perf_counter() - t_start > time_limit:
-        plan.stats["stage"] = "rrt"  # no time for another attempt
-        _fail(plan, f"plan took longer than the time limit of {time_limit:g} s")
+        done.timing["smoothing_s"] = time.perf_counter() - t2
+        done.message = str(exc)
+        return done
+    done.timing["smoothing_s"] = time.perf_counter() - t2
+    done.trajectory = traj
+    done.waypoints = _waypoints(checker, traj, bases_xy, ee)
+    done.stats = {"waypoints": len(ee), "repair_rounds": rounds, "dense_samples": len(traj.t)}
+    if deadline.passed():
+        done.stage, done.final = "rrt", True  # recorded as before: no time for another attempt
+        done.message = f"plan took longer than the time limit of {deadline.limit:g} s"
     elif msg:
-        plan.stats["stage"] = "smoothing"
-        _fail(plan, msg)
+        done.message = msg
     else:
-        plan.stats["stage"] = "done"
-        plan.success, plan.message = True, ""
+        done.stage = "done"
+    return done
 
 
-def _fill_waypoints(plan: Plan, checker: Checker, traj: TimedTrajectory, bases_xy: np.ndarray,
-                    ee: np.ndarray) -> None:
-    """Waypoints (with headings taken from the trajectory at their times) and the trajectory."""
+def _waypoints(checker: Checker, traj: TimedTrajectory, bases_xy: np.ndarray,
+               ee: np.ndarray) -> dict[str, np.ndarray]:
+    """The plan's waypoints, with headings taken from the trajectory at their times."""
     robot = checker.preset.robot
     t_way = traj.waypoint_t
     idx = np.clip(np.searchsorted(traj.t, t_way - 1e-9), 0, len(traj.t) - 1)
@@ -350,8 +397,10 @@ def _fill_waypoints(plan: Plan, checker: Checker, traj: TimedTrajectory, bases_x
     gk, gs, _ = performance(bases, ee, robot)
     cs = cable_state(bases, ee, robot)
     tensions = tension_distribution(cs.u, cs.c0, cs.C, robot).tensions
-    plan.waypoints = {"t": t_way, "bases": bases, "ee": ee, "gamma_k": gk, "gamma_s": gs,
-                      "tensions": tensions}
-    plan.trajectory = {"t": traj.t, "bases": traj.bases, "ee": traj.ee,
-                       "wheel_speeds": traj.wheel}
-    plan.__post_init__()
+    return {"t": t_way, "bases": bases, "ee": ee, "gamma_k": gk, "gamma_s": gs,
+            "tensions": tensions}
+
+
+def _trajectory_block(traj: TimedTrajectory) -> dict[str, np.ndarray]:
+    """The plan file's ``trajectory`` block of a timed trajectory."""
+    return {"t": traj.t, "bases": traj.bases, "ee": traj.ee, "wheel_speeds": traj.wheel}
