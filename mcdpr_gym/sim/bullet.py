@@ -116,6 +116,8 @@ class BulletWorld:
                                        physicsClientId=cid)
         self._torque = functools.partial(pybullet.applyExternalTorque, physicsClientId=cid)
         self._step = functools.partial(pybullet.stepSimulation, physicsClientId=cid)
+        self._motors = functools.partial(pybullet.setJointMotorControlArray,
+                                         physicsClientId=cid)
         self.version = 0  # changes whenever the bodies may have moved (step, restore, clear)
         self.timestep = float(timestep)
         self._gravity = float(gravity)
@@ -222,6 +224,15 @@ class BulletWorld:
             self.bodies[name], [0, 1], pybullet.VELOCITY_CONTROL,
             targetVelocities=[left / WHEEL_RADIUS, right / WHEEL_RADIUS],
             forces=[WHEEL_TORQUE, WHEEL_TORQUE])
+
+    def set_wheels(self, ids: list[int], which: list[int], speeds: list[list[float]]) -> None:
+        """:meth:`set_wheel_speeds` of the bases ``ids[k]`` for ``k`` in ``which``, to ground
+        speeds ``speeds[k] = (left, right)`` [m/s] (bases by id: the per-physics-step path)."""
+        velocity, torques = pybullet.VELOCITY_CONTROL, [WHEEL_TORQUE, WHEEL_TORQUE]
+        for k in which:
+            left, right = speeds[k]
+            self._motors(ids[k], (0, 1), velocity, targetVelocities=(
+                left / WHEEL_RADIUS, right / WHEEL_RADIUS), forces=torques)
 
     def wheel_positions(self, name: str) -> np.ndarray:
         """World positions ``(2, 3)`` [m] of base ``name``'s left and right wheel centres."""

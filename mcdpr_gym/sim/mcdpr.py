@@ -132,6 +132,7 @@ class MCDPRSim:
         self._track = (float(left), float(right))  # lateral wheel offsets [m]
         self._heights8 = robot.heights  # exit height of each cable [m], (8,)
         self._gains = np.array([timestep, K_LENGTH, D_LENGTH, FB_LIMIT])  # the kernel's
+        self._dv = robot.max_wheel_accel * robot.wheel_radius * timestep  # wheel ramp [m/s]
         self._anchor_offsets = robot.anchors
         self._names = [base_name(k // 2) for k in range(8)]
         self._consts = _KernelConstants.of(robot)
@@ -220,22 +221,28 @@ class MCDPRSim:
         return A, P, P + self._anchor_offsets @ f.rotations[EE].T
 
     # -- actuation ------------------------------------------------------------------------
-    def drive(self, speed: np.ndarray, turn: np.ndarray) -> None:
+    def drive(self, speed: np.ndarray, turn: np.ndarray, ramp: bool = True) -> None:
         """Differential drive: forward ``speed (4,)`` [m/s] and ``turn (4,)`` rate [rad/s] per
         base, turned into wheel ground speeds ``v − ω·y_wheel``; :meth:`step` ramps the wheels
         towards them at ``RobotConfig.max_wheel_accel`` (the motors' ramp; a tall base jerked
-        to speed would tip)."""
+        to speed would tip). ``ramp=False`` sets the motors to them at once (for a bare-physics
+        benchmark)."""
         left, right = self._track
         v, w = np.asarray(speed, dtype=float), np.asarray(turn, dtype=float)
         self._wheel_goal = np.column_stack([v - w * left, v - w * right])
+        if not ramp:
+            self._wheels = self._wheel_goal.copy()
+            self.world.set_wheels(self._ids, [0, 1, 2, 3], self._wheels.tolist())
 
     def _ramp_wheels(self) -> None:
-        if np.array_equal(self._wheels, self._wheel_goal):
+        """One physics step of the wheels' ramp towards :meth:`drive`'s speeds; the motors of
+        the bases whose wheels changed get their new speeds."""
+        step = np.clip(self._wheel_goal - self._wheels, -self._dv, self._dv)
+        moving = np.flatnonzero(np.any(step != 0.0, axis=1))
+        if moving.size == 0:
             return
-        dv = self.robot.max_wheel_accel * self.robot.wheel_radius * self.world.timestep
-        self._wheels = self._wheels + np.clip(self._wheel_goal - self._wheels, -dv, dv)
-        for j in range(4):
-            self.world.set_wheel_speeds(base_name(j), *self._wheels[j])
+        self._wheels = self._wheels + step
+        self.world.set_wheels(self._ids, moving.tolist(), self._wheels.tolist())
 
     def feedforward(self, P_cmd: np.ndarray) -> np.ndarray:
         """The model's tension distribution ``(8,)`` [N] at ``P_cmd`` and the bases' current
