@@ -311,6 +311,7 @@ class BaseRRT:
                  chk._obs_xy, chk._clear, float(self.preset.constraints.L_m),
                  float(np.cos(self.preset.constraints.beta_max)), M1, arrived)
         p_goal = float(getattr(self.sampler, "p", 0.0))
+        pool, lam = K.sampler_pool(self.sampler)
 
         def result(success: bool, message: str, path: list[int]) -> RRTResult:
             chk.collision_checks += 2 * int(st[K.CHECKS])
@@ -321,9 +322,9 @@ class BaseRRT:
             if time.perf_counter() - t0 > time_limit:
                 return result(False, f"base search stopped by the time limit after "
                                      f"{st[K.IT]} iterations, {tree.n} vertices", [])
-            out = K.grow(rng, kind, p_goal, tree.pos, tree.direction, tree.cost, tree.arrived,
-                         tree.goal_extended, tree.tries, tree.fails, st, self.max_iterations,
-                         K.CHUNK, *fixed)
+            out = K.grow(rng, kind, p_goal, pool, lam, tree.pos, tree.direction, tree.cost,
+                         tree.arrived, tree.goal_extended, tree.tries, tree.fails, st,
+                         self.max_iterations, K.CHUNK, *fixed)
             if out == K.ITERATIONS_DONE:
                 return result(False, f"no plan within {self.max_iterations} iterations", [])
             if out == K.CHUNK_DONE:

@@ -19,7 +19,7 @@ import math
 import numpy as np
 
 from mcdpr_gym.model.kernels import _jit, move_violations_eq2_3, turn_violations_eq4
-from planners.samplers import AdaptiveSampler, GoalBiasSampler, UniformSampler
+from planners.samplers import AdaptiveSampler, GoalBiasSampler, MixtureSampler, UniformSampler
 
 UNIFORM, GOAL_BIAS, ADAPTIVE = 0, 1, 2  # sampler kinds
 # grow()'s outcomes
@@ -182,8 +182,37 @@ def choose_parent(pos, direction, cost, arrived, lo, n, near, M1, arrived_new, e
 
 
 @_jit
-def grow(rng, kind, p_goal, pos, direction, cost, arrived, goal_ext, tries, fails, st, max_it,
-         chunk, goal, lower, upper, r_gc, eta, r_c, obs_xy, clear, L_m, cos_beta, M1,
+def draw_sample(rng, kind, p_goal, pool, lam, goal, lower, upper, r_gc, frontier, pos, goal_ext,
+                tries, fails, lo, n, out):
+    """``M_rand`` into ``out (4, 2)`` [m] from the sampler of ``kind`` (see :func:`grow`)."""
+    if kind == ADAPTIVE and lam > 0.0 and pool.shape[0] > 0 and rng.uniform() < lam:
+        pick = pool[rng.integers(0, pool.shape[0])]
+        for j in range(4):
+            for k in range(2):
+                out[j, k] = min(max(pick[j, k], lower[k]), upper[k])
+    elif kind == ADAPTIVE:
+        adaptive_sample_alg2(rng, goal, lower, upper, r_gc, frontier, pos, goal_ext, tries,
+                             fails, lo, n, out)
+    elif kind == GOAL_BIAS and rng.uniform() < p_goal:
+        out[:, :] = goal
+    else:
+        uniform_bases(rng, lower, upper, out)
+
+
+@_jit
+def nearest(pos, lo, n, M_rand):
+    """The vertex in ``[lo, n)`` of least eq. 15 cost to ``M_rand`` (the first on ties)."""
+    near, best = lo, np.inf
+    for v in range(lo, n):
+        c = edge_cost_eq15(pos[v], M_rand)
+        if c < best:
+            near, best = v, c
+    return near
+
+
+@_jit
+def grow(rng, kind, p_goal, pool, lam, pos, direction, cost, arrived, goal_ext, tries, fails,
+         st, max_it, chunk, goal, lower, upper, r_gc, eta, r_c, obs_xy, clear, L_m, cos_beta, M1,
          arrived_new):
     """Run RRT iterations (Algorithm 1 up to the witness) until one yields a candidate vertex
     (``CANDIDATE``: ``M1``, ``arrived_new``, ``st[NEAR]`` and ``st[PARENT]`` hold it), ``chunk``
@@ -192,7 +221,9 @@ def grow(rng, kind, p_goal, pos, direction, cost, arrived, goal_ext, tries, fail
     ``st`` holds the iteration count, the frontier, the first vertex in Nearest's range, the
     vertex count and the edge tests made (each is two collision checks); the tree's arrays are
     updated in place (``goal_ext``, ``tries``, ``fails``). ``kind`` selects the sampler
-    (``UNIFORM``, ``GOAL_BIAS`` with probability ``p_goal``, ``ADAPTIVE``).
+    (``UNIFORM``, ``GOAL_BIAS`` with probability ``p_goal``, ``ADAPTIVE``; with ``lam > 0``
+    and a non-empty ``pool (P, 4, 2)`` [m], the adaptive sampler mixed with draws from the pool,
+    :class:`planners.samplers.MixtureSampler`).
     """
     M_rand = np.empty((4, 2))
     done = 0
@@ -202,21 +233,12 @@ def grow(rng, kind, p_goal, pos, direction, cost, arrived, goal_ext, tries, fail
         done += 1
         st[IT] += 1
         frontier, lo, n = st[FRONTIER], st[LO], st[N]
-        if kind == ADAPTIVE:
-            adaptive_sample_alg2(rng, goal, lower, upper, r_gc, frontier, pos, goal_ext, tries,
-                                 fails, lo, n, M_rand)
-        elif kind == GOAL_BIAS and rng.uniform() < p_goal:
-            M_rand[:, :] = goal
-        else:
-            uniform_bases(rng, lower, upper, M_rand)
+        draw_sample(rng, kind, p_goal, pool, lam, goal, lower, upper, r_gc, frontier, pos,
+                    goal_ext, tries, fails, lo, n, M_rand)
         for j in range(4):
             if M_rand[j, 0] == goal[j, 0] and M_rand[j, 1] == goal[j, 1]:
                 goal_ext[frontier, j] = True
-        near, best = lo, np.inf
-        for v in range(lo, n):
-            c = edge_cost_eq15(pos[v], M_rand)
-            if c < best:
-                near, best = v, c
+        near = nearest(pos, lo, n, M_rand)
         st[FRONTIER] = near
         steer_alg3(pos[near], M_rand, arrived[near], goal, eta, M1, arrived_new)
         for j in range(4):
@@ -244,8 +266,20 @@ CHUNK = 256  # iterations per grow() call between looks at the clock
 
 def sampler_kind(sampler: object) -> int | None:
     """The compiled loop's code for a built-in sampler (exactly these classes), else None."""
-    kinds = {UniformSampler: UNIFORM, GoalBiasSampler: GOAL_BIAS, AdaptiveSampler: ADAPTIVE}
+    kinds = {UniformSampler: UNIFORM, GoalBiasSampler: GOAL_BIAS, AdaptiveSampler: ADAPTIVE,
+             MixtureSampler: ADAPTIVE}
     return kinds.get(type(sampler))
+
+
+NO_POOL = np.zeros((0, 4, 2))
+
+
+def sampler_pool(sampler: object) -> tuple[np.ndarray, float]:
+    """The proposal pool ``(P, 4, 2)`` [m] and mixing weight of a :class:`MixtureSampler`
+    (empty and 0 for the other samplers)."""
+    if isinstance(sampler, MixtureSampler) and sampler.active:
+        return sampler.pool, float(sampler.lam)
+    return NO_POOL, 0.0
 
 
 _warm = False
@@ -265,8 +299,9 @@ def warm_up() -> float:
     st = np.zeros(STATE_SIZE, dtype=np.int64)
     st[N] = 1
     z2 = np.zeros(2)
-    grow(np.random.default_rng(0), ADAPTIVE, 0.0, np.zeros((cap, 4, 2)), np.zeros((cap, 4, 2)),
-         np.zeros(cap), np.zeros((cap, 4), dtype=bool), np.zeros((cap, 4), dtype=bool),
+    grow(np.random.default_rng(0), ADAPTIVE, 0.0, np.zeros((1, 4, 2)), 0.5,
+         np.zeros((cap, 4, 2)), np.zeros((cap, 4, 2)), np.zeros(cap),
+         np.zeros((cap, 4), dtype=bool), np.zeros((cap, 4), dtype=bool),
          np.zeros((cap, 4), dtype=np.int64), np.zeros((cap, 4), dtype=np.int64), st, 1, 1,
          np.zeros((4, 2)), z2, np.ones(2), 0.1, 0.1, 0.1, np.zeros((0, 2)), np.zeros(0), 0.0,
          0.0, np.empty((4, 2)), np.empty(4, dtype=bool))

@@ -7,7 +7,7 @@ generator it is given (never a global one). A learned sampler plugs in the same 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
@@ -113,6 +113,44 @@ class AdaptiveSampler:
         worst = lo + np.argmax(rates, axis=0)
         reach = np.linalg.norm(ctx.goal - ctx.positions[worst, np.arange(4)], axis=-1)
         return np.where(np.any(rates > 0.0, axis=0), np.maximum(ctx.r_gc, reach), ctx.r_gc)
+
+
+@dataclass
+class MixtureSampler:
+    """With probability ``lam`` a configuration drawn from ``pool`` (a proposal distribution's
+    samples, ``(P, 4, 2)`` [m]: a learned model's or a heuristic's), otherwise Algorithm 2, which
+    keeps the planner probabilistically complete.
+
+    Draws pick from the pool with the planner's generator (``rng.integers``), so that a run is
+    reproducible and the proposal's cost is paid once per plan. ``lam = 0`` or an empty pool
+    never touches the generator beyond what the adaptive sampler does: the plan is the plain
+    adaptive planner's, byte for byte.
+    """
+
+    pool: np.ndarray
+    lam: float
+    name: str = "mixture"
+    fallback: AdaptiveSampler = field(default_factory=AdaptiveSampler)
+
+    def __post_init__(self) -> None:
+        if isinstance(self.lam, bool) or not isinstance(self.lam, (int, float)) \
+                or not 0.0 <= self.lam <= 1.0:
+            raise ValueError(f"lam = {self.lam!r}: expected a probability in [0, 1]")
+        pool = np.array(self.pool, dtype=float)  # a writable copy (the compiled loop's type)
+        if pool.ndim != 3 or pool.shape[1:] != (4, 2) or not np.all(np.isfinite(pool)):
+            raise ValueError(f"pool: expected finite configurations of shape (P, 4, 2), got "
+                             f"shape {pool.shape}")
+        self.pool = pool
+
+    @property
+    def active(self) -> bool:
+        """Whether the pool is ever drawn from (``lam > 0`` and a non-empty pool)."""
+        return self.lam > 0.0 and len(self.pool) > 0
+
+    def sample(self, rng: np.random.Generator, ctx: SamplingContext) -> np.ndarray:
+        if self.active and rng.uniform() < self.lam:
+            return np.clip(self.pool[rng.integers(len(self.pool))], ctx.lower, ctx.upper)
+        return self.fallback.sample(rng, ctx)
 
 
 SAMPLERS = {"uniform": UniformSampler, "goal-bias": GoalBiasSampler, "adaptive": AdaptiveSampler}

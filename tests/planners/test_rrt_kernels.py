@@ -12,7 +12,7 @@ from mcdpr_gym.config import get_preset
 from mcdpr_gym.scenario import scenario_from_seed
 from planners import rrt_kernels as K
 from planners.rrt import BaseRRT, Tree
-from planners.samplers import SAMPLERS, AdaptiveSampler, SamplingContext
+from planners.samplers import SAMPLERS, AdaptiveSampler, MixtureSampler, SamplingContext
 from planners.validity import Checker
 
 PRESET = get_preset("paper")
@@ -39,7 +39,7 @@ def _random_tree(rng: np.random.Generator, n: int, checker: Checker) -> Tree:
 
 
 def _fixed(checker: Checker) -> tuple:
-    pl, lim = PRESET.planner, PRESET.constraints
+    lim = PRESET.constraints
     return (checker.lower, checker.upper, checker._obs_xy, checker._clear, float(lim.L_m),
             float(np.cos(lim.beta_max)))
 
@@ -156,3 +156,34 @@ def test_other_samplers_use_the_python_loop() -> None:
     res = BaseRRT(Checker(scenario_from_seed(2), PRESET), PRESET, sampler,
                   max_iterations=50).solve(np.random.default_rng(0), 600.0)
     assert sampler.calls == res.iterations > 0
+
+
+@pytest.mark.parametrize("lam", [0.0, 0.3])
+def test_mixture_sampler_on_both_loops(lam: float) -> None:
+    """A proposal pool mixed in at λ: the compiled loop equals the Python loop byte for byte,
+    and λ = 0 is the plain adaptive planner's search."""
+    scn = scenario_from_seed(4)
+    goal = np.asarray(scn.bases_goal, dtype=float)
+    start = np.asarray(scn.bases_start, dtype=float)[:, :2]
+    rng = np.random.default_rng(9)
+    frac = rng.uniform(size=(64, 1, 1))
+    pool = start + frac * (goal - start) + rng.normal(scale=0.3, size=(64, 4, 2))
+    out = []
+    for sampler, use in ((MixtureSampler(pool, lam), True), (MixtureSampler(pool, lam), False),
+                         (AdaptiveSampler(), True)):
+        chk = Checker(scn, PRESET, use_kernels=use)
+        res = BaseRRT(chk, PRESET, sampler, max_iterations=3000).solve(
+            np.random.default_rng(4), 600.0)
+        out.append((res.success, res.iterations, res.tree.pos[: res.tree.n].tobytes(),
+                    chk.collision_checks))
+    assert out[0] == out[1]
+    assert (out[0] == out[2]) == (lam == 0.0)
+
+
+def test_mixture_sampler_refuses_bad_input() -> None:
+    with pytest.raises(ValueError, match="lam"):
+        MixtureSampler(np.zeros((1, 4, 2)), 1.5)
+    with pytest.raises(ValueError, match="pool"):
+        MixtureSampler(np.zeros((3, 2)), 0.5)
+    with pytest.raises(ValueError, match="pool"):
+        MixtureSampler(np.full((1, 4, 2), np.nan), 0.5)
