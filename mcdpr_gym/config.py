@@ -367,6 +367,11 @@ PRESETS: dict[str, Preset] = {
     # the paper's strict feasibility: no tipping margin, no clearance (its Table 2)
     "paper-exact": Preset(name="paper-exact",
                           planner=PlannerConfig(tip_margin=0.0, clearance=0.0)),
+    # harder scene families of the paper's robot and planner (docs/learning.md, the learned
+    # sampler's held-out families): more obstacles; more obstacles with narrow gaps between them
+    "paper-dense": Preset(name="paper-dense", scene=SceneConfig(n_obstacles=16)),
+    "paper-narrow": Preset(name="paper-narrow",
+                           scene=SceneConfig(n_obstacles=14, obstacle_gap=0.15)),
 }
 
 

@@ -1,0 +1,151 @@
+"""Training data of the learned RRT sampler: the base paths of many successful searches.
+
+A *training plan* here is the collaborative planner's base search (paper Algorithm 1 with the
+adaptive sampler, compiled loop, every vertex with an end-effector witness) on the scenario of
+one seed: its root-to-goal path of base configurations ``(V, 4, 2)`` [m] is what a sampler
+should propose. (The later stages, end-effector search and timing, do not depend on the
+sampler.) Searches stop at a work budget (``max_iterations``) before a generous wall-clock
+limit, so the data do not depend on the machine's load.
+
+Format (docs/learning.md, "The sampler's dataset"): every successful search is saved as
+``WORK/paths/SEED-DIGEST.npz`` (array ``M (V, 4, 2)`` float64 [m]) as it arrives and journaled
+in ``WORK/paths.jsonl`` (resumable: a second run plans nothing again); :func:`build_dataset`
+joins them into ``WORK/dataset.npz``:
+
+* ``seeds (S,)`` int64, the scenario seeds (scenario = ``scenario_from_seed(seed, preset)``);
+* ``offsets (S + 1,)`` int64: the configurations of path ``s`` are ``M[offsets[s]:offsets[s+1]]``;
+* ``M (N, 4, 2)`` float32 [m], every path's configurations, root to goal;
+* ``obstacles (S, Q, 3)`` float32 [m] ``(x, y, r)``, ``starts, goals (S, 4, 2)`` float32 [m],
+  ``arenas (S, 4)`` float32 [m];
+* ``preset`` (a string) and ``command`` (how the data were made).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mcdpr_gym.io import write_npz_atomic
+
+MAX_ITERATIONS = 20_000  # work budget of a training search [RRT iterations]
+TIME_LIMIT = 60.0  # wall-clock guard of a training search [s] (the budget decides first)
+
+
+@dataclass(frozen=True)
+class PathTask:
+    """One training search: the adaptive base search on the scenario of ``seed``."""
+
+    seed: int
+    preset: str = "paper"
+    max_iterations: int = MAX_ITERATIONS
+    time_limit: float = TIME_LIMIT
+
+    @property
+    def spec(self) -> dict[str, Any]:
+        """The task's identity in the journal."""
+        return {"seed": self.seed, "preset": self.preset, "max_iterations": self.max_iterations,
+                "time_limit": self.time_limit}
+
+
+def base_search(seed: int, preset: str, sampler: Any = None, max_iterations: int = MAX_ITERATIONS,
+                time_limit: float = TIME_LIMIT) -> tuple[Any, Any, float]:
+    """The collaborative planner's base search (``adaptive-rrt``, or its sampler replaced by
+    ``sampler``; the same margins and checker as :func:`planners.collaborative.plan_scenario`)
+    on the scenario of ``seed``: its :class:`planners.rrt.RRTResult`, the checker (its
+    counters) and its CPU time [s]."""
+    from mcdpr_gym.config import get_preset
+    from mcdpr_gym.scenario import scenario_from_seed
+    from planners.collaborative import PlanOptions, clearance_preset, with_margins
+    from planners.registry import make_base_planner
+    from planners.validity import Checker
+
+    options = PlanOptions()
+    pre = with_margins(get_preset(preset), options)
+    scn = scenario_from_seed(seed, pre)
+    planning = clearance_preset(scn, pre)
+    checker = Checker(scn, planning, slack=(*options.slack,), tip_margin=pre.planner.tip_margin)
+    cpu0 = time.process_time()
+    rrt = make_base_planner("adaptive-rrt", checker, planning, sampler)
+    rrt.max_iterations = max_iterations
+    res = rrt.solve(np.random.default_rng(seed), time_limit)
+    return res, checker, time.process_time() - cpu0
+
+
+def run_path_task(task: PathTask) -> dict[str, Any]:
+    """A worker's task: one training search; the journal row and, on success, ``M``."""
+    res, checker, cpu = base_search(task.seed, task.preset, None, task.max_iterations,
+                                    task.time_limit)
+    row: dict[str, Any] = {"seed": task.seed, "success": bool(res.success), "error": "",
+                           "iterations": int(res.iterations), "cpu_s": cpu,
+                           "checks": int(checker.collision_checks)}
+    if res.success:
+        row["arrays"] = {"M": res.tree.pos[res.path].copy()}
+    return row
+
+
+def path_file(work: Path, task: PathTask) -> Path:
+    """Where the path of ``task`` is saved."""
+    from mcdpr_gym.execution import spec_digest
+
+    return work / "paths" / f"{task.seed}-{spec_digest(task.spec)}.npz"
+
+
+def collect_paths(seeds: list[int], work_dir: str | Path, preset: str = "paper",
+                  max_iterations: int = MAX_ITERATIONS, progress: bool = True,
+                  **execution: Any) -> list[dict[str, Any]]:
+    """Run the training searches of ``seeds`` on the execution layer (``execution``: the backend
+    arguments of :func:`mcdpr_gym.execution.run_tasks`), saving each path as it arrives; the
+    journal rows, in the order of ``seeds``."""
+    from mcdpr_gym.execution import run_journaled
+
+    work = Path(work_dir)
+    tasks = [PathTask(int(s), preset, int(max_iterations)) for s in seeds]
+
+    def arrived(i: int, result: dict[str, Any]) -> dict[str, Any]:
+        arrays = result.pop("arrays", None)
+        if arrays is not None:
+            write_npz_atomic(path_file(work, tasks[i]), arrays)
+        return result
+
+    return run_journaled(run_path_task, tasks, [t.spec for t in tasks],
+                         lambda i, msg: {"seed": tasks[i].seed, "success": False, "error": msg},
+                         journal=work / "paths.jsonl", desc="training searches", unit="search",
+                         progress=progress, arrived=arrived, **execution)
+
+
+def build_dataset(seeds: list[int], work_dir: str | Path, preset: str = "paper",
+                  max_iterations: int = MAX_ITERATIONS, command: str = "") -> Path:
+    """Join the saved paths of the successful searches of ``seeds`` into ``WORK/dataset.npz``
+    (the format of the module docstring); its path."""
+    from mcdpr_gym.config import get_preset
+    from mcdpr_gym.scenario import scenario_from_seed
+
+    work = Path(work_dir)
+    pre = get_preset(preset)
+    used, Ms, obstacles, starts, goals, arenas = [], [], [], [], [], []
+    for s in seeds:
+        f = path_file(work, PathTask(int(s), preset, int(max_iterations)))
+        if not f.is_file():
+            continue
+        with np.load(f) as z:
+            Ms.append(z["M"])
+        scn = scenario_from_seed(int(s), pre)
+        used.append(int(s))
+        obstacles.append(np.asarray(scn.obstacles)[:, :3])
+        starts.append(np.asarray(scn.bases_start)[:, :2])
+        goals.append(np.asarray(scn.bases_goal))
+        arenas.append(np.asarray(scn.arena))
+    if not used:
+        raise ValueError(f"{work}: no saved path of seeds {seeds[0]}..{seeds[-1]}")
+    offsets = np.r_[0, np.cumsum([len(m) for m in Ms])].astype(np.int64)
+    return write_npz_atomic(work / "dataset.npz", {
+        "seeds": np.array(used, dtype=np.int64), "offsets": offsets,
+        "M": np.concatenate(Ms).astype(np.float32),
+        "obstacles": np.stack(obstacles).astype(np.float32),
+        "starts": np.stack(starts).astype(np.float32),
+        "goals": np.stack(goals).astype(np.float32), "arenas": np.stack(arenas).astype(np.float32),
+        "preset": np.array(preset), "command": np.array(command)})
