@@ -35,12 +35,12 @@ from mcdpr_gym.model.constraints import (
 from mcdpr_gym.model.geometry import anchor_points, exit_points
 from mcdpr_gym.model.indices import cable_state, performance
 from mcdpr_gym.plan import Plan, read_plan
+from planners.smoothing import WHEEL_RADIUS, drive_wheel_speeds, track_width
 
 BASE_COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:purple")
 OBSTACLE_COLOUR = "0.55"
 TARGET_COLOUR = "tab:red"
 LIMIT_STYLE = {"color": "red", "linestyle": "--", "linewidth": 1.2}
-WHEEL_RADIUS = 0.05  # radius of the driven wheels [m] (fallback wheel speeds)
 N_INSTANTS = 4  # cable snapshots in the 3-D view
 GRID_STEP_RANGE = (0.02, 0.05)  # γ-map cell size bounds [m]
 GRID_CELLS = 100  # target number of γ-map cells along the longer side
@@ -399,15 +399,13 @@ def wheel_speeds_from_states(t: np.ndarray, bases: np.ndarray, track: float,
     """Left/right wheel speeds ``(N, 4, 2)`` [rad/s] of differential-drive bases.
 
     Forward speed ``v = ẋ cos θ + ẏ sin θ`` [m/s] and heading rate ``ω = θ̇`` [rad/s] by finite
-    differences; ``ω_l = (v − ω·track/2) / r``, ``ω_r = (v + ω·track/2) / r`` with the track and
-    wheel radius ``r`` in metres.
+    differences, turned into wheel speeds by :func:`planners.smoothing.drive_wheel_speeds` (track
+    and wheel radius in metres).
     """
     vel = np.gradient(bases[:, :, :2], t, axis=0)
     th = np.unwrap(bases[:, :, 2], axis=0)
     v = vel[..., 0] * np.cos(th) + vel[..., 1] * np.sin(th)
-    w = np.gradient(th, t, axis=0)
-    half = 0.5 * track
-    return np.stack([v - w * half, v + w * half], axis=-1) / wheel_radius
+    return drive_wheel_speeds(v, np.gradient(th, t, axis=0), track, wheel_radius)
 
 
 def plan_wheel_speeds(plan: Plan, states: States, preset: Preset) -> tuple[np.ndarray, str]:
@@ -416,10 +414,9 @@ def plan_wheel_speeds(plan: Plan, states: States, preset: Preset) -> tuple[np.nd
     ws = plan.trajectory.get("wheel_speeds")
     if states.source == "trajectory" and ws is not None and len(ws) == len(states.t):
         return ws, "from the plan"
-    c = preset.robot.contacts
-    track = float(np.linalg.norm(c[1] - c[2]))
-    note = f"computed: track {track:.2f} m, wheel radius {WHEEL_RADIUS:.2f} m"
-    return wheel_speeds_from_states(states.t, states.bases, track), note
+    track, radius = track_width(preset.robot), preset.robot.wheel_radius
+    note = f"computed: track {track:.2f} m, wheel radius {radius:.2f} m"
+    return wheel_speeds_from_states(states.t, states.bases, track, radius), note
 
 
 def wheel_speeds_figure(plan: Plan, states: States, preset: Preset) -> Figure:

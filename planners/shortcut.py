@@ -14,6 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from planners.rrt import BaseRRT
+from planners.smoothing import move_headings
 
 LOOKAHEAD = 24  # vertices ahead tried per jump
 
@@ -24,11 +25,6 @@ def resample(M0: np.ndarray, M1: np.ndarray, eta: float) -> np.ndarray:
     n = max(1, int(np.ceil(np.max(np.linalg.norm(M1 - M0, axis=-1)) / eta - 1e-9)))
     s = np.arange(1, n + 1)[:, None, None] / n
     return M0 + s * (M1 - M0)
-
-
-def _headings(d: np.ndarray, prev: np.ndarray) -> np.ndarray:
-    n = np.linalg.norm(d, axis=-1)
-    return np.where(n > 1e-12, np.arctan2(d[:, 1], d[:, 0]), prev)
 
 
 def _try_jump(rrt: BaseRRT, M0: np.ndarray, d_prev: np.ndarray, th_prev: np.ndarray,
@@ -47,7 +43,7 @@ def _try_jump(rrt: BaseRRT, M0: np.ndarray, d_prev: np.ndarray, th_prev: np.ndar
     d = M1 - M0
     n = np.linalg.norm(d, axis=-1, keepdims=True)
     direction = np.where(n > 1e-12, d / np.where(n > 1e-12, n, 1.0), d_prev)
-    heading = _headings(d, th_prev)
+    heading = move_headings(d, th_prev)
     witnesses = []
     guess = ee_prev
     for k, M in enumerate(states):

@@ -247,6 +247,13 @@ def headings(vel_xy: np.ndarray, theta0: float, eps: float = 1e-6) -> np.ndarray
     return np.unwrap(seq[last])[1:]
 
 
+def move_headings(d: np.ndarray, prev: np.ndarray, eps: float = 1e-12) -> np.ndarray:
+    """Headings ``(...)`` [rad] of straight moves ``d (..., 2)`` [m]: the direction of travel,
+    ``prev`` for a base that moves no more than ``eps`` [m] (docs/model.md, *Headings*)."""
+    d = np.asarray(d, dtype=float)
+    return np.where(np.linalg.norm(d, axis=-1) > eps, np.arctan2(d[..., 1], d[..., 0]), prev)
+
+
 def track_width(robot_config: RobotConfig) -> float:
     """Distance [m] between the left and right driven-wheel contacts (``wheel_contacts[1, 2]``)."""
     c = robot_config.contacts
@@ -279,8 +286,17 @@ def wheel_speeds(t: np.ndarray, xy: np.ndarray, vel: np.ndarray, acc: np.ndarray
     moving = speed2 >= eps**2
     cross = vel[:, 0] * acc[:, 1] - vel[:, 1] * acc[:, 0]
     omega = np.where(moving, cross / np.where(moving, speed2, 1.0), 0.0)
-    half = 0.5 * track * omega
-    return np.column_stack([v - half, v + half]) / wheel_radius
+    return drive_wheel_speeds(v, omega, track, wheel_radius)
+
+
+def drive_wheel_speeds(v: np.ndarray, omega: np.ndarray, track: float = DEFAULT_TRACK,
+                       wheel_radius: float = WHEEL_RADIUS) -> np.ndarray:
+    """Left and right wheel angular speeds ``(..., 2)`` [rad/s] of a differential-drive base
+    moving forward at ``v (...)`` [m/s] and turning at ``omega (...)`` [rad/s]:
+    ``ω_l = (v − ω track/2) / r``, ``ω_r = (v + ω track/2) / r``, track and ``r`` in metres."""
+    half = 0.5 * track * np.asarray(omega, dtype=float)
+    v = np.asarray(v, dtype=float)
+    return np.stack([v - half, v + half], axis=-1) / wheel_radius
 
 
 def sample_times(t0: float, t1: float, dt_sample: float) -> np.ndarray:

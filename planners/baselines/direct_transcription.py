@@ -43,6 +43,7 @@ from planners.baselines import StandInSampler
 from planners.rrt import BaseRRT, RRTResult, Tree
 from planners.samplers import AdaptiveSampler
 from planners.shortcut import resample
+from planners.smoothing import move_headings
 
 W_TENSION = 0.05  # weight of the tension-centring term [m² per unit of ((t − t_mid)/Δt)²]
 EE_STEP = 0.3  # end-effector step bound between waypoints [m]
@@ -342,8 +343,5 @@ def _headings(M: np.ndarray, theta0: np.ndarray) -> np.ndarray:
     last = np.asarray(theta0, dtype=float).copy()
     out[0] = last
     for k in range(1, len(M)):
-        d = M[k] - M[k - 1]
-        moving = np.linalg.norm(d, axis=-1) > 1e-9
-        last = np.where(moving, np.arctan2(d[:, 1], d[:, 0]), last)
-        out[k] = last
+        last = out[k] = move_headings(M[k] - M[k - 1], last, eps=1e-9)
     return out
