@@ -2,9 +2,10 @@
 
 For ``--cases`` random single-base cases (:func:`mcdpr_gym.sim.tipping_check.random_case`), the
 model predicts a tip when a tipping moment is positive; PyBullet pulls the base with the same
-cable forces for 1 s and reports its tilt. Prints the agreement rate overall and away from the
-boundary (|largest moment| > 1 N·m), and the confusion counts. ``--physics-hz`` sets the physics
-rate (default 240 Hz, PyBullet's own; the env runs at ``EnvConfig.physics_hz``).
+cable forces for ``--duration`` s (default 1) and reports its tilt. Prints the agreement rate
+overall and away from the boundary (|largest moment| > 1 N·m), and the confusion counts.
+``--physics-hz`` sets the physics rate (default 240 Hz, PyBullet's own; the env runs at
+``EnvConfig.physics_hz``).
 
 Usage: ``python scripts/check_tipping_physics.py --cases 500 --seed 0 [--physics-hz 120]``.
 """
@@ -24,23 +25,25 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cases", type=int, default=500, help="random cases")
     ap.add_argument("--seed", type=int, default=0, help="seed of the cases")
+    ap.add_argument("--duration", type=float, default=1.0,
+                    help="how long the cables pull [s] (default 1)")
     ap.add_argument("--physics-hz", type=float, default=240.0,
                     help="physics rate of the check [Hz] (default 240)")
     args = ap.parse_args()
-    if not args.physics_hz > 0:
-        ap.error(f"--physics-hz {args.physics_hz}: expected a positive rate")
+    if not (args.physics_hz > 0 and args.duration > 0):
+        ap.error("--physics-hz and --duration: expected positive numbers")
     robot = get_preset("paper").robot
     rng = np.random.default_rng(args.seed)
     moments, tipped = [], []
     for _ in tqdm(range(args.cases), desc="cases"):
         case = random_case(rng, robot)
         moments.append(float(predicted_moments(case, robot).max()))
-        tipped.append(simulate_tip(case, robot, timestep=1.0 / args.physics_hz) > TIP_ANGLE)
+        tipped.append(simulate_tip(case, robot, args.duration, 1.0 / args.physics_hz) > TIP_ANGLE)
     m, sim = np.array(moments), np.array(tipped)
     pred = m > 0.0
     clear = np.abs(m) > 1.0
-    print(f"{args.cases} cases at {args.physics_hz:g} Hz: model predicts {pred.sum()} tips, "
-          f"PyBullet shows {sim.sum()}")
+    print(f"{args.cases} cases at {args.physics_hz:g} Hz, {args.duration:g} s: model predicts "
+          f"{pred.sum()} tips, PyBullet shows {sim.sum()}")
     away = np.mean(pred[clear] == sim[clear])
     print(f"agreement: {np.mean(pred == sim):.1%} overall, {away:.1%} with |moment| > 1 N·m "
           f"({clear.sum()} cases)")

@@ -62,3 +62,11 @@ def test_gravity_alone_never_tips_and_a_strong_outward_pull_does():
     assert predicted_moments(none, ROBOT).max() < 0 and simulate_tip(none, ROBOT) < TIP_ANGLE
     hard = TipCase(bases, P, 0, np.array([0.0, 3.0 * ROBOT.t_max]))
     assert predicted_moments(hard, ROBOT).max() > 0 and simulate_tip(hard, ROBOT) > TIP_ANGLE
+
+
+def test_tipping_verdicts_do_not_depend_on_the_physics_rate_down_to_60_hz():
+    rng = np.random.default_rng(5)
+    for _ in range(12):
+        case = random_case(rng, ROBOT)
+        at_240 = simulate_tip(case, ROBOT, timestep=1 / 240) > TIP_ANGLE
+        assert (simulate_tip(case, ROBOT, timestep=1 / 60) > TIP_ANGLE) == at_240
