@@ -33,6 +33,7 @@ from typing import Any
 
 BACKENDS = ("local", "ray")
 IN_FLIGHT = 4  # Ray chunks submitted ahead per CPU of the cluster [-]
+PARENT_POLL_S = 0.5  # how often a local worker checks that the process that started it lives [s]
 THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
 
@@ -84,6 +85,29 @@ def single_thread_env() -> None:
     """One BLAS/OpenMP thread in this process (effective before NumPy's import)."""
     for name in THREAD_VARS:
         os.environ[name] = "1"
+
+
+def exit_with_parent(parent_pid: int, poll_s: float = PARENT_POLL_S) -> None:
+    """End this process within about ``poll_s`` seconds of the death of ``parent_pid``, the
+    process that started it, however that process died (``SIGKILL`` included, which runs no
+    clean-up there). A daemon thread compares ``os.getppid()`` with ``parent_pid``: a process
+    whose parent died is given a new one. Without this, the workers of a killed run wait for
+    tasks forever, and keep multiprocessing's resource tracker alive with them."""
+    import threading
+    import time
+
+    def watch() -> None:
+        while os.getppid() == parent_pid:
+            time.sleep(poll_s)
+        os._exit(1)  # no clean-up to do: the results had nowhere to go
+
+    threading.Thread(target=watch, name="exit-with-parent", daemon=True).start()
+
+
+def pool_worker_init(parent_pid: int) -> None:
+    """Initializer of the local backend's workers: single-threaded, ending with their parent."""
+    single_thread_env()
+    exit_with_parent(parent_pid)
 
 
 @contextlib.contextmanager
@@ -161,14 +185,15 @@ def _run_pool(fn: Callable[[Any], Any], tasks: Sequence[Any], jobs: int, size: i
               ) -> Iterator[tuple[int, Any]]:
     """The local backend: a ``spawn`` pool of ``jobs`` single-threaded processes. A worker that
     dies (a crash, not an exception) fails the tasks of its chunk and of every chunk not yet
-    finished, each with the pool's error."""
+    finished, each with the pool's error. Workers end with this process, even when it is
+    killed (:func:`exit_with_parent`)."""
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
     with single_threaded_children():
         pool = ProcessPoolExecutor(max_workers=min(jobs, len(tasks)),
                                    mp_context=multiprocessing.get_context("spawn"),
-                                   initializer=single_thread_env)
+                                   initializer=pool_worker_init, initargs=(os.getpid(),))
         try:
             futures = {pool.submit(run_chunk, fn, c): c for c in chunks(tasks, size)}
             for fut in as_completed(futures):
