@@ -115,6 +115,8 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from agents import benchmark as bm
+    from mcdpr_gym.cli import UserError
+    from mcdpr_gym.execution import JournalInUse
     from mcdpr_gym.io import write_text_atomic
 
     with user_input():
@@ -124,9 +126,12 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
         if any(a.kind in bm.SB3_KINDS for a in agents):
             _need_learn_extra()
         out = check_writable_dir(args.out, "--out")
-    rows = bm.run_benchmark(agents, seeds, args.env, progress=not args.quiet,
-                            max_steps=args.max_episode_steps, journal=out / "episodes.jsonl",
-                            **execution_kwargs(args))
+    try:
+        rows = bm.run_benchmark(agents, seeds, args.env, progress=not args.quiet,
+                                max_steps=args.max_episode_steps,
+                                journal=out / "episodes.jsonl", **execution_kwargs(args))
+    except JournalInUse as exc:  # raised before any episode: another benchmark on this --out
+        raise UserError(str(exc)) from None
     summ = bm.summary(rows)
     footer = (f"{args.env}, paper scenarios of seeds {seeds[0]}–{seeds[-1]} "
               f"({len(seeds)} per agent), {execution_label(args)}.")
