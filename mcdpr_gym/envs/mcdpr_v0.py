@@ -10,10 +10,11 @@ import gymnasium as gym
 import numpy as np
 
 from mcdpr_gym.config import Preset, RobotConfig, get_preset
-from mcdpr_gym.envs import core
+from mcdpr_gym.envs import core, fused
 from mcdpr_gym.envs.backends import BulletRobot, KinematicRobot
 from mcdpr_gym.envs.experts import Expert, make_expert
 from mcdpr_gym.envs.render import topview
+from mcdpr_gym.model import kernels
 from mcdpr_gym.scenario import (
     Scenario,
     generate_scenario,
@@ -23,6 +24,7 @@ from mcdpr_gym.scenario import (
 )
 
 BACKENDS = ("bullet", "kinematic")
+_RESTART, _NO_RESTART = np.ones(1, dtype=bool), np.zeros(1, dtype=bool)
 
 
 def scenario_goals(scn: Scenario) -> dict[str, np.ndarray]:
@@ -125,6 +127,12 @@ class MCDPREnv(gym.Env):
                                                                      self.goal_conditioned)
         self._robot: Any = None
         self._robot_cfg: RobotConfig | None = None
+        # the kinematic backend's fused, compiled step (MCDPR_KERNELS=numpy: the NumPy one)
+        self._use_fused = backend == "kinematic" and kernels.enabled()
+        self._fused: fused.FusedKinematic | None = None
+        self._fused_cfg: tuple[RobotConfig, Any] | None = None
+        if self._use_fused:
+            fused.warm_up()
         self.scenario: Scenario | None = None
         self._ended = False  # terminated: step() needs a reset() first
         self._figure: Any = None
@@ -162,6 +170,8 @@ class MCDPREnv(gym.Env):
         if self._ended:
             raise RuntimeError("step() after the episode terminated: call env.reset() first")
         a = core.check_action(action)
+        if self._fused is not None:
+            return self._step_fused(a)
         speed, turn, ee_vel = core.scale_action(a, self.active_preset.robot)
         if self.backend == "kinematic":
             self._robot.advance(speed[None], turn[None], ee_vel[None])
@@ -186,6 +196,24 @@ class MCDPREnv(gym.Env):
         if self.render_mode == "human":
             self.render()
         return self._observation(), reward, end != "", False, info
+
+    def _step_fused(self, a: np.ndarray) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        """:meth:`step` as one compiled call (:mod:`mcdpr_gym.envs.fused`)."""
+        f = self._fused
+        assert f is not None
+        f.step(a[None], _NO_RESTART)
+        self._t += self.config.control_dt
+        self._state = f.state(0)
+        self._margins = self._margins_of(self._state)
+        b = f.batch
+        end = str(fused.END_NAMES[b.end[0]])
+        self._distance = float(b.distance[0])
+        self._ended = end != ""
+        info = self._info(end, {k: float(b.terms[0, n]) for n, k in enumerate(core.REWARD_TERMS)})
+        reward = float(b.reward[0])
+        if self.render_mode == "human":
+            self.render()
+        return self._observation(), reward, self._ended, False, info
 
     def render(self) -> np.ndarray | None:
         if self.render_mode is None or self.scenario is None:
@@ -257,6 +285,9 @@ class MCDPREnv(gym.Env):
         return generate_scenario(self.np_random, self.preset)
 
     def _place(self, scn: Scenario, preset: Preset) -> None:
+        if self._use_fused:
+            self._place_fused(scn, preset)
+            return
         if self._robot is None or self._robot_cfg != preset.robot:
             self._release_robot()
             self._robot = KinematicRobot(1, preset.robot, self.config) \
@@ -268,12 +299,23 @@ class MCDPREnv(gym.Env):
         else:
             self._robot.place(scn)
 
+    def _place_fused(self, scn: Scenario, preset: Preset) -> None:
+        if self._fused is None or self._fused_cfg != (preset.robot, preset.constraints):
+            self._fused = fused.FusedKinematic(1, preset.robot, preset.constraints, self.config,
+                                               self.goal_conditioned)
+            self._fused_cfg = (preset.robot, preset.constraints)
+        self._robot = self._fused
+        self._fused.set_pool(fused.pool_of([scn], [self._goals]))
+        self._fused.step(None, _RESTART)
+
     def _release_robot(self) -> None:
         if self._robot is not None and hasattr(self._robot, "close"):
             self._robot.close()
         self._robot = None
 
     def _read_state(self) -> dict[str, Any]:
+        if self._fused is not None:
+            return self._fused.state(0)
         s = self._robot.state()
         if self.backend != "kinematic":
             return s
@@ -283,6 +325,9 @@ class MCDPREnv(gym.Env):
         return out
 
     def _margins_of(self, s: dict[str, Any]) -> dict[str, float]:
+        if self._fused is not None:
+            m = self._fused.batch.margins[0]
+            return {k: float(m[n]) for n, k in enumerate(fused.MARGIN_NAMES)}
         p, scn = self._active, self._current()
         m = core.margins(s["bases"], s["ee"], s["cs"], p.robot, p.constraints, self._obstacles,
                          np.asarray(scn.arena, dtype=float))
@@ -294,10 +339,16 @@ class MCDPREnv(gym.Env):
         return self.scenario
 
     def _observation(self) -> Any:
+        if self._fused is not None:
+            b = self._fused.batch
+            if not self.goal_conditioned:
+                return b.obs[0].copy()
+            return {"observation": b.obs[0].copy(), "achieved_goal": b.achieved[0].copy(),
+                    "desired_goal": b.desired[0].copy()}
         return core.observation(self._state, self._goals, self._obstacles, self._active.robot,
                                 self.config, self.goal_conditioned)
 
-    def _info(self, end: str, terms: dict[str, np.ndarray] | None) -> dict[str, Any]:
+    def _info(self, end: str, terms: dict[str, Any] | None) -> dict[str, Any]:
         s = self._state
         info = {
             "is_success": end == "success",

@@ -1,5 +1,7 @@
-"""A native Gymnasium ``VectorEnv`` of the kinematic MCDPR: N robots stepped in one batched
-NumPy call, with the spaces, reward and episode end of :class:`~mcdpr_gym.envs.mcdpr_v0.MCDPREnv`.
+"""A native Gymnasium ``VectorEnv`` of the kinematic MCDPR: N robots stepped in one compiled call
+(:mod:`mcdpr_gym.envs.fused`, numba threads over the envs; ``threads=1`` or ``MCDPR_THREADS=1``
+for one) or, with ``MCDPR_KERNELS=numpy``, in one batched NumPy call (the reference), with the
+spaces, reward and episode end of :class:`~mcdpr_gym.envs.mcdpr_v0.MCDPREnv`.
 
 Made by ``gymnasium.make_vec("mcdpr_gym/MCDPRKinematic-v0", num_envs=N)`` (or the goal-conditioned
 id). Autoreset follows Gymnasium's NEXT_STEP mode: the step after an episode ends resets that env
@@ -17,10 +19,11 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from mcdpr_gym.config import Preset, get_preset
-from mcdpr_gym.envs import MAX_EPISODE_STEPS, core
+from mcdpr_gym.envs import MAX_EPISODE_STEPS, core, fused
 from mcdpr_gym.envs.backends import KinematicRobot
 from mcdpr_gym.envs.mcdpr_v0 import scenario_goals
 from mcdpr_gym.envs.render import topview
+from mcdpr_gym.model import kernels
 from mcdpr_gym.scenario import Scenario, generate_scenario
 
 
@@ -41,6 +44,20 @@ def _pool_arrays(scenarios: list[Scenario]) -> dict[str, np.ndarray]:
             "goal_ee": np.stack([g["ee"] for g in goals])}
 
 
+def _reset_mask(value: Any, n: int) -> np.ndarray | None:
+    """``options['reset_mask']`` checked as Gymnasium's vector envs do: ``None`` or a bool
+    array of shape ``(n,)`` with a True; ``ValueError`` otherwise."""
+    if value is None:
+        return None
+    if not isinstance(value, np.ndarray) or value.dtype != np.bool_ or value.shape != (n,):
+        raise ValueError(f"options['reset_mask']: expected a numpy bool array of shape ({n},), "
+                         f"got {type(value).__name__} {getattr(value, 'dtype', '')} "
+                         f"{getattr(value, 'shape', '')}")
+    if not value.any():
+        raise ValueError("options['reset_mask']: expected at least one True")
+    return value.copy()
+
+
 class MCDPRVectorEnv(VectorEnv):
     """``num_envs`` kinematic MCDPRs (see the module docstring)."""
 
@@ -53,7 +70,7 @@ class MCDPRVectorEnv(VectorEnv):
                  config: core.EnvConfig | dict[str, Any] | None = None,
                  goal_conditioned: bool = False, max_episode_steps: int = MAX_EPISODE_STEPS,
                  pool_size: int = 64, render_mode: str | None = None, width: int = 320,
-                 height: int = 240) -> None:
+                 height: int = 240, threads: int | None = None) -> None:
         if backend != "kinematic":
             raise ValueError(f"backend = {backend!r}: the native vector env is kinematic only; "
                              "use gymnasium.make_vec(..., vectorization_mode='async') for PyBullet")
@@ -75,6 +92,15 @@ class MCDPRVectorEnv(VectorEnv):
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.robot = KinematicRobot(self.num_envs, self.preset.robot, self.config)
+        self._fused: fused.FusedKinematic | None = None
+        if kernels.enabled():  # MCDPR_KERNELS=numpy: the NumPy reference
+            self.threads = fused.resolve_threads(threads)
+            fused.warm_up()
+            self._fused = fused.FusedKinematic(self.num_envs, self.preset.robot,
+                                               self.preset.constraints, self.config,
+                                               self.goal_conditioned, self.threads)
+        else:
+            self.threads = 1
         self._pool: dict[str, np.ndarray] | None = None
         self.scenarios: list[Scenario] = []  # the pool, drawn at the first reset
 
@@ -85,26 +111,59 @@ class MCDPRVectorEnv(VectorEnv):
     # -- gymnasium API ----------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
               ) -> tuple[Any, dict[str, Any]]:
-        super().reset(seed=seed)
+        """Reset every env, or with ``options={"reset_mask": mask}`` (Gymnasium's partial
+        reset: a bool array ``(num_envs,)``) only those of ``mask``, each to a scenario of the
+        pool; the others keep their state and observation."""
+        options = dict(options or {})
+        mask = _reset_mask(options.pop("reset_mask", None), self.num_envs)
         if options:
-            raise ValueError(f"options: the vector env takes none, got {sorted(options)}")
+            raise ValueError(f"options: the vector env takes only 'reset_mask', got "
+                             f"{sorted(map(str, options))}")
+        if mask is not None:
+            return self._partial_reset(mask)
+        super().reset(seed=seed)
         if self._pool is None or seed is not None:
             self.scenarios = [generate_scenario(self.np_random, self.preset)
                               for _ in range(self.pool_size)]
             self._pool = _pool_arrays(self.scenarios)
-        self._scn = np.zeros(self.num_envs, dtype=int)
+            if self._fused is not None:
+                self._fused.set_pool(fused.pool_of(
+                    self.scenarios, [scenario_goals(s) for s in self.scenarios]))
+        self._scn = np.zeros(self.num_envs, dtype=np.int64)
         self._steps = np.zeros(self.num_envs, dtype=int)
         self._prev_done = np.zeros(self.num_envs, dtype=bool)
-        self._restart(np.ones(self.num_envs, dtype=bool))
+        everyone = np.ones(self.num_envs, dtype=bool)
+        self._restart(everyone)
+        if self._fused is not None:
+            self._fused.step(None, everyone)
+            return self._fused_observation(), {"is_success": np.zeros(self.num_envs, dtype=bool)}
         self._evaluate()
         self._distance = self._goal_distance()
         obs = self._observation()
+        return obs, {"is_success": np.zeros(self.num_envs, dtype=bool)}
+
+    def _partial_reset(self, mask: np.ndarray) -> tuple[Any, dict[str, Any]]:
+        if self._pool is None:
+            raise RuntimeError("reset(options={'reset_mask': ...}) before reset(): call "
+                               "env.reset() first")
+        self._restart(mask)
+        self._steps[mask] = 0
+        self._prev_done[mask] = False
+        if self._fused is not None:
+            self._fused.step(None, mask, hold=True)
+            obs = self._fused_observation()
+        else:
+            self._evaluate()
+            self._distance = np.where(mask, self._goal_distance(), self._distance)
+            obs = self._observation()
         return obs, {"is_success": np.zeros(self.num_envs, dtype=bool)}
 
     def step(self, actions: Any) -> tuple[Any, np.ndarray, np.ndarray, np.ndarray, dict]:
         if self._pool is None:
             raise RuntimeError("step() before reset(): call env.reset() first")
         a = core.check_action(actions, (self.num_envs,))
+        if self._fused is not None:
+            return self._step_fused(a)
         speed, turn, ee_vel = core.scale_action(a, self.preset.robot)
         self.robot.advance(speed, turn, ee_vel)
         restart = self._prev_done
@@ -133,6 +192,32 @@ class MCDPRVectorEnv(VectorEnv):
                 "margins": self._margins, "reward_terms": terms}
         return self._observation(), reward, terminated, truncated, info
 
+    def _step_fused(self, a: np.ndarray) -> tuple[Any, np.ndarray, np.ndarray, np.ndarray, dict]:
+        """:meth:`step` as one compiled call (:mod:`mcdpr_gym.envs.fused`)."""
+        f = self._fused
+        assert f is not None
+        restart = self._prev_done
+        if restart.any():
+            self._restart(restart)
+        f.step(a, restart)
+        self._steps = np.where(restart, 0, self._steps + 1)
+        b = f.batch
+        terminated = b.end != 0
+        truncated = ~terminated & ~restart & (self._steps >= self.max_episode_steps)
+        self._prev_done = terminated | truncated
+        info = {"is_success": b.end == fused.END_SUCCESS, "termination": f.endings(),
+                "margins": f.margins(), "reward_terms": f.terms()}
+        return (self._fused_observation(), b.reward.astype(np.float32), terminated, truncated,
+                info)
+
+    def _fused_observation(self) -> Any:
+        b = self._fused.batch if self._fused is not None else None
+        assert b is not None
+        if not self.goal_conditioned:
+            return b.obs.copy()
+        return {"observation": b.obs.copy(), "achieved_goal": b.achieved.copy(),
+                "desired_goal": b.desired.copy()}
+
     def compute_reward(self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any
                        ) -> np.ndarray:
         """0 where the goals are reached, −1 elsewhere (as the single env)."""
@@ -142,7 +227,8 @@ class MCDPRVectorEnv(VectorEnv):
         """A top view of each env, as Gymnasium's vector envs return their frames."""
         if self.render_mode is None or self._pool is None:
             return None
-        p, s = self._pool, self._state
+        p = self._pool
+        s = self._fused.state() if self._fused is not None else self._state
         return tuple(topview(p["arena"][k], p["obstacles"][k], int(p["target"][k]),
                              p["goal_bases"][k], s["bases"][i], s["ee"][i],
                              self.preset.robot.base_radius, self.width, self.height)
@@ -155,6 +241,9 @@ class MCDPRVectorEnv(VectorEnv):
             raise RuntimeError("no scenario pool yet: call env.reset() first")
         idx = np.flatnonzero(mask)
         self._scn[idx] = self.np_random.integers(self.pool_size, size=len(idx))
+        if self._fused is not None:
+            self._fused.batch.scenario[idx] = self._scn[idx]
+            return
         k = self._scn[idx]
         self.robot.place(idx, p["bases_start"][k], p["ee_start"][k])
         self._obstacles, self._arena = p["obstacles"][self._scn], p["arena"][self._scn]

@@ -42,12 +42,12 @@ def states(request):
 def test_solve_3x3_and_its_determinant():
     rng = np.random.default_rng(0)
     for _ in range(200):
-        A, b, x = rng.normal(size=(3, 3)), rng.normal(size=3), np.empty(3)
-        det = SK.solve_3x3(A, b, x)
+        A, b = rng.normal(size=(3, 3)), rng.normal(size=3)
+        det, *x = SK.solve_3x3(*A.ravel(), *b)
         np.testing.assert_allclose(x, np.linalg.solve(A, b), rtol=1e-9, atol=1e-12)
         assert det == pytest.approx(np.linalg.det(A), rel=1e-9, abs=1e-14)
     A = np.array([[1.0, 2.0, 3.0], [2.0, 4.0, 6.0], [0.0, 1.0, 1.0]])  # rank 2
-    assert SK.solve_3x3(A, np.ones(3), x) == 0.0
+    assert SK.solve_3x3(*A.ravel(), 1.0, 1.0, 1.0)[0] == 0.0
 
 
 def test_closed_form_tensions_equal_the_reference(states):
@@ -137,3 +137,20 @@ def test_verdict_at_the_eq7_boundary(seed, side, eps):
     t_np, ok_np = statics.batched_tensions(cs.u, cs.c0, cs.C, ROBOT)
     assert bool(ok) == bool(ok_np)
     np.testing.assert_allclose(t, t_np, atol=TOL)
+
+
+def test_pocs_certificates_are_feasible_tensions_and_never_wrong(states):
+    u, c0, C = states
+    t, cert = SK.feasible_tensions_pocs_batch(u, c0, C, F, T_MIN, T_MAX)
+    W = np.swapaxes(u, -1, -2)
+    np.testing.assert_allclose(np.einsum("nij,nj->ni", W[cert], t[cert]),
+                               np.broadcast_to(F, (int(cert.sum()), 3)), atol=1e-9)
+    assert np.all((t[cert] > T_MIN) & (t[cert] < T_MAX))
+    moments = c0 + np.sum(C * t.reshape(-1, 4, 1, 2), axis=-1)
+    assert np.all(moments[cert] < 0.0)
+    margin = statics.wrench_capacity_margin(u, c0, C, ROBOT)
+    assert np.all(margin[cert] > 0.0)
+    # it certifies most feasible states the closed form misses (the capacity test is then moot)
+    _, by_closed_form = statics.closed_form_upright(u, c0, C, ROBOT)
+    missed = ~by_closed_form & (margin > 0.0)
+    assert cert[missed].mean() > 0.8

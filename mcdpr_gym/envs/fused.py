@@ -1,0 +1,205 @@
+"""The Python side of the fused kinematic step (:mod:`mcdpr_gym.envs.step_kernels`): the arrays
+of ``n`` envs and one compiled call per step, for the single kinematic env (``n = 1``) and the
+native vector env.
+
+Used unless ``MCDPR_KERNELS=numpy`` (:func:`mcdpr_gym.model.kernels.enabled`, read when the env
+is made), which runs the NumPy reference of :mod:`mcdpr_gym.envs.core` and
+:class:`~mcdpr_gym.envs.backends.KinematicRobot` instead.
+
+**Threads.** The vector env's batch is spread over numba's threads with ``prange``: ``threads``
+(the env's argument), else the environment variable ``MCDPR_THREADS``, else every thread numba
+has (``NUMBA_NUM_THREADS``, by default the CPU count), capped at that. ``threads=1`` (or
+``MCDPR_THREADS=1``) runs the serial kernel, without numba's thread pool: use it when several
+envs run in parallel processes, or when something else already uses the cores. The single env,
+and batches under :data:`PARALLEL_MIN_ENVS` envs, always run serially. numba picks its
+threading layer itself (``NUMBA_THREADING_LAYER``: ``tbb``, ``omp`` or ``workqueue``; the last,
+the one installed here, must not be entered from two Python threads at once).
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from mcdpr_gym.config import ConstraintConfig, RobotConfig
+from mcdpr_gym.envs import core
+from mcdpr_gym.envs.backends import axle_offset
+from mcdpr_gym.scenario import Scenario
+
+# Batch.end codes -> core.ending's names (step_kernels.END_*)
+END_NAMES = np.array(["", "tipping", *core.COLLISIONS, "cable_length", "success"], dtype=object)
+MARGIN_NAMES = (*core.COLLISIONS, "cable_length")  # columns of Batch.margins
+END_SUCCESS = len(END_NAMES) - 1  # step_kernels.END_SUCCESS
+THREADS_ENV = "MCDPR_THREADS"
+PARALLEL_MIN_ENVS = 256  # smaller batches step serially: the thread pool's start costs more
+
+
+def resolve_threads(threads: int | None) -> int:
+    """Threads for the vector env's step: ``threads``, else ``$MCDPR_THREADS``, else all of
+    numba's, capped at ``NUMBA_NUM_THREADS``; ``ValueError`` naming the source when not an
+    integer ≥ 1."""
+    source = "threads"
+    if threads is None and os.environ.get(THREADS_ENV, "").strip():
+        source, text = THREADS_ENV, os.environ[THREADS_ENV].strip()
+        try:
+            threads = int(text)
+        except ValueError:
+            raise ValueError(f"{THREADS_ENV} = {text!r}: expected an integer >= 1") from None
+    if threads is None:
+        return max_threads()
+    if isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or threads < 1:
+        raise ValueError(f"{source} = {threads!r}: expected an integer >= 1")
+    return min(int(threads), max_threads())
+
+
+def max_threads() -> int:
+    """numba's thread count, ``NUMBA_NUM_THREADS`` (by default the CPUs)."""
+    import numba
+
+    return int(numba.config.NUMBA_NUM_THREADS)  # type: ignore[attr-defined]
+
+
+def pool_of(scenarios: Sequence[Scenario], goals: Sequence[dict[str, np.ndarray]]) -> Any:
+    """The :class:`~mcdpr_gym.envs.step_kernels.Pool` of ``scenarios`` (their goals of
+    :func:`~mcdpr_gym.envs.mcdpr_v0.scenario_goals`): obstacle lists padded to one length, the
+    real count kept (padding rows are never read)."""
+    from mcdpr_gym.envs.step_kernels import Pool
+
+    q = max(1, max(len(s.obstacles) for s in scenarios))
+    obstacles = np.zeros((len(scenarios), q, 4))
+    for k, s in enumerate(scenarios):
+        obstacles[k, : len(s.obstacles)] = np.asarray(s.obstacles, dtype=float).reshape(-1, 4)
+
+    def stack(values: list[Any]) -> np.ndarray:
+        return np.ascontiguousarray(np.stack([np.asarray(v, dtype=float) for v in values]))
+
+    return Pool(obstacles=obstacles,
+                n_obstacles=np.array([len(s.obstacles) for s in scenarios], dtype=np.int64),
+                arena=stack([s.arena for s in scenarios]),
+                bases_start=stack([s.bases_start for s in scenarios]),
+                ee_start=stack([s.ee_start for s in scenarios]),
+                goal_bases=stack([g["bases"] for g in goals]),
+                goal_ee=stack([g["ee"] for g in goals]))
+
+
+class FusedKinematic:
+    """``n`` kinematic MCDPRs whose step (motion, model, margins, goals, end, reward,
+    observation) is one compiled call; the state and the last step's outputs are the arrays of
+    :attr:`batch` (a :class:`~mcdpr_gym.envs.step_kernels.Batch`)."""
+
+    def __init__(self, n: int, robot: RobotConfig, limits: ConstraintConfig,
+                 cfg: core.EnvConfig, goal_conditioned: bool, threads: int = 1) -> None:
+        from mcdpr_gym.envs import step_kernels as sk
+
+        self._sk = sk
+        self.n, self.threads = int(n), int(threads)
+        self.params = sk.Params(
+            dt=float(cfg.control_dt), axle=axle_offset(robot),
+            max_base_speed=float(robot.max_base_speed), max_turn_rate=float(robot.max_turn_rate),
+            max_ee_speed=float(robot.max_ee_speed), t_min=float(robot.t_min),
+            t_max=float(robot.t_max), base_weight=float(robot.base_weight),
+            r_m=float(robot.base_radius), L_m=float(limits.L_m), L_c=float(limits.L_c),
+            l_min=float(limits.l_min), l_max=float(limits.l_max),
+            cutoff=float(limits.L_c + core.MARGIN_CUTOFF), margin_band=float(cfg.margin_band),
+            goal_tol=float(cfg.goal_tolerance), ee_goal_tol=float(cfg.ee_goal_tolerance),
+            n_near=int(cfg.n_near), goal_conditioned=bool(goal_conditioned))
+        c = np.ascontiguousarray
+        self.robot_arrays = sk.RobotArrays(
+            heights=c(robot.heights, dtype=float), anchors=c(robot.anchors, dtype=float),
+            contacts=c(robot.contacts, dtype=float),
+            com=c(np.asarray(robot.com_offset, dtype=float)),
+            half=c(np.full(3, 0.5 * robot.ee_size)), f=c(-robot.ee_weight, dtype=float),
+            weights=c([cfg.weights[k] for k in core.REWARD_TERMS], dtype=float))
+        n, dim = self.n, cfg.obs_dim(goal_conditioned)
+        z = np.zeros
+        self.batch = sk.Batch(
+            actions=z((n, core.ACTION_DIM)), restart=z(n, dtype=bool),
+            scenario=z(n, dtype=np.int64), bases=z((n, 4, 3)), base_speeds=z((n, 4, 2)),
+            ee=z((n, 3)), ee_velocity=z((n, 3)), distance=z(n), tensions=z((n, 8)),
+            gamma=z((n, 2)), wrench_ok=z(n, dtype=bool), margins=z((n, 5)),
+            terms=z((n, len(core.REWARD_TERMS))), reward=z(n), success=z(n, dtype=bool),
+            end=z(n, dtype=np.int64), obs=z((n, dim), dtype=np.float32),
+            achieved=z((n, 11), dtype=np.float32), desired=z((n, 11), dtype=np.float32))
+        self.pool: Any = None
+
+    def set_pool(self, pool: Any) -> None:
+        """The scenarios the envs run (a :class:`~mcdpr_gym.envs.step_kernels.Pool`)."""
+        self.pool = pool
+
+    def step(self, actions: np.ndarray | None, restart: np.ndarray, hold: bool = False) -> None:
+        """One step of every env: those with ``restart`` go to their scenario's start (set
+        :attr:`batch`'s ``scenario`` first), the others move by ``actions (n, 11)`` (checked,
+        in [-1, 1]; ``None``: keep the last) — or, with ``hold``, stay as they are, outputs
+        included (a partial reset); then all are evaluated."""
+        b = self.batch
+        if actions is not None:
+            b.actions[...] = actions
+        b.restart[...] = restart
+        self._call(self.threads > 1 and self.n >= PARALLEL_MIN_ENVS, hold)
+
+    def _call(self, parallel: bool, hold: bool = False) -> None:
+        b, args = self.batch, (self.params, self.robot_arrays, self.pool)
+        if parallel:
+            import numba
+
+            numba.set_num_threads(self.threads)
+            chunk = max(1, -(-self.n // (4 * self.threads)))  # a few chunks per thread
+            self._sk.step_parallel(*args, b, core.OBS_LIMIT, hold, chunk)
+        else:
+            self._sk.step_serial(*args, b, core.OBS_LIMIT, hold)
+
+    # -- what the envs read ------------------------------------------------------------------
+    def state(self, i: int | slice = slice(None)) -> dict[str, np.ndarray]:
+        """The backends' state dict (copies; no ``cs``) of env ``i`` or of all."""
+        b = self.batch
+        ok = b.wrench_ok[i].copy()
+        return {"bases": b.bases[i].copy(), "base_speeds": b.base_speeds[i].copy(),
+                "ee": b.ee[i].copy(), "ee_velocity": b.ee_velocity[i].copy(),
+                "tensions": b.tensions[i].copy(), "gamma": b.gamma[i].copy(),
+                "tipped": ~ok, "wrench_ok": ok}
+
+    def margins(self, i: int | slice = slice(None)) -> dict[str, np.ndarray]:
+        """The margins [m] of core.margins by name (copies)."""
+        m = self.batch.margins[i]
+        return {name: m[..., k].copy() for k, name in enumerate(MARGIN_NAMES)}
+
+    def terms(self, i: int | slice = slice(None)) -> dict[str, np.ndarray]:
+        """The reward terms of core.reward_terms by name (copies)."""
+        t = self.batch.terms[i]
+        return {name: t[..., k].copy() for k, name in enumerate(core.REWARD_TERMS)}
+
+    def endings(self, i: int | slice = slice(None)) -> np.ndarray:
+        """core.ending's names (object array, or one str for an int ``i``)."""
+        return END_NAMES[self.batch.end[i]]
+
+
+def warm_up() -> float:
+    """Load (or compile, on a cold cache) both step drivers with tiny inputs of the types the
+    envs pass (one specialisation serves every env: the types do not depend on the settings);
+    returns the seconds it took (0 once done in this process)."""
+    global _warm
+    if _warm:
+        return 0.0
+    from mcdpr_gym.config import get_preset
+    from mcdpr_gym.envs.mcdpr_v0 import scenario_goals
+    from mcdpr_gym.scenario import scenario_from_seed
+
+    t0 = time.perf_counter()
+    preset = get_preset("paper")
+    scn = scenario_from_seed(0, preset)
+    f = FusedKinematic(2, preset.robot, preset.constraints, core.EnvConfig(), False,
+                       min(2, max_threads()))
+    f.set_pool(pool_of([scn], [scenario_goals(scn)]))
+    f.step(None, np.ones(2, dtype=bool))
+    f._call(False)
+    if f.threads > 1:
+        f._call(True)
+    _warm = True
+    return time.perf_counter() - t0
+
+
+_warm = False
