@@ -82,7 +82,8 @@ def cmd_train(args: argparse.Namespace) -> int:
                           eval_freq=args.eval_freq, eval_episodes=args.eval_episodes,
                           checkpoint_freq=args.checkpoint_freq,
                           max_episode_steps=args.max_episode_steps, runs_dir=args.runs_dir,
-                          progress_bar=not args.quiet, init=args.init, overrides=overrides)
+                          progress_bar=not args.quiet, init=args.init, overrides=overrides,
+                          num_envs=args.num_envs)
     out = train(cfg)
     print(f"mcdpr train: {args.algo} on {args.env} for {args.steps} steps; run folder {out}")
     print(f"  model {out / 'model.zip'}; TensorBoard: tensorboard --logdir {out / 'tb'}")
@@ -190,6 +191,10 @@ def add_commands(sub: Any) -> None:
                    help="start from this SB3 model (e.g. from mcdpr bc)")
     p.add_argument("--hp", action="append", default=[], metavar="KEY=VALUE",
                    help="override a hyperparameter of the YAML (repeatable), e.g. n_steps=64")
+    p.add_argument("--num-envs", type=int, default=None, metavar="N",
+                   help="envs stepped together: for the kinematic envs one native vector env "
+                   "(compiled, no subprocesses; agents/sb3_vec.py), for the others SB3's "
+                   "DummyVecEnv (default: the YAML's n_envs in a DummyVecEnv)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_train)
 

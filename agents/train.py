@@ -6,6 +6,12 @@ id, ``n_envs``, ``n_timesteps``, ``policy`` and the algorithm's keyword argument
 where rl-zoo3 evaluates strings). A run writes to ``runs/{env}__{algo}__{seed}__{time}/``: the
 final model, the best model and evaluations of ``EvalCallback``, checkpoints, TensorBoard logs and
 the hyperparameters used.
+
+``num_envs`` (``mcdpr train --num-envs N``) steps N envs together: for an env with a native
+vector env (the kinematic ids) one :class:`mcdpr_gym.envs.vector.MCDPRVectorEnv` behind SB3's
+``VecEnv`` interface (:mod:`agents.sb3_vec`: one compiled call per step, no process or Python
+object per env), for the others SB3's ``DummyVecEnv`` of N envs. Without it, the YAML's
+``n_envs`` envs run in a ``DummyVecEnv`` as before.
 """
 
 from __future__ import annotations
@@ -47,8 +53,12 @@ class TrainConfig:
     progress_bar: bool = True
     init: str | None = None  # an SB3 zip (e.g. behaviour cloning) to start from
     overrides: dict[str, Any] | None = None  # hyperparameters replacing the YAML's (n_envs too)
+    num_envs: int | None = None  # envs stepped together (native vector env where there is one)
 
     def __post_init__(self) -> None:
+        if self.num_envs is not None and (isinstance(self.num_envs, bool) or not isinstance(
+                self.num_envs, int) or self.num_envs < 1):
+            raise ValueError(f"--num-envs = {self.num_envs!r}: expected an integer >= 1")
         for name in ("steps", "eval_episodes"):
             if getattr(self, name) < 1:
                 raise ValueError(f"--{name.replace('_', '-')} = {getattr(self, name)}: "
@@ -68,11 +78,24 @@ def _algorithm(algo: str, hp: dict[str, Any]) -> tuple[Any, dict[str, Any]]:
 
 
 def _make_env(cfg: TrainConfig, n_envs: int, seed: int) -> Any:
-    """SB3's ``DummyVecEnv`` of ``n_envs`` monitored envs, seeded ``seed, seed + 1, …``."""
+    """The training (or evaluation) ``VecEnv`` of ``n_envs`` monitored envs: the native vector
+    env behind :class:`agents.sb3_vec.NativeVecEnv` when ``cfg.num_envs`` is set and the env has
+    one, else SB3's ``DummyVecEnv`` seeded ``seed, seed + 1, …``."""
     from stable_baselines3.common.env_util import make_vec_env
 
     kwargs = {} if cfg.max_episode_steps is None else {"max_episode_steps": cfg.max_episode_steps}
+    if uses_native_vec_env(cfg):
+        from agents.sb3_vec import make_native_vec_env
+
+        return make_native_vec_env(cfg.env_id, n_envs, seed=seed, **kwargs)
     return make_vec_env(_EnvFactory(cfg.env_id, kwargs), n_envs=n_envs, seed=seed)
+
+
+def uses_native_vec_env(cfg: TrainConfig) -> bool:
+    """Whether :func:`train` steps ``cfg``'s envs in one native vector env."""
+    from agents.sb3_vec import has_native_vector_env
+
+    return cfg.num_envs is not None and has_native_vector_env(cfg.env_id)
 
 
 @dataclass(frozen=True)
@@ -103,6 +126,8 @@ def train(cfg: TrainConfig) -> Path:
 
     hp = {**load_hyperparams(cfg.algo, cfg.env_id), **(cfg.overrides or {})}
     n_envs = int(hp.pop("n_envs", 1))
+    if cfg.num_envs is not None:
+        n_envs = cfg.num_envs
     hp.pop("n_timesteps", None)
     policy = hp.pop("policy", "MlpPolicy")
     cls, hp = _algorithm(cfg.algo, hp)
@@ -110,7 +135,8 @@ def train(cfg: TrainConfig) -> Path:
     out.mkdir(parents=True, exist_ok=False)
     (out / "hyperparams.yml").write_text(yaml.safe_dump(
         {"algo": cfg.algo, "env": cfg.env_id, "steps": cfg.steps, "seed": cfg.seed,
-         "n_envs": n_envs, "policy": policy,
+         "n_envs": n_envs, "vec_env": "native" if uses_native_vec_env(cfg) else "dummy",
+         "policy": policy,
          **{k: (v.__name__ if isinstance(v, type) else v) for k, v in hp.items()}}))
     env = _make_env(cfg, n_envs, cfg.seed)
     eval_env = _make_env(cfg, 1, cfg.seed + 10_000)  # other scenarios than training's

@@ -157,3 +157,34 @@ def test_monitor_reports_episodes():
     for _ in range(3):
         _, _, dones, infos = venv.step(np.zeros((2, 11), dtype=np.float32))
     assert dones.all() and all(i["episode"]["l"] == 3 for i in infos)
+
+
+@pytest.mark.parametrize(("algo", "env_id"), [("ppo", KINEMATIC), ("her", GOAL)])
+def test_mcdpr_train_num_envs_uses_the_native_vector_env(algo, env_id, tmp_path):
+    import yaml
+
+    from mcdpr_gym.cli import main
+
+    args = ["train", "--algo", algo, "--env", env_id, "--steps", "128", "--num-envs", "8",
+            "--eval-freq", "64", "--eval-episodes", "1", "--checkpoint-freq", "64",
+            "--max-episode-steps", "8", "--runs-dir", str(tmp_path), "--quiet"]
+    if algo == "ppo":
+        args += ["--hp", "n_steps=8", "--hp", "batch_size=32"]
+    else:  # HER samples only once an episode has ended in each env
+        args += ["--hp", "learning_starts=80", "--hp", "buffer_size=1000"]
+    assert main(args) == 0
+    (run,) = tmp_path.iterdir()
+    hp = yaml.safe_load((run / "hyperparams.yml").read_text())
+    assert hp["n_envs"] == 8 and hp["vec_env"] == "native"
+    for name in ("model.zip", "best_model.zip", "evaluations.npz"):
+        assert (run / name).exists(), name
+
+
+def test_mcdpr_train_refuses_a_bad_num_envs(capsys, tmp_path):
+    from mcdpr_gym.cli import main
+
+    assert main(["train", "--algo", "ppo", "--env", KINEMATIC, "--steps", "64", "--num-envs",
+                 "0", "--runs-dir", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--num-envs = 0" in err[0]
+    assert not list(tmp_path.iterdir())  # refused before any work
