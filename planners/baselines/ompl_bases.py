@@ -43,6 +43,7 @@ OMPL_PLANNERS = {  # our name → OMPL geometric planner class
     "ompl-bitstar": "BITstar",
     "ompl-kpiece": "KPIECE1",
 }
+OPTIMIZING = {"RRTstar", "BITstar"}  # asymptotically optimal: they improve until satisfied
 GOAL_TOLERANCE = 1e-3  # OMPL's goal threshold in the 8-D distance [m]; the goal is then appended
 MAX_LAZY_ROUNDS = 50  # re-plans after blacklisting a state
 
@@ -141,6 +142,13 @@ class OMPLBasePlanner(BaseRRT):
         planner = getattr(og, self.ompl_class)(si)
         with contextlib.suppress(AttributeError):
             planner.setRange(2.0 * eta)  # every base ~η per step, as in our RRT
+        if self.ompl_class in OPTIMIZING:
+            # RRT* and BIT* stop when the objective is satisfied, not at an exact solution (they
+            # publish it only when they stop): without a threshold every path satisfies, they
+            # spend the whole time limit improving and leave none for the lazy check
+            objective = ob.PathLengthOptimizationObjective(si)
+            objective.setCostThreshold(ob.Cost(float("inf")))
+            ss.setOptimizationObjective(objective)
         ss.setPlanner(planner)
         return ss
 

@@ -9,7 +9,7 @@ import pytest
 from conftest import busy_seconds
 from recheck import recheck_plan
 
-from mcdpr_gym.scenario import scenario_from_seed
+from mcdpr_gym.scenario import Scenario, scenario_from_seed, scenario_problems
 from planners.baselines.ompl_bases import OMPL_PLANNERS, OMPLBasePlanner, OMPLSampler
 from planners.collaborative import plan_scenario
 from planners.validity import Checker
@@ -89,12 +89,44 @@ def test_path_simplification_is_bounded_by_the_time_limit(preset):
     assert all(len(args) == 1 and args[0] != 0 for args in calls), calls
 
 
+def open_field(seed: int) -> Scenario:
+    """Paper scenario ``seed`` with only its target obstacle: the bases' way is open."""
+    block = scenario_from_seed(seed).block()
+    block["obstacles"] = [block["obstacles"][block["target_obstacle"]]]
+    block["target_obstacle"], block["seed"] = 0, seed
+    scn = Scenario.from_dict(block)
+    assert not scenario_problems(scn, scn.resolve())
+    return scn
+
+
+def test_optimising_planners_stop_at_their_first_solution():
+    """RRT* improves its path until its objective is satisfied, not at a first solution: without
+    a cost threshold it spent the whole time limit and left none for the lazy check."""
+    plan, busy = busy_seconds(lambda: plan_scenario(open_field(2), "ompl-rrtstar", seed=2,
+                                                      time_limit=60))
+    assert plan.success, plan.message
+    assert busy < 30, busy  # about 2 s
+
+
+# The fixed set: scenarios 8, 2, 20 as open fields, 30 s per run. Measured on a loaded 2-core
+# machine: RRT 3/3, KPIECE1 3/3, RRT* 2/3, BIT* 3/3, RRTConnect 3/3, each in 1-7 s. On the full
+# scenarios (10 obstacles) 8, 2, 20, 21 only RRTConnect solves any within 30 s (2/4), which the
+# fixture above requires of scenario 8; the others none (docs/baselines.md).
+OPEN_SEEDS = (8, 2, 20)
+REQUIRED_OPEN = {"ompl-rrt": 2, "ompl-rrtconnect": 2, "ompl-rrtstar": 1, "ompl-bitstar": 2,
+                 "ompl-kpiece": 2}
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(OMPL_PLANNERS))
-def test_every_ompl_planner_plans_and_passes_the_recheck(name, tmp_path):
-    plan = plan_scenario(scenario_from_seed(EASY_SEED), name, seed=EASY_SEED, time_limit=30)
-    plan.write(tmp_path / "plan.json")
-    if plan.success:
-        assert recheck_plan(json.loads((tmp_path / "plan.json").read_text())) == []
-    else:  # OMPL validates edges by sampling; our exact swept check may refuse its path
-        assert any(why in plan.message for why in ("time limit", "no path", "on a path edge"))
+def test_every_ompl_planner_solves_its_share_and_passes_the_recheck(name, tmp_path):
+    solved = 0
+    for seed in OPEN_SEEDS:
+        plan = plan_scenario(open_field(seed), name, seed=seed, time_limit=30)
+        plan.write(tmp_path / "plan.json")
+        if plan.success:
+            assert recheck_plan(json.loads((tmp_path / "plan.json").read_text())) == [], seed
+            solved += 1
+        else:  # OMPL validates edges by sampling; our exact swept check may refuse its path
+            assert any(why in plan.message for why in ("time limit", "no path", "on a path edge"))
+    assert solved >= REQUIRED_OPEN[name], f"{name}: {solved}/{len(OPEN_SEEDS)} solved"

@@ -82,13 +82,22 @@ def test_time_limit_is_respected(limit):
         assert "time limit" in plan.message
 
 
+# (scenario, seed) runs of goal-bias-rrt that a work budget of 30000 RRT iterations makes
+# independent of the machine's load; measured: all three solved (516, 14108, 15317 iterations)
+GOAL_BIAS_RUNS = ((8, 0), (28, 0), (21, 2))
+
+
 def test_goal_bias_variant_and_greedy_end_effector_share_the_pipeline():
-    scn = scenario_from_seed(8)
-    plan = plan_scenario(scn, "goal-bias-rrt", seed=1, time_limit=30,
-                         options=PlanOptions(ee_mode="greedy"))
-    assert plan.stats["sampler"] == "goal-bias"
-    if plan.success:
-        assert recheck_plan(plan.to_dict()) == []
+    solved = 0
+    for scn, seed in GOAL_BIAS_RUNS:
+        plan = plan_scenario(scenario_from_seed(scn), "goal-bias-rrt", seed=seed,
+                             time_limit=300, max_iterations=30000,
+                             options=PlanOptions(ee_mode="greedy"))
+        assert plan.stats["sampler"] == "goal-bias"
+        if plan.success:
+            assert recheck_plan(plan.to_dict()) == [], (scn, seed)
+            solved += 1
+    assert solved >= 2, f"{solved}/{len(GOAL_BIAS_RUNS)} solved"  # slack for changes of the RRT
 
 
 def test_bad_input_raises_value_error():

@@ -351,11 +351,14 @@ def test_batch_journal_resumes_without_running_recorded_runs_again(tmp_path):
 
 
 def test_margins_reach_the_plan_file_and_the_batch(tmp_path):
-    r = mcdpr("plan", "--seed", "3", "--tip-margin", "3.5", "--clearance", "0", "--out",
-              "p.json", cwd=tmp_path, timeout=300)
-    assert r.returncode in (0, 1), r.stderr  # the margins are recorded either way
-    params = json.loads((tmp_path / "p.json").read_text())["params"]
-    assert params["tip_margin"] == 3.5 and params["clearance"] == 0.0
+    # a work budget makes the run independent of the machine's load (solved in 1898 iterations)
+    r = mcdpr("plan", "--seed", str(PLAN_SEED), "--tip-margin", "3.5", "--clearance", "0",
+              "--max-iterations", "30000", "--time-limit", "300", "--out", "p.json",
+              cwd=tmp_path, timeout=600)
+    assert r.returncode == 0, r.stderr
+    doc = json.loads((tmp_path / "p.json").read_text())
+    assert doc["success"] is True
+    assert doc["params"]["tip_margin"] == 3.5 and doc["params"]["clearance"] == 0.0
     from planners.batch import RunSpec, run_one
     row = run_one(RunSpec("adaptive-rrt", 3, 1e-3, tip_margin=3.5, clearance=0.0))
     assert row["success"] is False  # too little time, but it ran with the margins
