@@ -131,9 +131,9 @@ def main() -> None:
     cfg = EnvConfig() if args.physics_hz is None else EnvConfig(physics_hz=args.physics_hz)
     env = gym.make("mcdpr_gym/MCDPR-v0", config=cfg)
     env.reset(seed=args.seed)
-    from mcdpr_gym.sim.mcdpr import MCDPRSim  # after MCDPR_KERNELS is set
+    from mcdpr_gym.sim.mcdpr import MCDPRSim
 
-    u = env.unwrapped
+    u: Any = env.unwrapped
     bare = MCDPRSim(u.scenario, u.active_preset.robot, timestep=1.0 / cfg.physics_hz)
     rng = np.random.default_rng(args.seed)
     bare.step(np.asarray(u.scenario.ee_start, dtype=float), cfg.substeps)
@@ -144,8 +144,9 @@ def main() -> None:
         envs.append(env_rate(env, actions))
         bares.append(bare_rate(bare, actions, cfg.substeps))
     e, b = float(np.median(envs)), float(np.median(bares))
+    cores = "all cores" if args.all_cores else "one core"
     print(f"physics {cfg.physics_hz:g} Hz ({cfg.substeps} physics steps per env step of "
-          f"{cfg.control_dt} s), kernels: {args.kernels}, one core, median of {args.repeats} "
+          f"{cfg.control_dt} s), kernels: {args.kernels}, {cores}, median of {args.repeats} "
           f"runs of {args.steps} env steps")
     print(f"bare PyBullet, same bodies : {b:8,.0f} env steps/s = {b * cfg.control_dt:6.1f}x "
           "real time")

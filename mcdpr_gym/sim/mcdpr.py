@@ -156,8 +156,10 @@ class MCDPRSim:
         self.feasible = True
         self._prev_error = np.zeros(8)  # the last physics step's length errors [m]
         self._has_prev = False  # ... once there was one
-        self._wheels = np.zeros((4, 2))  # wheel ground speeds now, left and right [m/s]
-        self._wheel_goal = np.zeros((4, 2))  # and where they ramp to [m/s]
+        # wheel ground speeds now, (left, right) per base [m/s], and where they ramp to (plain
+        # floats: the ramp runs every physics step)
+        self._wheels = [[0.0, 0.0] for _ in range(4)]
+        self._wheel_goal = [[0.0, 0.0] for _ in range(4)]
         names = [base_name(j) for j in range(4)] + ["ee"]
         self._ids = [world.bodies[n] for n in names]
         self._com_offsets = np.array([world.com_offset(n) for n in names])
@@ -229,20 +231,23 @@ class MCDPRSim:
         benchmark)."""
         left, right = self._track
         v, w = np.asarray(speed, dtype=float), np.asarray(turn, dtype=float)
-        self._wheel_goal = np.column_stack([v - w * left, v - w * right])
+        self._wheel_goal = np.column_stack([v - w * left, v - w * right]).tolist()
         if not ramp:
-            self._wheels = self._wheel_goal.copy()
-            self.world.set_wheels(self._ids, [0, 1, 2, 3], self._wheels.tolist())
+            self._wheels = [list(g) for g in self._wheel_goal]
+            self.world.set_wheels(self._ids, [0, 1, 2, 3], self._wheels)
 
     def _ramp_wheels(self) -> None:
         """One physics step of the wheels' ramp towards :meth:`drive`'s speeds; the motors of
         the bases whose wheels changed get their new speeds."""
-        step = np.clip(self._wheel_goal - self._wheels, -self._dv, self._dv)
-        moving = np.flatnonzero(np.any(step != 0.0, axis=1))
-        if moving.size == 0:
-            return
-        self._wheels = self._wheels + step
-        self.world.set_wheels(self._ids, moving.tolist(), self._wheels.tolist())
+        dv, moving = self._dv, []
+        for j, (now, goal) in enumerate(zip(self._wheels, self._wheel_goal, strict=True)):
+            if now != goal:
+                for k in (0, 1):
+                    gap = goal[k] - now[k]
+                    now[k] = goal[k] if abs(gap) <= dv else now[k] + (dv if gap > 0 else -dv)
+                moving.append(j)
+        if moving:
+            self.world.set_wheels(self._ids, moving, self._wheels)
 
     def feedforward(self, P_cmd: np.ndarray) -> np.ndarray:
         """The model's tension distribution ``(8,)`` [N] at ``P_cmd`` and the bases' current
