@@ -117,14 +117,14 @@ class BulletRobot:
         sim.step(self.P_cmd, self.cfg.substeps, P_from=before)
 
     def state(self) -> dict[str, Any]:
-        sim, robot = self.sim, self.robot
+        sim = self.sim
         bases, ee = sim.base_poses(), sim.ee_position()
-        cs = cable_state(bases, ee, robot)
+        cs, gamma = sim.model_state(bases, ee)  # compiled (MCDPR_KERNELS=numpy: the NumPy model)
         ok = np.bool_(sim.feasible)  # eq. 7 at the commanded position, from the feed-forward
         tipped = bool(np.any(sim.tilts() > np.radians(self.cfg.tip_angle_deg)))
         return {"bases": bases, "base_speeds": sim.base_speeds(), "ee": ee,
                 "ee_velocity": sim.ee_velocity(), "tensions": sim.tensions.copy(),
-                "gamma": indices(cs, robot), "tipped": np.bool_(tipped), "wrench_ok": ok,
+                "gamma": gamma, "tipped": np.bool_(tipped), "wrench_ok": ok,
                 "cs": cs}
 
     def render(self, width: int, height: int) -> np.ndarray:

@@ -19,7 +19,13 @@ import math
 
 import numpy as np
 
-from mcdpr_gym.model.kernels import _jit, cable_state_eq1, tipping_coefficients_eq12_13
+from mcdpr_gym.model.kernels import (
+    _jit,
+    cable_state_eq1,
+    gamma_k_eq10_11,
+    gamma_s_eq14,
+    tipping_coefficients_eq12_13,
+)
 from mcdpr_gym.model.statics_kernels import closed_form_upright_eq7
 
 N_BODIES = 5  # four bases and the cube
@@ -150,6 +156,18 @@ def base_poses_from_frames(origins, rotations, out):
     for j in range(4):
         out[j, 0], out[j, 1] = origins[j, 0], origins[j, 1]
         out[j, 2] = math.atan2(rotations[j, 1, 0], rotations[j, 0, 0])
+
+
+@_jit
+def model_state(bases, P, heights, anchors, contacts, com, base_weight, t_min, t_max, a, l,
+                length, u, c0, C):
+    """The model at base poses ``bases (4, 3)`` [m, rad] and the cube at ``P (3,)`` [m]: the
+    cable state (eq. 1; writes ``a, l, u (8, 3)``, ``length (8,)``), the tipping coefficients
+    (eq. 12–13; ``c0 (4, 3)`` [N·m], ``C (4, 3, 2)`` [m]) and returns ``(γ_k, γ_s)`` (eq. 10–11
+    and 14) (:func:`mcdpr_gym.model.indices.cable_state`, :func:`mcdpr_gym.envs.core.indices`)."""
+    cable_state_eq1(bases, P, heights, anchors, a, l, length, u)
+    tipping_coefficients_eq12_13(bases, a, u, contacts, com, base_weight, c0, C)
+    return gamma_k_eq10_11(u), gamma_s_eq14(c0, C, t_min, t_max)
 
 
 # ---------------------------------------------------------------------------------------------

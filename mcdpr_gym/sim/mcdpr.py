@@ -28,9 +28,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from mcdpr_gym.config import RobotConfig
-from mcdpr_gym.model.indices import cable_state
+from mcdpr_gym.model.indices import CableState, cable_state
 from mcdpr_gym.model.kernels import enabled as kernels_enabled
+from mcdpr_gym.model.kinematics import gamma_k, jacobian
 from mcdpr_gym.model.statics import closed_form_upright, upright_tensions
+from mcdpr_gym.model.tipping import gamma_s
 from mcdpr_gym.scenario import Scenario
 from mcdpr_gym.sim import force_kernels as fk
 from mcdpr_gym.sim.bullet import BulletWorld
@@ -207,6 +209,24 @@ class MCDPRSim:
     def tilts(self) -> np.ndarray:
         """Tilt of every base [rad] (0 upright)."""
         return np.arccos(np.clip(self._frames().rotations[:4, 2, 2], -1.0, 1.0))
+
+    def model_state(self, bases: np.ndarray, P: np.ndarray) -> tuple[CableState, np.ndarray]:
+        """The model's :class:`CableState` at base poses ``bases (4, 3)`` [m, rad] and the cube
+        at ``P (3,)`` [m], and its indices ``(γ_k, γ_s)`` ``(2,)`` (compiled:
+        :func:`~mcdpr_gym.sim.force_kernels.model_state`)."""
+        robot = self.robot
+        if not kernels_enabled():
+            cs = cable_state(bases, P, robot)
+            return cs, np.array([gamma_k(jacobian(cs.u)),
+                                 gamma_s(cs.c0, cs.C, robot.t_min, robot.t_max)])
+        k = self._consts
+        a, l, u = np.empty((8, 3)), np.empty((8, 3)), np.empty((8, 3))
+        length, c0, C = np.empty(8), np.empty((4, 3)), np.empty((4, 3, 2))
+        gk, gs = fk.model_state(np.ascontiguousarray(bases, dtype=float),
+                                np.ascontiguousarray(P, dtype=float), k.heights, k.anchors,
+                                k.contacts, k.com, k.base_weight, k.t_min, k.t_max, a, l,
+                                length, u, c0, C)
+        return CableState(a=a, l=l, length=length, u=u, c0=c0, C=C), np.array([gk, gs])
 
     def cable_points(self) -> tuple[np.ndarray, np.ndarray]:
         """Exit points ``A (8, 3)`` and anchors ``B (8, 3)`` in the world [m], from the bodies'

@@ -241,3 +241,21 @@ def test_compiled_sim_follows_the_numpy_sim_and_repeats_itself(monkeypatch):
     assert np.abs(got[:, :12] - ref[:, :12]).max() < 1e-4  # base poses [m, rad]
     assert np.abs(got[:, 12:15] - ref[:, 12:15]).max() < 1e-5  # cube [m]
     assert np.abs(got[:, 19:] - ref[:, 19:]).max() < 1e-2  # tensions [N], feasibility
+
+
+def test_model_state_matches_cable_state_and_the_env_indices(monkeypatch):
+    from mcdpr_gym.envs.core import indices
+
+    scn = scenario_from_seed(0)
+    rng = np.random.default_rng(6)
+    with MCDPRSim(scn, ROBOT) as sim:
+        for _ in range(200):
+            bases, P = _random_feedforward_state(rng)
+            ref = cable_state(bases, P, ROBOT)
+            monkeypatch.setenv("MCDPR_KERNELS", "numba")
+            cs, gamma = sim.model_state(bases, P)
+            for field in ("a", "l", "length", "u", "c0", "C"):
+                assert np.allclose(getattr(cs, field), getattr(ref, field), rtol=0, atol=1e-12)
+            assert np.allclose(gamma, indices(ref, ROBOT), rtol=0, atol=1e-9)
+            monkeypatch.setenv("MCDPR_KERNELS", "numpy")
+            assert np.array_equal(sim.model_state(bases, P)[1], indices(ref, ROBOT))
