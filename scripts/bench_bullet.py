@@ -7,7 +7,7 @@ In one run, alternating, ``--repeats`` times (medians reported):
 * **bare**: the same bodies (an ``MCDPRSim`` of the env's first scenario: four bases, the cube,
   the obstacles) driven by the same actions, the wheel motors set once per env step (no ramp),
   then ``substeps`` calls of ``stepSimulation``: no cables, no Python between physics steps.
-  (Driving matters: PyBullet's solver stops early on a world at rest, which steps 2–3× faster.)
+  (Driving matters: a world at rest steps 2–3× faster.)
   Its rate is given in env steps per second (``substeps`` physics steps each), so that
   ``env / bare`` is the share of the time that the physics gets.
 
@@ -111,6 +111,35 @@ def breakdown(env: Any, steps: int, rng: np.random.Generator) -> list[tuple[str,
     return parts
 
 
+def measure(cfg: EnvConfig, steps: int = 300, repeats: int = 3, seed: int = 0,
+            parts: bool = True) -> dict[str, Any]:
+    """The env's and bare PyBullet's rates [env steps/s] (medians of ``repeats`` alternating
+    runs of ``steps`` env steps), the env's × real time and ratio to bare, and with ``parts`` the
+    time per part of an env step [µs] (:func:`breakdown`). What ``scripts/bench_env.py`` can
+    call; the kernels are those of ``MCDPR_KERNELS``."""
+    from mcdpr_gym.sim.mcdpr import MCDPRSim
+
+    env = gym.make("mcdpr_gym/MCDPR-v0", config=cfg)
+    env.reset(seed=seed)
+    u: Any = env.unwrapped
+    bare = MCDPRSim(u.scenario, u.active_preset.robot, timestep=1.0 / cfg.physics_hz)
+    try:
+        rng = np.random.default_rng(seed)
+        bare.step(np.asarray(u.scenario.ee_start, dtype=float), cfg.substeps)
+        env_rate(env, _actions(rng, 20))  # load the kernels from the cache
+        envs, bares = [], []
+        for _ in range(repeats):
+            actions = _actions(rng, steps)
+            envs.append(env_rate(env, actions))
+            bares.append(bare_rate(bare, actions, cfg.substeps))
+        e, b = float(np.median(envs)), float(np.median(bares))
+        return {"env": e, "bare": b, "realtime": e * cfg.control_dt, "ratio": e / b,
+                "parts": breakdown(env, steps, rng) if parts else []}
+    finally:
+        bare.close()
+        env.close()
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0], epilog=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -128,36 +157,23 @@ def main() -> None:
     os.environ["MCDPR_KERNELS"] = args.kernels
     if hasattr(os, "sched_setaffinity") and not args.all_cores:
         os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})  # one core
-    cfg = EnvConfig() if args.physics_hz is None else EnvConfig(physics_hz=args.physics_hz)
-    env = gym.make("mcdpr_gym/MCDPR-v0", config=cfg)
-    env.reset(seed=args.seed)
-    from mcdpr_gym.sim.mcdpr import MCDPRSim
-
-    u: Any = env.unwrapped
-    bare = MCDPRSim(u.scenario, u.active_preset.robot, timestep=1.0 / cfg.physics_hz)
-    rng = np.random.default_rng(args.seed)
-    bare.step(np.asarray(u.scenario.ee_start, dtype=float), cfg.substeps)
-    env_rate(env, _actions(rng, 20))  # load the kernels from the cache
-    envs, bares = [], []
-    for _ in range(args.repeats):
-        actions = _actions(rng, args.steps)
-        envs.append(env_rate(env, actions))
-        bares.append(bare_rate(bare, actions, cfg.substeps))
-    e, b = float(np.median(envs)), float(np.median(bares))
+    try:
+        cfg = EnvConfig() if args.physics_hz is None else EnvConfig(physics_hz=args.physics_hz)
+    except ValueError as exc:
+        ap.error(str(exc))
+    r = measure(cfg, args.steps, args.repeats, args.seed)
     cores = "all cores" if args.all_cores else "one core"
     print(f"physics {cfg.physics_hz:g} Hz ({cfg.substeps} physics steps per env step of "
           f"{cfg.control_dt} s), kernels: {args.kernels}, {cores}, median of {args.repeats} "
           f"runs of {args.steps} env steps")
-    print(f"bare PyBullet, same bodies : {b:8,.0f} env steps/s = {b * cfg.control_dt:6.1f}x "
-          "real time")
-    print(f"MCDPR-v0 env               : {e:8,.0f} env steps/s = {e * cfg.control_dt:6.1f}x "
+    print(f"bare PyBullet, same bodies : {r['bare']:8,.0f} env steps/s = "
+          f"{r['bare'] * cfg.control_dt:6.1f}x real time")
+    print(f"MCDPR-v0 env               : {r['env']:8,.0f} env steps/s = {r['realtime']:6.1f}x "
           f"real time   [target >= {TARGET_REALTIME:g}x]")
-    print(f"env / bare                 : {e / b:8.2f}   [target >= {TARGET_RATIO}]")
+    print(f"env / bare                 : {r['ratio']:8.2f}   [target >= {TARGET_RATIO}]")
     print("one env step, by part [µs]:")
-    for name, us in breakdown(env, args.steps, rng):
+    for name, us in r["parts"]:
         print(f"  {name:<56} {us:8.0f}")
-    bare.close()
-    env.close()
 
 
 if __name__ == "__main__":
