@@ -3,7 +3,9 @@
 * :class:`KinematicRobot` — N robots at once on the NumPy model alone: bases follow the
   differential-drive kinematics exactly, the end-effector follows its commanded velocity (the
   cable lengths follow from it), tensions come from the model's closed-form distribution, and a
-  state tips when no tension distribution keeps every base upright (eq. 7, exact test).
+  state tips when no tension distribution keeps every base upright (eq. 7, exact test). The
+  kinematic envs run its compiled twin, :mod:`mcdpr_gym.envs.fused`, unless
+  ``MCDPR_KERNELS=numpy``: this class is the reference the fused step is tested against.
 * :class:`BulletRobot` — one robot in PyBullet (:class:`~mcdpr_gym.sim.mcdpr.MCDPRSim`): wheels
   driven by velocity motors, cables as unilateral forces, tipping from the bases' tilt.
 

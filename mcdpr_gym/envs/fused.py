@@ -177,12 +177,13 @@ class FusedKinematic:
         return END_NAMES[self.batch.end[i]]
 
 
-def warm_up() -> float:
-    """Load (or compile, on a cold cache) both step drivers with tiny inputs of the types the
-    envs pass (one specialisation serves every env: the types do not depend on the settings);
-    returns the seconds it took (0 once done in this process)."""
-    global _warm
-    if _warm:
+def warm_up(parallel: bool = False) -> float:
+    """Load (or compile, on a cold cache) the serial step driver, and with ``parallel`` the
+    ``prange`` one too, with tiny inputs of the types the envs pass (one specialisation serves
+    every env: the types do not depend on the settings); returns the seconds it took (0 once
+    done in this process)."""
+    wanted = {False, parallel and max_threads() > 1}
+    if wanted <= _warm:
         return 0.0
     from mcdpr_gym.config import get_preset
     from mcdpr_gym.envs.mcdpr_v0 import scenario_goals
@@ -194,12 +195,12 @@ def warm_up() -> float:
     f = FusedKinematic(2, preset.robot, preset.constraints, core.EnvConfig(), False,
                        min(2, max_threads()))
     f.set_pool(pool_of([scn], [scenario_goals(scn)]))
-    f.step(None, np.ones(2, dtype=bool))
-    f._call(False)
-    if f.threads > 1:
-        f._call(True)
-    _warm = True
+    f.batch.restart[:] = True
+    for mode in sorted(wanted - _warm):
+        f._call(mode)
+        f._call(mode, hold=True)
+        _warm.add(mode)
     return time.perf_counter() - t0
 
 
-_warm = False
+_warm: set[bool] = set()

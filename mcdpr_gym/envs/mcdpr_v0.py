@@ -60,9 +60,10 @@ class MCDPREnv(gym.Env):
 
     **Backends.** ``"bullet"``: PyBullet (DIRECT), wheels driven by velocity motors, cables as
     unilateral forces (the model's tensions plus length feedback, clipped to ``[t_min, t_max]``),
-    tipping when a base tilts more than ``tip_angle_deg``. ``"kinematic"``: the NumPy model alone
+    tipping when a base tilts more than ``tip_angle_deg``. ``"kinematic"``: the model alone
     (exact differential-drive kinematics, the cube where commanded, tipping when eq. 7 has no
-    solution); same spaces, many times faster.
+    solution), each step one compiled call (:mod:`mcdpr_gym.envs.fused`; ``MCDPR_KERNELS=numpy``:
+    the NumPy reference); same spaces, many times faster.
 
     **Action** ``Box(-1, 1, (11,), float32)``: per base j ``(speed, turn)`` at indices
     ``2j, 2j+1`` scaled by ``RobotConfig.max_base_speed`` [m/s] and ``max_turn_rate`` [rad/s]

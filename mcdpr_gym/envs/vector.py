@@ -95,7 +95,7 @@ class MCDPRVectorEnv(VectorEnv):
         self._fused: fused.FusedKinematic | None = None
         if kernels.enabled():  # MCDPR_KERNELS=numpy: the NumPy reference
             self.threads = fused.resolve_threads(threads)
-            fused.warm_up()
+            fused.warm_up(self.threads > 1 and self.num_envs >= fused.PARALLEL_MIN_ENVS)
             self._fused = fused.FusedKinematic(self.num_envs, self.preset.robot,
                                                self.preset.constraints, self.config,
                                                self.goal_conditioned, self.threads)

@@ -30,6 +30,7 @@ GOAL = "mcdpr_gym/MCDPRGoalKinematic-v0"
 PRESET = get_preset("paper")
 ROBOT, LIMITS = PRESET.robot, PRESET.constraints
 EXACT = 1e-9  # [m], [N]: agreement of values both paths compute exactly
+GAMMA_TOL = 1e-7  # [-] γ_k: Smith's eigenvalues lose digits where two are nearly equal
 
 
 def _with_kernels(value: str, make):
@@ -157,7 +158,7 @@ def _reference(bases: np.ndarray, P: np.ndarray, scn) -> dict:
 def _agree(b: sk.Batch, ref: dict) -> None:
     np.testing.assert_array_equal(b.wrench_ok, ref["ok"])
     np.testing.assert_allclose(b.tensions, ref["tensions"], rtol=1e-9, atol=EXACT)
-    np.testing.assert_allclose(b.gamma, ref["gamma"], rtol=0, atol=EXACT)
+    np.testing.assert_allclose(b.gamma, ref["gamma"], rtol=0, atol=GAMMA_TOL)
     for k, name in enumerate(fused.MARGIN_NAMES):
         np.testing.assert_allclose(b.margins[:, k], ref["margins"][name], rtol=1e-12,
                                    atol=EXACT, err_msg=name)
