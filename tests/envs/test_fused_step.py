@@ -211,16 +211,17 @@ def test_states_on_a_constraint_boundary_equal_the_reference(seed, which, eps):
         target = np.asarray(scn.obstacles[int(rng.integers(len(scn.obstacles)))][:3])
         direction = np.array([target[0] - P0[0], target[1] - P0[1], 0.0]) \
             if which == "cable_obstacle" else np.array([0.0, 0.0, 1.0])
-    elif which == "base_obstacle":
+    elif which == "base_obstacle":  # base j onto an obstacle's centre (hi: reached there)
         target = np.asarray(scn.obstacles[int(rng.integers(len(scn.obstacles)))][:2])
         direction = np.r_[target - B0[j, :2], 0.0]
-    elif which == "base_separation":
+    elif which == "base_separation":  # base j onto the next one
         direction = np.r_[B0[(j + 1) % 4, :2] - B0[j, :2], 0.0]
     elif which == "arena":
         direction = np.r_[rng.normal(size=2), 0.0]
     else:  # cable_length: the cube away from base j
         direction = np.r_[P0[:2] - B0[j, :2], 0.0]
-    direction /= np.linalg.norm(direction)
+    reach = float(np.linalg.norm(direction))
+    direction /= reach
 
     def state(s: float) -> tuple[np.ndarray, np.ndarray]:
         B, P = B0.copy(), P0.copy()
@@ -238,7 +239,7 @@ def test_states_on_a_constraint_boundary_equal_the_reference(seed, which, eps):
         return float(core.margins(B, P, cs, ROBOT, LIMITS, np.asarray(scn.obstacles),
                                   np.asarray(scn.arena))[which])
 
-    hi = 25.0
+    hi = reach if which in ("base_obstacle", "base_separation") else 25.0  # [m]
     if (margin(0.0) > 0.0) == (margin(hi) > 0.0):
         return  # this direction never crosses the boundary
     s = _bisect(margin, 0.0, hi)
