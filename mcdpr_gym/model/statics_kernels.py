@@ -9,6 +9,12 @@ that other compiled code (the env step, PyBullet's cable forces) can call it wit
 between; the ``*_batch`` drivers loop over a leading axis of ``N`` states. ``f`` is the wrench
 the cables hold, ``f = −m_e g`` [N] (``-RobotConfig.ee_weight``), ``(3,)``.
 
+Which for what: :func:`closed_form_upright_eq7` — tensions in equilibrium within bounds that keep
+every base ``min_margin`` [N·m] from tipping, when the closed form finds them (a feed-forward);
+:func:`feasible_tensions_pocs` — such tensions (1e-9 inside) by alternating projections where the
+closed form misses, or no answer; :func:`tensions_eq7` — the envs' tensions and the exact eq. 7
+verdict (:func:`mcdpr_gym.model.statics.batched_tensions`).
+
 Compiled lazily (on first call) and cached on disk, with the decorator and cache folder of
 :mod:`mcdpr_gym.model.kernels`. Pass C-contiguous, writable float64 arrays: other layouts
 compile (and cache) a second specialisation.
