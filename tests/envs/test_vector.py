@@ -97,3 +97,26 @@ def test_step_before_reset_asks_for_a_reset():
     env = _make(2)
     with pytest.raises(RuntimeError, match="before reset"):
         env.step(np.zeros((2, 11), dtype=np.float32))
+
+
+def test_envs_of_a_threaded_batch_match_single_envs_on_their_scenarios():
+    """The parallel (prange) driver: a batch large enough to use it, a few of its envs against
+    single envs on their scenarios."""
+    from mcdpr_gym.envs import fused
+
+    n = fused.PARALLEL_MIN_ENVS
+    vec = MCDPRVectorEnv(num_envs=n, pool_size=4, threads=2)
+    obs, _ = vec.reset(seed=9)
+    picked = [0, n // 2, n - 1]
+    singles = [gym.make(KINEMATIC) for _ in picked]
+    for s, i in zip(singles, picked, strict=True):
+        first, _ = s.reset(seed=0, options={"scenario": vec.scenario_of(i)})
+        np.testing.assert_allclose(obs[i], first, atol=1e-5)
+    rng = np.random.default_rng(4)
+    for _ in range(5):
+        a = rng.uniform(-0.5, 0.5, (n, 11)).astype(np.float32)
+        obs, reward, *_ = vec.step(a)
+        for s, i in zip(singles, picked, strict=True):
+            o, r, *_ = s.step(a[i])
+            np.testing.assert_allclose(obs[i], o, atol=1e-4)
+            assert reward[i] == pytest.approx(r, abs=1e-4)
