@@ -1,292 +1,326 @@
-"""A learned sampling distribution for the bases' RRT (after Ichter, Harrison, Pavone 2018,
-"Learning Sampling Distributions for Robot Motion Planning"): a conditional VAE of the base
-configurations ``(4, 2)`` of successful expert plans, conditioned on the scenario.
+"""A learned sampling distribution for the bases' RRT that sees the scene (after Ichter,
+Harrison, Pavone 2018, and Lai, Ramos 2021): a density of the base configurations ``(4, 2)`` of
+successful searches, conditioned on the obstacles and the start and goal formations.
 
-* Condition ``c`` (:func:`condition`): the start and goal positions of the four bases and the
-  obstacles ``(x, y, r)`` sorted by x, all divided by the arena's size (scenarios with the
-  preset's number of obstacles).
-* Data (:func:`plan_samples`): every waypoint of a successful plan, ``x`` = the bases' ``(x, y)``
-  over the arena's size.
-* :class:`LearnedSampler`: with probability ``λ`` a draw from the decoder (``z ~ N(0, I)``),
-  otherwise the adaptive sampler (paper Algorithm 2). The decoder runs once per plan, for a pool
-  of :data:`POOL` samples; draws pick from the pool with the planner's generator, so runs are
-  reproducible and inference costs one batched forward pass. ``λ = 0`` never touches the
-  generator more than the adaptive sampler does: the plan is the plain planner's, byte for byte.
+* Scene encoding (:class:`SceneEncoder`): a DeepSets network over the obstacles, permutation
+  invariant and for any number of them. Every obstacle ``(x, y, r)`` is seen together with the
+  start and goal of the four bases (so the network can place it relative to them), embedded by
+  an MLP, and pooled by mean and max; a second MLP maps the pools and the start and goal to the
+  context. Coordinates are divided by the arena's size (:func:`scene_arrays`).
+* Density: a conditional neural spline flow (``zuko.flows.NSF``, :class:`SceneFlow`) or a
+  conditional VAE (:class:`SceneCVAE`) on the same encoder; which one is committed was chosen by
+  measurement on a validation split (``scripts/train_learned_sampler.py``, docs/learning.md).
+* Use in the planner (:func:`learned_pool`, :func:`learned_sampler`): one batched draw of
+  :data:`POOL` configurations per plan, mapped to metres and clipped to the base workspace;
+  those that break eq. 2, eq. 3 or the arena are rejected by the compiled checker (and counted
+  as collision checks) before they reach the tree; the rest become the pool of a
+  :class:`planners.samplers.MixtureSampler` mixed with Algorithm 2 at ``λ``, which keeps the
+  planner probabilistically complete. ``λ = 0`` is the adaptive planner, byte for byte.
+
+The training data are the base paths of :mod:`agents.sampler_data`.
 """
 
 from __future__ import annotations
 
-import functools
-from dataclasses import dataclass, field
+import pickle
+import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from mcdpr_gym.scenario import Scenario
-from planners.samplers import AdaptiveSampler, SamplingContext
 
 POOL = 512  # decoder samples drawn per plan [-]
-LATENT = 4  # latent dimension [-]
-# KL weight [-]. The reconstruction MSE of arena-normalised coordinates is ~0.02 at the start
-# of training, so a weight of 0.05 (our first choice) made one nat of KL cost more than any
-# reconstruction gain: the posterior collapsed (encoder mean 0 for every sample) and the decoder
-# drew the plan's mean configuration, inside an obstacle on most scenarios. 1e-3 keeps the
-# latent in use (chosen on training scenarios with scripts/check_learned_sampler.py).
-BETA = 1e-3
+MODELS = ("flow", "cvae")
 
 
-def _scale(scn: Scenario) -> tuple[np.ndarray, np.ndarray]:
-    lo = np.asarray(scn.arena[:2], dtype=float)
-    return lo, np.asarray(scn.arena[2:], dtype=float) - lo
+def _scale(arena: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    lo = np.asarray(arena[:2], dtype=float)
+    return lo, np.asarray(arena[2:], dtype=float) - lo
 
 
-def condition(scn: Scenario) -> np.ndarray:
-    """The condition vector (float32) of a scenario: start and goal of each base, then the
-    obstacles ``(x, y, r)`` sorted by x, normalised by the arena."""
-    lo, size = _scale(scn)
-    obs = np.asarray(scn.obstacles, dtype=float)
-    obs = obs[np.argsort(obs[:, 0])]
-    parts = [((np.asarray(scn.bases_start)[:, :2] - lo) / size).ravel(),
-             ((np.asarray(scn.bases_goal) - lo) / size).ravel(),
-             ((obs[:, :2] - lo) / size).ravel(), obs[:, 2] / size.min()]
-    return np.concatenate(parts).astype(np.float32)
+def scene_arrays(obstacles: np.ndarray, starts: np.ndarray, goals: np.ndarray,
+                 arena: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The network's view of a scene: obstacles ``(Q, 3)`` ``(x, y, r)`` and the start and goal
+    formations ``(16,)``, divided by the arena's size (float32; ``obstacles`` [m] ``(Q, ≥3)``,
+    ``starts, goals (4, ≥2)`` [m], ``arena (4,)`` [m])."""
+    lo, size = _scale(arena)
+    obs = np.asarray(obstacles, dtype=float)[:, :3]
+    o = np.column_stack([(obs[:, :2] - lo) / size, obs[:, 2] / size.min()])
+    ends = np.concatenate([((np.asarray(starts, dtype=float)[:, :2] - lo) / size).ravel(),
+                           ((np.asarray(goals, dtype=float)[:, :2] - lo) / size).ravel()])
+    return o.astype(np.float32), ends.astype(np.float32)
 
 
-def plan_samples(plan: Any) -> tuple[np.ndarray, np.ndarray]:
-    """``(x (Q, 8), c (Q, C))`` of a successful plan's waypoints."""
-    scn = plan.scenario
-    lo, size = _scale(scn)
-    xy = (np.asarray(plan.waypoints["bases"])[..., :2] - lo) / size
-    c = condition(scn)
-    return xy.reshape(len(xy), 8).astype(np.float32), np.tile(c, (len(xy), 1))
+def scenario_arrays(scn: Scenario) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`scene_arrays` of a scenario."""
+    return scene_arrays(scn.obstacles, scn.bases_start, scn.bases_goal, scn.arena)
+
+
+def _torch() -> Any:
+    import torch
+
+    return torch
 
 
 def _mlp(n_in: int, n_out: int, hidden: int) -> Any:
-    import torch.nn as nn
-
+    nn = _torch().nn
     return nn.Sequential(nn.Linear(n_in, hidden), nn.ReLU(), nn.Linear(hidden, hidden),
                          nn.ReLU(), nn.Linear(hidden, n_out))
 
 
-class CVAE:
-    """Encoder ``q(z | x, c)`` and decoder ``p(x | z, c)``, both two-layer MLPs (torch)."""
+def _module_base() -> type:
+    return _torch().nn.Module
 
-    def __init__(self, cond_dim: int, hidden: int = 128, latent: int = LATENT) -> None:
-        self.cond_dim, self.hidden, self.latent = cond_dim, hidden, latent
-        self.encoder = _mlp(8 + cond_dim, 2 * latent, hidden)
-        self.decoder = _mlp(latent + cond_dim, 8, hidden)
 
-    def loss(self, x: Any, c: Any, beta: float) -> Any:
+class SceneEncoder(_module_base()):  # type: ignore[misc]
+    """DeepSets context ``(B, context)`` of obstacles ``(B, Q, 3)`` (``mask (B, Q)``: real
+    obstacles) and ends ``(B, 16)``."""
+
+    def __init__(self, hidden: int = 64, context: int = 64) -> None:
+        super().__init__()
+        self.phi = _mlp(3 + 16, hidden, hidden)
+        self.rho = _mlp(2 * hidden + 16, context, hidden)
+
+    def forward(self, obs: Any, mask: Any, ends: Any) -> Any:
+        torch = _torch()
+        B, Q, _ = obs.shape
+        h = self.phi(torch.cat([obs, ends[:, None, :].expand(B, Q, 16)], dim=-1))
+        m = mask[..., None].to(h.dtype)
+        mean = (h * m).sum(1) / m.sum(1).clamp(min=1.0)
+        mx = torch.where(m > 0, h, torch.full_like(h, -1e4)).max(1).values
+        return self.rho(torch.cat([mean, mx, ends], dim=-1))
+
+
+class SceneFlow(_module_base()):  # type: ignore[misc]
+    """A conditional neural spline flow of configurations ``(B, 8)`` (normalised)."""
+
+    kind = "flow"
+
+    def __init__(self, hidden: int = 128, context: int = 64, transforms: int = 4,
+                 passes: int = 2) -> None:
+        super().__init__()
+        import zuko
+
+        self.config = {"hidden": hidden, "context": context, "transforms": transforms,
+                       "passes": passes}
+        self.encoder = SceneEncoder(64, context)
+        # passes = 2: coupling transforms, whose inverse (sampling) takes two network passes
+        # instead of one per feature (8× cheaper than the autoregressive flow at the same size)
+        self.flow = zuko.flows.NSF(features=8, context=context, transforms=transforms,
+                                   hidden_features=(hidden, hidden), passes=passes)
+
+    def loss(self, x: Any, obs: Any, mask: Any, ends: Any) -> Any:
+        """Mean negative log-likelihood [nats]."""
+        return -self.flow(self.encoder(obs, mask, ends)).log_prob(x).mean()
+
+    def sample(self, n: int, obs: Any, mask: Any, ends: Any) -> Any:
+        """``n`` configurations ``(n, 8)`` for one scene (``obs (1, Q, 3)``, ...)."""
+        return self.flow(self.encoder(obs, mask, ends)).sample((n,))[:, 0]
+
+
+class SceneCVAE(_module_base()):  # type: ignore[misc]
+    """A conditional VAE of configurations ``(B, 8)`` on the same scene encoder."""
+
+    kind = "cvae"
+
+    def __init__(self, hidden: int = 128, context: int = 64, latent: int = 4,
+                 beta: float = 1e-3) -> None:
+        super().__init__()
+        self.config = {"hidden": hidden, "context": context, "latent": latent, "beta": beta}
+        self.latent, self.beta = latent, beta
+        self.encoder = SceneEncoder(64, context)
+        self.q = _mlp(8 + context, 2 * latent, hidden)
+        self.p = _mlp(latent + context, 8, hidden)
+
+    def loss(self, x: Any, obs: Any, mask: Any, ends: Any) -> Any:
         """Reconstruction MSE plus ``beta`` times the KL divergence to ``N(0, I)``."""
-        import torch
-
-        mu, logvar = self.encoder(torch.cat([x, c], dim=1)).chunk(2, dim=1)
+        torch = _torch()
+        c = self.encoder(obs, mask, ends)
+        mu, logvar = self.q(torch.cat([x, c], dim=1)).chunk(2, dim=1)
         z = mu + torch.randn_like(mu) * torch.exp(0.5 * logvar)
-        recon = self.decoder(torch.cat([z, c], dim=1))
+        recon = self.p(torch.cat([z, c], dim=1))
         kl = -0.5 * torch.mean(torch.sum(1 + logvar - mu**2 - logvar.exp(), dim=1))
-        return torch.mean((recon - x) ** 2) + beta * kl
+        return torch.mean((recon - x) ** 2) + self.beta * kl
 
-    def sample(self, c: np.ndarray, n: int, seed: int) -> np.ndarray:
-        """``n`` normalised configurations ``(n, 8)`` for condition ``c``."""
-        import torch
+    def sample(self, n: int, obs: Any, mask: Any, ends: Any) -> Any:
+        torch = _torch()
+        c = self.encoder(obs, mask, ends).expand(n, -1)
+        return self.p(torch.cat([torch.randn(n, self.latent), c], dim=1))
 
-        g = torch.Generator().manual_seed(int(seed))
-        with torch.no_grad():
-            z = torch.randn(n, self.latent, generator=g)
-            cc = torch.as_tensor(np.tile(c, (n, 1)))
-            return self.decoder(torch.cat([z, cc], dim=1)).numpy()
 
-    def save(self, path: str | Path) -> Path:
-        import torch
+def make_model(kind: str, **config: Any) -> Any:
+    """A fresh :class:`SceneFlow` (``"flow"``) or :class:`SceneCVAE` (``"cvae"``)."""
+    if kind == "flow":
+        return SceneFlow(**config)
+    if kind == "cvae":
+        return SceneCVAE(**config)
+    raise ValueError(f"model kind {kind!r}: expected one of {', '.join(MODELS)}")
 
-        from mcdpr_gym.io import atomic_target
 
-        path = Path(path)
-        with atomic_target(path) as tmp:
-            torch.save({"cond_dim": self.cond_dim, "hidden": self.hidden, "latent": self.latent,
-                        "encoder": self.encoder.state_dict(),
-                        "decoder": self.decoder.state_dict()}, tmp)
-        return path
+def save_model(model: Any, path: str | Path, meta: dict[str, Any] | None = None) -> Path:
+    """Write ``model`` (kind, config, weights, ``meta``) atomically to ``path``."""
+    from mcdpr_gym.io import atomic_target
 
-    @classmethod
-    def load(cls, path: str | Path) -> CVAE:
-        import torch
+    path = Path(path)
+    with atomic_target(path) as tmp:
+        _torch().save({"kind": model.kind, "config": model.config,
+                       "state": model.state_dict(), "meta": meta or {}}, tmp)
+    return path
 
+
+def load_model(path: str | Path) -> Any:
+    """The model saved at ``path`` (eval mode); ``ValueError`` naming the file otherwise."""
+    torch = _torch()
+    try:
         doc = torch.load(path, weights_only=True)
-        model = cls(doc["cond_dim"], doc["hidden"], doc["latent"])
-        model.encoder.load_state_dict(doc["encoder"])
-        model.decoder.load_state_dict(doc["decoder"])
-        return model
+        model = make_model(doc["kind"], **doc["config"])
+        model.load_state_dict(doc["state"])
+    except (OSError, EOFError, KeyError, TypeError, RuntimeError, ValueError,
+            pickle.UnpicklingError) as exc:
+        raise ValueError(f"{path}: not a learned-sampler model ({type(exc).__name__}: "
+                         f"{exc})") from None
+    model.meta = doc.get("meta", {})
+    return model.eval()
 
 
-def train_cvae(x: np.ndarray, c: np.ndarray, epochs: int = 200, batch_size: int = 256,
-               lr: float = 1e-3, beta: float = BETA, seed: int = 0) -> tuple[CVAE, list[float]]:
-    """Fit a :class:`CVAE` to samples ``x (N, 8)`` with conditions ``c (N, C)``; the mean loss
-    per epoch. ``beta`` weighs the KL term against the reconstruction MSE of normalised
-    coordinates (see :data:`BETA`)."""
-    import torch
+# -- training ---------------------------------------------------------------------------------
 
-    if len(x) != len(c) or len(x) == 0:
-        raise ValueError(f"x, c: expected the same non-zero length, got {len(x)}, {len(c)}")
+@dataclass(frozen=True)
+class Dataset:
+    """The tensors of :mod:`agents.sampler_data`'s ``dataset.npz``, one row per configuration
+    (``scene[i]``: its scene's index)."""
+
+    x: np.ndarray  # (N, 8) normalised configurations
+    scene: np.ndarray  # (N,) int64
+    obs: np.ndarray  # (S, Q, 3)
+    ends: np.ndarray  # (S, 16)
+    seeds: np.ndarray  # (S,)
+    offsets: np.ndarray  # (S + 1,)
+
+
+def load_dataset(path: str | Path) -> Dataset:
+    """Read ``dataset.npz`` into normalised arrays."""
+    with np.load(path) as z:
+        M, off, seeds = z["M"].astype(float), z["offsets"], z["seeds"]
+        obstacles, starts, goals, arenas = z["obstacles"], z["starts"], z["goals"], z["arenas"]
+    S = len(seeds)
+    scene = np.repeat(np.arange(S), np.diff(off))
+    lo, size = arenas[:, :2].astype(float), (arenas[:, 2:] - arenas[:, :2]).astype(float)
+    x = ((M - lo[scene, None, :]) / size[scene, None, :]).reshape(len(M), 8)
+    views = [scene_arrays(obstacles[s], starts[s], goals[s], arenas[s]) for s in range(S)]
+    return Dataset(x.astype(np.float32), scene, np.stack([v[0] for v in views]),
+                   np.stack([v[1] for v in views]), seeds, off)
+
+
+def split(data: Dataset, val_share: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """Scene indices of the training and validation splits (by scene, never by row)."""
+    order = np.random.default_rng(seed).permutation(len(data.seeds))
+    n_val = max(1, round(val_share * len(order)))
+    return np.sort(order[n_val:]), np.sort(order[:n_val])
+
+
+def _batch(data: Dataset, rows: np.ndarray) -> tuple[Any, Any, Any, Any]:
+    torch = _torch()
+    s = data.scene[rows]
+    obs = torch.as_tensor(data.obs[s])
+    return (torch.as_tensor(data.x[rows]), obs, torch.ones(obs.shape[:2], dtype=torch.bool),
+            torch.as_tensor(data.ends[s]))
+
+
+def _epoch_rows(data: Dataset, scenes: np.ndarray, per_scene: int | None,
+                rng: np.random.Generator) -> np.ndarray:
+    """Rows of one epoch, shuffled: every row of ``scenes``, or ``per_scene`` of each drawn
+    anew (paths of a few dozen configurations weigh alike, and an epoch stays short)."""
+    if per_scene is None:
+        return rng.permutation(np.flatnonzero(np.isin(data.scene, scenes)))
+    lo, n = data.offsets[scenes], np.diff(data.offsets)[scenes]
+    pick = lo[:, None] + (rng.uniform(size=(len(scenes), per_scene)) * n[:, None]).astype(int)
+    return rng.permutation(pick.ravel())
+
+
+def train_model(data: Dataset, scenes: np.ndarray, kind: str = "flow", epochs: int = 20,
+                batch_size: int = 512, lr: float = 1e-3, seed: int = 0,
+                per_scene: int | None = None, progress: bool = False, **config: Any
+                ) -> tuple[Any, list[float]]:
+    """Fit a model of ``kind`` to the rows of ``scenes`` (all of them, or ``per_scene`` drawn
+    per scene every epoch); the mean loss per epoch."""
+    torch = _torch()
     torch.manual_seed(seed)
-    model = CVAE(c.shape[1])
-    params = list(model.encoder.parameters()) + list(model.decoder.parameters())
-    opt = torch.optim.Adam(params, lr=lr)
+    model = make_model(kind, **config)
+    opt = torch.optim.Adam(model.parameters(), lr=lr)
+    scenes = np.asarray(scenes)
+    if not len(scenes) or not np.isin(data.scene, scenes).any():
+        raise ValueError("train_model: no training rows")
     rng = np.random.default_rng(seed)
-    X, Cc = torch.as_tensor(x), torch.as_tensor(c)
+    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=max(1, epochs))
     losses = []
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=epochs, desc=f"train {kind}", unit="epoch")
+    model.train()
     for _ in range(epochs):
-        order = rng.permutation(len(X))
+        order = _epoch_rows(data, scenes, per_scene, rng)
         total = 0.0
-        for k in range(0, len(X), batch_size):
-            idx = torch.as_tensor(order[k: k + batch_size])
-            loss = model.loss(X[idx], Cc[idx], beta)
+        for k in range(0, len(order), batch_size):
+            loss = model.loss(*_batch(data, order[k: k + batch_size]))
             opt.zero_grad()
             loss.backward()
             opt.step()
-            total += loss.item() * len(idx)
-        losses.append(total / len(X))
-    return model, losses
+            total += loss.item() * len(order[k: k + batch_size])
+        sched.step()
+        losses.append(total / len(order))
+        if bar is not None:
+            bar.update(1)
+            bar.set_postfix(loss=f"{losses[-1]:.4f}")
+    if bar is not None:
+        bar.close()
+    return model.eval(), losses
 
 
-@dataclass
-class LearnedSampler:
-    """The RRT sampler mixing the CVAE (probability ``lam``) with the adaptive sampler."""
-
-    model: CVAE
-    scenario: Scenario
-    lam: float = 0.5
-    seed: int = 0  # seed of the decoder's pool
-    name: str = "learned"
-    fallback: AdaptiveSampler = field(default_factory=AdaptiveSampler)
-    _pool: np.ndarray | None = field(default=None, init=False, repr=False)
-
-    def __post_init__(self) -> None:
-        if not 0.0 <= self.lam <= 1.0:
-            raise ValueError(f"lam = {self.lam!r}: expected a probability in [0, 1]")
-        self.name = f"learned(λ={self.lam:g})"
-
-    def pool(self) -> np.ndarray:
-        """The decoder's samples for this scenario, ``(POOL, 4, 2)`` [m] (made on first use)."""
-        if self._pool is None:
-            lo, size = _scale(self.scenario)
-            raw = self.model.sample(condition(self.scenario), POOL, self.seed)
-            self._pool = (lo + raw.reshape(POOL, 4, 2) * size).astype(float)
-        return self._pool
-
-    def sample(self, rng: np.random.Generator, ctx: SamplingContext) -> np.ndarray:
-        if self.lam > 0.0 and rng.uniform() < self.lam:
-            pick = self.pool()[rng.integers(POOL)]
-            return np.clip(pick, ctx.lower, ctx.upper)
-        return self.fallback.sample(rng, ctx)
+def draw(model: Any, obs: np.ndarray, ends: np.ndarray, n: int, seed: int) -> np.ndarray:
+    """``n`` normalised configurations ``(n, 8)`` for one scene (``obs (Q, 3)``, ``ends (16,)``),
+    reproducible per ``seed``."""
+    torch = _torch()
+    torch.manual_seed(int(seed))
+    with torch.no_grad():
+        o = torch.as_tensor(np.ascontiguousarray(obs, dtype=np.float32))[None]
+        out = model.sample(int(n), o, torch.ones(o.shape[:2], dtype=torch.bool),
+                           torch.as_tensor(np.ascontiguousarray(ends, dtype=np.float32))[None])
+    return out.numpy().astype(float)
 
 
-# -- training data on the execution layer ---------------------------------------------------
+# -- use in the planner -----------------------------------------------------------------------
 
-@dataclass(frozen=True)
-class PlanTask:
-    """One training plan: the adaptive planner on the paper scenario of ``seed``."""
+def learned_pool(model: Any, checker: Any, n: int = POOL, seed: int = 0
+                 ) -> tuple[np.ndarray, dict[str, float]]:
+    """The pool of valid proposals for ``checker``'s scenario: ``n`` draws mapped to metres and
+    clipped to the base workspace, those breaking eq. 2, eq. 3 or the arena rejected by the
+    compiled checker (each draw counted as a collision check). Returns the pool ``(P, 4, 2)``
+    [m] and ``{"drawn", "kept", "inference_s"}``."""
+    from planners.visibility import reject_invalid
 
-    seed: int
-    time_limit: float  # planning budget [s]
-
-    @property
-    def spec(self) -> dict[str, Any]:
-        """The task's identity in the journal."""
-        return {"seed": self.seed, "time_limit": self.time_limit}
-
-
-def run_plan_task(task: PlanTask) -> dict[str, Any]:
-    """A worker's task: plan one scenario; the row and, for a successful plan, its samples."""
-    from mcdpr_gym.scenario import scenario_from_seed
-    from planners.collaborative import plan_scenario
-
-    plan = plan_scenario(scenario_from_seed(task.seed), seed=task.seed,
-                         time_limit=task.time_limit)
-    row: dict[str, Any] = {"seed": task.seed, "success": bool(plan.success), "error": ""}
-    if plan.success:
-        x, c = plan_samples(plan)
-        row["arrays"] = {"x": x, "c": c}
-    return row
+    scn = checker.scenario
+    t0 = time.process_time()
+    obs, ends = scenario_arrays(scn)
+    raw = draw(model, obs, ends, n, seed)
+    lo, size = _scale(scn.arena)
+    M = np.clip(lo + raw.reshape(n, 4, 2) * size, checker.lower, checker.upper)
+    pool = reject_invalid(checker, M)
+    return pool, {"drawn": float(n), "kept": float(len(pool)),
+                  "inference_s": time.process_time() - t0}
 
 
-def collect_plan_samples(seeds: list[int], work_dir: str | Path, time_limit: float = 10.0,
-                         progress: bool = True, **execution: Any
-                         ) -> tuple[np.ndarray, np.ndarray, int]:
-    """The CVAE's training data from adaptive plans of ``seeds``: ``(x, c, successful plans)``.
-    Plans run on the execution layer (``execution``: the backend arguments of
-    :func:`mcdpr_gym.execution.run_tasks`); each successful plan's samples are saved as
-    ``WORK/plans/SEED-DIGEST.npz`` (the digest of the task's spec) and every run recorded in
-    ``WORK/plans.jsonl``, so a second call with the same ``work_dir`` plans nothing again."""
-    from mcdpr_gym.execution import run_journaled, spec_digest
-    from mcdpr_gym.io import write_npz_atomic
+def learned_sampler(model: Any, checker: Any, lam: float, n: int = POOL, seed: int = 0) -> Any:
+    """A :class:`planners.samplers.MixtureSampler` of the model's pool at ``lam`` (with
+    ``lam = 0`` the model is not run: the adaptive planner, byte for byte)."""
+    from planners.samplers import MixtureSampler
 
-    work = Path(work_dir)
-    tasks = [PlanTask(int(s), float(time_limit)) for s in seeds]
-    files = [work / "plans" / f"{t.seed}-{spec_digest(t.spec)}.npz" for t in tasks]
-
-    def arrived(i: int, result: dict[str, Any]) -> dict[str, Any]:
-        arrays = result.pop("arrays", None)
-        if arrays is not None:
-            write_npz_atomic(files[i], arrays)
-        return result
-
-    rows = run_journaled(run_plan_task, tasks, [t.spec for t in tasks],
-                         lambda i, msg: {"seed": tasks[i].seed, "success": False, "error": msg},
-                         journal=work / "plans.jsonl", desc="training plans", unit="plan",
-                         progress=progress, arrived=arrived, **execution)
-    xs, cs = [], []
-    for path, r in zip(files, rows, strict=True):
-        if r["success"]:
-            with np.load(path) as z:
-                xs.append(z["x"])
-                cs.append(z["c"])
-    if not xs:
-        raise ValueError(f"seeds {seeds[0]}..{seeds[-1]}: no successful plan to train on")
-    return np.concatenate(xs), np.concatenate(cs), len(xs)
-
-
-@dataclass(frozen=True)
-class EvalTask:
-    """One held-out run: the planner with the CVAE at ``model_path`` mixed in with ``lam``
-    (``lam = 0``: the plain adaptive planner) on the paper scenario of ``seed``."""
-
-    seed: int
-    lam: float
-    model_path: str  # read by the worker: a path every worker can open
-    time_limit: float  # planning budget [s]
-    model_digest: str = ""  # of the model file (mcdpr_gym.io.file_digest): a new model reruns
-
-    @property
-    def spec(self) -> dict[str, Any]:
-        """The task's identity in the journal."""
-        return {"seed": self.seed, "lam": self.lam, "model": self.model_digest,
-                "time_limit": self.time_limit}
-
-
-@functools.lru_cache(maxsize=2)
-def _cached_model(path: str, digest: str) -> CVAE:
-    """The CVAE a worker reuses for every run with one model file (``digest`` in the key, so
-    that a model saved again at the same path is loaded again)."""
-    return CVAE.load(path)
-
-
-def run_eval_task(task: EvalTask) -> dict[str, Any]:
-    """A worker's task: plan one held-out scenario; success, whole-plan CPU time [s] (model
-    loading excluded, the decoder's pool included), RRT time [s], base checks and nodes."""
-    import time
-
-    from mcdpr_gym.scenario import scenario_from_seed
-    from planners.collaborative import plan_scenario
-
-    scn = scenario_from_seed(task.seed)
-    sampler = (LearnedSampler(_cached_model(task.model_path, task.model_digest), scn, lam=task.lam)
-               if task.lam > 0 else None)
-    cpu0 = time.process_time()
-    plan = plan_scenario(scn, seed=task.seed, time_limit=task.time_limit, sampler=sampler)
-    return {"seed": task.seed, "lam": task.lam, "success": bool(plan.success),
-            "cpu_s": time.process_time() - cpu0,
-            "rrt_s": float(plan.timing.get("rrt_s", np.nan)),
-            "checks": int(plan.stats.get("base_checks", 0) or 0),
-            "nodes": int(plan.stats.get("nodes", 0) or 0), "error": ""}
+    if lam == 0:
+        return MixtureSampler(np.zeros((0, 4, 2)), 0.0, name="learned(λ=0)")
+    pool, _ = learned_pool(model, checker, n, seed)
+    return MixtureSampler(pool, lam, name=f"learned(λ={lam:g})")

@@ -51,25 +51,32 @@ class PathTask:
                 "time_limit": self.time_limit}
 
 
-def base_search(seed: int, preset: str, sampler: Any = None, max_iterations: int = MAX_ITERATIONS,
-                time_limit: float = TIME_LIMIT) -> tuple[Any, Any, float]:
-    """The collaborative planner's base search (``adaptive-rrt``, or its sampler replaced by
-    ``sampler``; the same margins and checker as :func:`planners.collaborative.plan_scenario`)
-    on the scenario of ``seed``: its :class:`planners.rrt.RRTResult`, the checker (its
-    counters) and its CPU time [s]."""
+def search_checker(seed: int, preset: str) -> Any:
+    """The checker of the collaborative planner's base search on the scenario of ``seed`` (the
+    margins and clearance of :func:`planners.collaborative.plan_scenario`)."""
     from mcdpr_gym.config import get_preset
     from mcdpr_gym.scenario import scenario_from_seed
     from planners.collaborative import PlanOptions, clearance_preset, with_margins
-    from planners.registry import make_base_planner
     from planners.validity import Checker
 
     options = PlanOptions()
     pre = with_margins(get_preset(preset), options)
     scn = scenario_from_seed(seed, pre)
-    planning = clearance_preset(scn, pre)
-    checker = Checker(scn, planning, slack=(*options.slack,), tip_margin=pre.planner.tip_margin)
+    return Checker(scn, clearance_preset(scn, pre), slack=(*options.slack,),
+                   tip_margin=pre.planner.tip_margin)
+
+
+def base_search(seed: int, preset: str, sampler: Any = None, max_iterations: int = MAX_ITERATIONS,
+                time_limit: float = TIME_LIMIT, checker: Any = None) -> tuple[Any, Any, float]:
+    """The collaborative planner's base search (``adaptive-rrt``, or its sampler replaced by
+    ``sampler``) on the scenario of ``seed`` with ``checker`` (default
+    :func:`search_checker`'s): its :class:`planners.rrt.RRTResult`, the checker (its counters)
+    and the search's CPU time [s]."""
+    from planners.registry import make_base_planner
+
+    checker = checker if checker is not None else search_checker(seed, preset)
     cpu0 = time.process_time()
-    rrt = make_base_planner("adaptive-rrt", checker, planning, sampler)
+    rrt = make_base_planner("adaptive-rrt", checker, checker.preset, sampler)
     rrt.max_iterations = max_iterations
     res = rrt.solve(np.random.default_rng(seed), time_limit)
     return res, checker, time.process_time() - cpu0
@@ -149,3 +156,86 @@ def build_dataset(seeds: list[int], work_dir: str | Path, preset: str = "paper",
         "starts": np.stack(starts).astype(np.float32),
         "goals": np.stack(goals).astype(np.float32), "arenas": np.stack(arenas).astype(np.float32),
         "preset": np.array(preset), "command": np.array(command)})
+
+
+# -- held-out evaluation ----------------------------------------------------------------------
+
+SAMPLER_KINDS = ("learned", "visibility")
+
+
+@dataclass(frozen=True)
+class EvalTask:
+    """One held-out search: the base search on the scenario of ``seed`` of ``preset`` with a
+    proposal pool (``sampler``: the learned model at ``model_path``, or the visibility-graph
+    heuristic) mixed in at ``lam`` (``lam = 0``: the plain adaptive search)."""
+
+    seed: int
+    preset: str
+    sampler: str
+    lam: float
+    model_path: str = ""  # read by the worker: a path every worker can open
+    model_digest: str = ""  # of the model file: a new model reruns
+    pool: int = 512  # proposals drawn per search
+    max_iterations: int = MAX_ITERATIONS
+    time_limit: float = TIME_LIMIT
+
+    @property
+    def spec(self) -> dict[str, Any]:
+        """The task's identity in the journal."""
+        return {"seed": self.seed, "preset": self.preset, "sampler": self.sampler,
+                "lam": self.lam, "model": self.model_digest if self.sampler == "learned" else "",
+                "pool": self.pool, "max_iterations": self.max_iterations,
+                "time_limit": self.time_limit}
+
+
+def _model(path: str, digest: str) -> Any:
+    """The model a worker reuses for every run with one file (``digest`` keys the cache)."""
+    from agents.learned_sampler import load_model
+
+    key = (path, digest)
+    if _MODELS.get("key") != key:
+        _MODELS.update(key=key, model=load_model(path))
+    return _MODELS["model"]
+
+
+_MODELS: dict[str, Any] = {}
+
+
+def held_out_search(seed: int, preset: str, sampler: str, lam: float, model: Any = None,
+                    pool: int = 512, max_iterations: int = MAX_ITERATIONS,
+                    time_limit: float = TIME_LIMIT) -> dict[str, Any]:
+    """One base search on the scenario of ``seed`` with a pool of ``pool`` proposals (the
+    ``model``'s for ``sampler = "learned"``, the visibility graph's for ``"visibility"``) mixed
+    in at ``lam``; its row. The CPU time [s] includes making the pool (inference or graph search,
+    and the rejection of invalid proposals, whose checks count as collision checks)."""
+    from agents.learned_sampler import learned_pool
+    from planners.samplers import MixtureSampler
+    from planners.visibility import visibility_pool
+
+    if sampler not in SAMPLER_KINDS:
+        raise ValueError(f"sampler {sampler!r}: expected one of {', '.join(SAMPLER_KINDS)}")
+    checker = search_checker(seed, preset)
+    cpu0 = time.process_time()
+    kept = 0
+    mixture = None
+    if lam > 0:
+        if sampler == "learned":
+            proposals, _ = learned_pool(model, checker, pool, seed)
+        else:
+            proposals = visibility_pool(checker, pool, seed)
+        kept = len(proposals)
+        mixture = MixtureSampler(proposals, lam, name=f"{sampler}(λ={lam:g})")
+    pool_s = time.process_time() - cpu0
+    res, chk, cpu = base_search(seed, preset, mixture, max_iterations, time_limit, checker)
+    return {"seed": seed, "preset": preset, "sampler": sampler, "lam": lam,
+            "success": bool(res.success), "iterations": int(res.iterations),
+            "checks": int(chk.collision_checks), "cpu_s": cpu + pool_s, "pool_s": pool_s,
+            "pool_kept": kept, "nodes": int(res.tree.n), "error": ""}
+
+
+def run_eval_task(task: EvalTask) -> dict[str, Any]:
+    """A worker's task: :func:`held_out_search` of ``task`` (model loading excluded)."""
+    model = _model(task.model_path, task.model_digest) if task.sampler == "learned" \
+        and task.lam > 0 else None
+    return held_out_search(task.seed, task.preset, task.sampler, task.lam, model, task.pool,
+                           task.max_iterations, task.time_limit)

@@ -185,7 +185,8 @@ def choose_parent(pos, direction, cost, arrived, lo, n, near, M1, arrived_new, e
 def draw_sample(rng, kind, p_goal, pool, lam, goal, lower, upper, r_gc, frontier, pos, goal_ext,
                 tries, fails, lo, n, out):
     """``M_rand`` into ``out (4, 2)`` [m] from the sampler of ``kind`` (see :func:`grow`)."""
-    if kind == ADAPTIVE and lam > 0.0 and pool.shape[0] > 0 and rng.uniform() < lam:
+    if kind == ADAPTIVE and lam > 0.0 and pool.shape[0] > 0 and goal_ext[frontier].all() \
+            and rng.uniform() < lam:
         pick = pool[rng.integers(0, pool.shape[0])]
         for j in range(4):
             for k in range(2):
@@ -259,6 +260,16 @@ def grow(rng, kind, p_goal, pool, lam, pos, direction, cost, arrived, goal_ext, 
                                    eta, r_c, lower, upper, obs_xy, clear, L_m, cos_beta, st)
         return CANDIDATE
     return ITERATIONS_DONE
+
+
+@_jit
+def invalid_states(M, lower, upper, obs_xy, clear, L_m):
+    """Flags ``(N,)``: configuration ``M[r] (4, 2)`` [m] breaks eq. 2, eq. 3 or the arena (the
+    move check of a move that stays put)."""
+    bad = np.zeros(M.shape[0], dtype=np.bool_)
+    for r in range(M.shape[0]):
+        bad[r] = move_violations_eq2_3(M[r], M[r: r + 1], lower, upper, obs_xy, clear, L_m).any()
+    return bad
 
 
 CHUNK = 256  # iterations per grow() call between looks at the clock

@@ -148,7 +148,7 @@ class MixtureSampler:
         return self.lam > 0.0 and len(self.pool) > 0
 
     def sample(self, rng: np.random.Generator, ctx: SamplingContext) -> np.ndarray:
-        if self.active and rng.uniform() < self.lam:
+        if self.active and ctx.goal_extended[ctx.parent].all() and rng.uniform() < self.lam:
             return np.clip(self.pool[rng.integers(len(self.pool))], ctx.lower, ctx.upper)
         return self.fallback.sample(rng, ctx)
 

@@ -1,110 +1,152 @@
-"""The learned RRT sampler against the adaptive sampler, on held-out scenarios.
+"""The learned RRT sampler against the plain adaptive search (λ = 0) and against the
+visibility-graph heuristic, on held-out scenarios, with the same planner seeds and budgets.
 
-1. Plan the paper scenarios of ``--train-seeds`` with the adaptive planner and train the CVAE of
-   :mod:`agents.learned_sampler` on the successful plans' waypoints.
-2. On the held-out scenarios of ``--test-seeds`` (never used for training), plan with λ in
-   ``--lambdas`` (λ = 0 is the adaptive planner) and report per λ: success rate, and over the
-   runs medians of the RRT's collision checks (base checks), nodes, RRT time and whole-plan CPU
-   time (the decoder's inference, one batched pass per plan, included), with ratios to λ = 0.
+Every run is the collaborative planner's base search (adaptive-rrt, compiled loop, witnesses)
+on the scenario of one test seed of ``--preset`` (``paper``, or the harder families
+``paper-dense`` and ``paper-narrow``), stopped by the work budget ``--max-iterations`` (the
+wall-clock ``--time-limit`` is a guard), so the figures do not depend on the machine's load.
+A sampler run draws a pool of ``--pool`` proposals once (the model's batched inference, or the
+heuristic's graph search), rejects the invalid ones in the compiled checker, and mixes the rest
+with Algorithm 2 at λ. Its CPU time includes the pool; its collision checks include the
+rejection's. A failed run counts with what it spent: its full budget.
 
-Plans run on the execution layer (``--backend local|ray``, ``--jobs``; docs/scaling.md) and are
-recorded in ``--work``: the same command run again plans nothing it has already planned.
+Writes, in ``--work`` (journaled: the same command run again plans nothing again):
 
-    python scripts/bench_learned_sampler.py --train-seeds 0-999 --test-seeds 100000-100049 \\
-        --work runs/sampler --jobs 2
+* ``summary.json``: the learned sampler, one entry per λ:
+  ``{"lambda", "success_rate", "median_collision_checks", "median_cpu_s"}`` plus ``runs``,
+  ``median_iterations`` and the ratios to λ = 0;
+* ``heuristic.json``: the same for the visibility-graph sampler (λ = 0 is shared);
+* ``runs.csv``: one row per run.
+
+    python scripts/bench_learned_sampler.py --model checkpoints/sampler_flow.pt \\
+        --preset paper --test-seeds 100000-100199 --work runs/sampler-eval/paper --jobs 2
 """
 
 from __future__ import annotations
 
 import argparse
-import math
+import csv
+import io
 import statistics
-import time
+import sys
 from pathlib import Path
 
-from agents.learned_sampler import BETA, EvalTask, collect_plan_samples, run_eval_task, train_cvae
+from agents.sampler_data import MAX_ITERATIONS, TIME_LIMIT, EvalTask, run_eval_task
+from mcdpr_gym.config import PRESETS
 from mcdpr_gym.execution import run_journaled
-from mcdpr_gym.io import atomic_target, file_digest
+from mcdpr_gym.io import file_digest, write_json_atomic, write_text_atomic
 from planners.cli import parse_seeds
+
+FIELDS = ("seed", "preset", "sampler", "lam", "success", "iterations", "checks", "cpu_s",
+          "pool_s", "pool_kept", "nodes", "error")
+
+
+def _lams(text: str, flag: str) -> list[float]:
+    try:
+        out = [float(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise SystemExit(f"{flag} {text!r}: expected comma-separated numbers in [0, 1]") from None
+    if not out or any(not 0.0 <= v <= 1.0 for v in out):
+        raise SystemExit(f"{flag} {text!r}: expected comma-separated numbers in [0, 1]")
+    return out
+
+
+def summarise(rows: list[dict], lams: list[float], base: list[dict]) -> list[dict]:
+    """One entry per λ; medians over all runs (a failed run counts its full budget)."""
+    def med(rs: list[dict], key: str) -> float:
+        return float(statistics.median(r[key] for r in rs))
+
+    out = []
+    ref = {k: med(base, k) for k in ("checks", "cpu_s")} if base else {}
+    for lam in lams:
+        rs = base if lam == 0 else [r for r in rows if r["lam"] == lam]
+        if not rs:
+            continue
+        e = {"lambda": lam, "success_rate": sum(r["success"] for r in rs) / len(rs),
+             "median_collision_checks": med(rs, "checks"), "median_cpu_s": med(rs, "cpu_s"),
+             "runs": len(rs), "median_iterations": med(rs, "iterations")}
+        if ref:
+            e["checks_ratio_to_lambda0"] = e["median_collision_checks"] / ref["checks"]
+            e["cpu_ratio_to_lambda0"] = e["median_cpu_s"] / ref["cpu_s"]
+        out.append(e)
+    return out
+
+
+def table(name: str, entries: list[dict]) -> str:
+    lines = [f"{name}: λ | success | median checks | median CPU [s] | checks/λ0 | CPU/λ0"]
+    for e in entries:
+        lines.append(f"  {e['lambda']:<5g} | {e['success_rate']:.3f} | "
+                     f"{e['median_collision_checks']:9.0f} | {e['median_cpu_s']:.4f} | "
+                     f"{e.get('checks_ratio_to_lambda0', float('nan')):.3f} | "
+                     f"{e.get('cpu_ratio_to_lambda0', float('nan')):.3f}")
+    return "\n".join(lines)
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--train-seeds", default="0-29")
-    ap.add_argument("--test-seeds", default="100000-100009")
-    ap.add_argument("--lambdas", default="0,0.25,0.5,0.75")
-    ap.add_argument("--time-limit", type=float, default=10.0, help="planning budget [s]")
-    ap.add_argument("--epochs", type=int, default=200)
-    ap.add_argument("--beta", type=float, default=BETA, help="the CVAE's KL weight")
-    ap.add_argument("--work", type=Path, default=Path("runs/sampler"),
-                    help="plans, journals and the trained CVAE (model.pt)")
-    ap.add_argument("--model", type=Path, default=None,
-                    help="evaluate this saved CVAE (e.g. checkpoints/sampler_cvae.pt) instead of "
-                         "planning --train-seeds and training one")
+    ap.add_argument("--model", type=Path, required=True,
+                    help="a saved learned-sampler model, e.g. checkpoints/sampler_flow.pt")
+    ap.add_argument("--preset", default="paper", choices=sorted(PRESETS),
+                    help="scene family of the test scenarios")
+    ap.add_argument("--test-seeds", default="100000-100199",
+                    help="held-out scenario seeds (never in the training data: those are 0-10999)")
+    ap.add_argument("--lambdas", default="0,0.25,0.5,0.75", help="mixing weights of the model")
+    ap.add_argument("--heuristic-lambdas", default="0.25,0.5",
+                    help="mixing weights of the visibility-graph sampler ('' for none)")
+    ap.add_argument("--pool", type=int, default=512, help="proposals drawn per search")
+    ap.add_argument("--max-iterations", type=int, default=MAX_ITERATIONS,
+                    help="work budget per search [RRT iterations]")
+    ap.add_argument("--time-limit", type=float, default=TIME_LIMIT,
+                    help="wall-clock guard per search [s]")
+    ap.add_argument("--work", type=Path, required=True, help="journal and outputs")
     ap.add_argument("--backend", choices=("local", "ray"), default="local")
     ap.add_argument("--jobs", type=int, default=None, help="workers (default: all CPUs)")
     args = ap.parse_args()
-    ex = {"backend": args.backend, "jobs": args.jobs}
-    if args.model is not None:
-        if not args.model.is_file():
-            ap.error(f"--model {args.model}: no such file")
-        model_path = args.model
-    else:
-        x, c, n_plans = collect_plan_samples(parse_seeds(args.train_seeds), args.work / "train",
-                                             args.time_limit, **ex)
-        t0 = time.perf_counter()
-        model, losses = train_cvae(x, c, epochs=args.epochs, beta=args.beta)
-        model_path = model.save(args.work / "model.pt")
-        print(f"CVAE: {n_plans} training plans, {len(x)} configurations, loss "
-              f"{losses[0]:.4f} -> {losses[-1]:.4f}, {time.perf_counter() - t0:.1f} s; "
-              f"{model_path}")
-    lambdas = [float(v) for v in args.lambdas.split(",")]
-    test = parse_seeds(args.test_seeds)
-    digest = file_digest(model_path)
-    tasks = [EvalTask(s, lam, str(model_path), args.time_limit, digest)
-             for s in test for lam in lambdas]
+    if not args.model.is_file():
+        print(f"--model {args.model}: no such file", file=sys.stderr)
+        raise SystemExit(2)
+    lams = _lams(args.lambdas, "--lambdas")
+    hlams = _lams(args.heuristic_lambdas, "--heuristic-lambdas") \
+        if args.heuristic_lambdas.strip() else []
+    try:
+        seeds = parse_seeds(args.test_seeds)
+    except ValueError as exc:
+        print(f"--test-seeds: {exc}", file=sys.stderr)
+        raise SystemExit(2) from None
+    if min(seeds) < 11000 and args.preset == "paper":
+        print("--test-seeds: seeds below 11000 are training scenes of the paper preset",
+              file=sys.stderr)
+        raise SystemExit(2)
+    digest = file_digest(args.model)
+    common = {"pool": args.pool, "max_iterations": args.max_iterations,
+              "time_limit": args.time_limit}
+    tasks = [EvalTask(s, args.preset, "learned", 0.0, **common) for s in seeds]
+    tasks += [EvalTask(s, args.preset, "learned", lam, str(args.model), digest, **common)
+              for lam in lams if lam > 0 for s in seeds]
+    tasks += [EvalTask(s, args.preset, "visibility", lam, **common)
+              for lam in hlams if lam > 0 for s in seeds]
     rows = run_journaled(run_eval_task, tasks, [t.spec for t in tasks],
-                         lambda i, msg: {"seed": tasks[i].seed, "lam": tasks[i].lam,
-                                         "success": False, "cpu_s": math.nan, "error": msg},
-                         journal=args.work / "eval.jsonl", desc="held-out plans", unit="plan",
-                         **ex)
-    by_lam = {lam: [r for r in rows if r["lam"] == lam] for lam in lambdas}
-    keys = ("cpu_s", "rrt_s", "checks", "nodes")
-
-    def median(values) -> float:
-        finite = [v for v in values if v is not None and math.isfinite(v)]
-        return statistics.median(finite) if finite else math.nan
-
-    def med(rs: list[dict], k: str) -> float:
-        return median(r.get(k) for r in rs)
-
-    base = {k: med(by_lam[lambdas[0]], k) for k in keys}
-    solved0 = {r["seed"] for r in by_lam[lambdas[0]] if r["success"]}
-    lines = [f"{len(test)} held-out scenarios (seeds {test[0]}–{test[-1]}), time limit "
-             f"{args.time_limit:g} s; model {model_path} (sha256 {digest[:12]}). Medians over all "
-             f"runs (a failed run counts its whole budget); ratio = λ / λ={lambdas[0]:g}; "
-             f"'both solved': median of the per-scenario ratios over the scenarios solved at "
-             f"λ and at λ={lambdas[0]:g} (n of them).", "",
-             "| λ | success [%] | base checks | nodes | RRT time [s] | CPU time [s] "
-             "| checks ratio | CPU ratio | both solved: checks ratio | CPU ratio | n |",
-             "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
-    ref = {r["seed"]: r for r in by_lam[lambdas[0]]}
-    for lam in lambdas:
-        r = by_lam[lam]
-        m = {k: med(r, k) for k in keys}
-        ok = 100.0 * sum(x["success"] for x in r) / len(r)
-        both = [x for x in r if x["success"] and x["seed"] in solved0]
-        ratio = {k: median(x[k] / ref[x["seed"]][k] for x in both if ref[x["seed"]][k] > 0)
-                 for k in ("checks", "cpu_s")}
-        lines.append(f"| {lam:g} | {ok:.0f} | {m['checks']:.0f} | {m['nodes']:.0f} "
-                     f"| {m['rrt_s']:.2f} | {m['cpu_s']:.2f} | {m['checks'] / base['checks']:.2f} "
-                     f"| {m['cpu_s'] / base['cpu_s']:.2f} | {ratio['checks']:.2f} "
-                     f"| {ratio['cpu_s']:.2f} | {len(both)} |")
-    text = "\n".join(lines) + "\n"
-    print("\n" + text, end="")
-    with atomic_target(args.work / "table.md") as tmp:
-        Path(tmp).write_text(text)
-    print(f"written {args.work / 'table.md'}")
+                         lambda i, msg: {**tasks[i].spec, "success": False, "error": msg},
+                         journal=args.work / "runs.jsonl", desc="held-out searches",
+                         unit="search", backend=args.backend, jobs=args.jobs)
+    failed = [r for r in rows if r.get("error")]
+    if failed:
+        print(f"{len(failed)} runs raised, e.g. {failed[0]['error']}", file=sys.stderr)
+        raise SystemExit(1)
+    base = [r for r in rows if r["lam"] == 0]
+    learned = summarise([r for r in rows if r["sampler"] == "learned"], lams, base)
+    heur = summarise([r for r in rows if r["sampler"] == "visibility"], [0.0, *hlams], base)
+    write_json_atomic(args.work / "summary.json", learned)
+    write_json_atomic(args.work / "heuristic.json", heur)
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=FIELDS, extrasaction="ignore")
+    w.writeheader()
+    w.writerows(rows)
+    write_text_atomic(args.work / "runs.csv", buf.getvalue())
+    print(f"{args.preset}, {len(seeds)} held-out scenarios, budget {args.max_iterations} "
+          f"iterations, pool {args.pool}")
+    print(table("learned", learned))
+    print(table("visibility", heur))
 
 
 if __name__ == "__main__":

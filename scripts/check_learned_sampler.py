@@ -1,12 +1,13 @@
-"""What the learned sampler's decoder draws: the fraction of its samples whose four bases are
-collision-free (eq. 2, eq. 3 and the arena, :meth:`planners.validity.Checker.state_violations`)
-and their median distance to the straight start→goal line of each base [m], against the uniform
-sampler of the base workspace, on training scenarios and on held-out ones.
+"""What the learned sampler draws: per scenario, the share of its proposals that satisfy eq. 2,
+eq. 3 and the arena, and how close the valid ones come to the path the plain search found
+(median over the path's configurations of the distance [m], RMS over the four bases, to the
+nearest proposal), beside the same figures of the visibility-graph heuristic; and a figure of
+the proposals over the scene.
 
-    python scripts/check_learned_sampler.py --model checkpoints/sampler_cvae.pt \\
-        --train-seeds 0-49 --test-seeds 100000-100049
+    python scripts/check_learned_sampler.py --model checkpoints/sampler_flow.pt \\
+        --seeds 100000-100003 --out results/learned-sampler/draws.png
 
-A decoder that generalises gives held-out figures close to the training ones.
+Seeds from 100 000 are held out (the training scenes are 0–10 999).
 """
 
 from __future__ import annotations
@@ -17,56 +18,80 @@ from pathlib import Path
 
 import numpy as np
 
-from agents.learned_sampler import CVAE, POOL, LearnedSampler
-from mcdpr_gym.scenario import Scenario, scenario_from_seed
+from agents.learned_sampler import POOL, learned_pool, load_model
+from agents.sampler_data import base_search, search_checker
 from planners.cli import parse_seeds
-from planners.validity import Checker
+from planners.visibility import visibility_pool
 
 
-def line_distance(M: np.ndarray, scn: Scenario) -> float:
-    """Median over samples and bases of the distance [m] from a base of ``M (N, 4, 2)`` to the
-    segment from its start to its goal."""
-    a = np.asarray(scn.bases_start, dtype=float)[:, :2]
-    b = np.asarray(scn.bases_goal, dtype=float)
-    ab = b - a
-    t = np.clip(np.sum((M - a) * ab, axis=-1) / np.maximum(np.sum(ab * ab, axis=-1), 1e-12), 0, 1)
-    return float(np.median(np.linalg.norm(M - (a + t[..., None] * ab), axis=-1)))
-
-
-def figures(checker: Checker, samples: np.ndarray) -> tuple[float, float]:
-    """(collision-free fraction, median distance to the start→goal lines [m]) of ``samples``
-    ``(N, 4, 2)`` in the scenario of ``checker``."""
-    free = np.mean([not checker.state_violations(M).any() for M in samples])
-    return float(free), line_distance(samples, checker.scenario)
+def coverage(path: np.ndarray, pool: np.ndarray) -> float:
+    """Median over ``path (V, 4, 2)`` of the RMS distance [m] to the nearest of ``pool``."""
+    if not len(pool):
+        return float("inf")
+    d = np.sqrt(np.mean(np.sum((path[:, None] - pool[None]) ** 2, axis=-1), axis=-1))
+    return float(np.median(d.min(axis=1)))
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--model", default="checkpoints/sampler_cvae.pt", help="a saved CVAE")
-    ap.add_argument("--train-seeds", default="0-49", help="scenarios the CVAE was trained on")
-    ap.add_argument("--test-seeds", default="100000-100049", help="held-out scenarios")
-    ap.add_argument("--seed", type=int, default=0, help="seed of the uniform samples")
+    ap.add_argument("--model", type=Path, default=Path("checkpoints/sampler_flow.pt"),
+                    help="a saved learned-sampler model")
+    ap.add_argument("--seeds", default="100000-100003", help="scenario seeds")
+    ap.add_argument("--preset", default="paper", help="scene family")
+    ap.add_argument("--pool", type=int, default=POOL, help="proposals per scenario")
+    ap.add_argument("--out", type=Path, default=None, help="a PNG of the first four scenarios")
     args = ap.parse_args()
-    if not Path(args.model).is_file():
-        ap.error(f"--model {args.model}: no such file")
-    model = CVAE.load(args.model)
-    rng = np.random.default_rng(args.seed)
-    print(f"{POOL} samples a scenario; medians over scenarios\n")
-    print("| scenarios | n | decoder: collision-free | uniform: collision-free "
-          "| decoder: to start→goal [m] | uniform: to start→goal [m] |")
-    print("|---|---:|---:|---:|---:|---:|")
-    for label, seeds in (("training", parse_seeds(args.train_seeds)),
-                         ("held-out", parse_seeds(args.test_seeds))):
-        rows = []
-        for s in seeds:
-            scn = scenario_from_seed(s)
-            pool = LearnedSampler(model, scn, lam=1.0).pool()
-            checker = Checker(scn, scn.resolve())
-            uni = rng.uniform(checker.lower, checker.upper, size=(POOL, 4, 2))
-            rows.append(figures(checker, pool) + figures(checker, uni))
-        med = [statistics.median(r[k] for r in rows) for k in range(4)]
-        print(f"| {label} | {len(seeds)} | {med[0]:.2f} | {med[2]:.2f} | {med[1]:.2f} "
-              f"| {med[3]:.2f} |")
+    model = load_model(args.model)
+    rows, shown = [], []
+    for seed in parse_seeds(args.seeds):
+        checker = search_checker(seed, args.preset)
+        res, _, _ = base_search(seed, args.preset)
+        path = res.tree.pos[res.path] if res.success else np.zeros((0, 4, 2))
+        learned, info = learned_pool(model, checker, args.pool, seed)
+        heur = visibility_pool(checker, args.pool, seed)
+        rows.append((info["kept"] / args.pool, coverage(path, learned) if len(path) else np.nan,
+                     len(heur) / args.pool, coverage(path, heur) if len(path) else np.nan))
+        print(f"seed {seed}: learned valid {rows[-1][0]:.2f}, coverage {rows[-1][1]:.2f} m; "
+              f"visibility valid {rows[-1][2]:.2f}, coverage {rows[-1][3]:.2f} m")
+        if len(shown) < 4:
+            shown.append((seed, checker, path, learned, heur))
+    med = [statistics.median(r[k] for r in rows) for k in range(4)]
+    print(f"median over {len(rows)} scenarios: learned valid {med[0]:.2f}, coverage "
+          f"{med[1]:.2f} m; visibility valid {med[2]:.2f}, coverage {med[3]:.2f} m")
+    if args.out is not None:
+        _figure(shown, args.out)
+        print(f"figure: {args.out}")
+
+
+def _figure(shown: list, out: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from mcdpr_gym.io import atomic_target
+
+    fig, axes = plt.subplots(len(shown), 2, figsize=(10, 4 * len(shown)), squeeze=False)
+    colours = ("tab:blue", "tab:orange", "tab:green", "tab:red")
+    for row, (seed, checker, path, learned, heur) in zip(axes, shown, strict=True):
+        scn = checker.scenario
+        for ax, pool, name in ((row[0], learned, "learned"), (row[1], heur, "visibility")):
+            for x, y, r, _ in np.asarray(scn.obstacles):
+                ax.add_patch(plt.Circle((x, y), r, color="0.4"))
+            for j in range(4):
+                ax.scatter(pool[:, j, 0], pool[:, j, 1], s=3, alpha=0.35, color=colours[j])
+                if len(path):
+                    ax.plot(path[:, j, 0], path[:, j, 1], color="k", lw=1)
+            ax.set_xlim(scn.arena[0], scn.arena[2])
+            ax.set_ylim(scn.arena[1], scn.arena[3])
+            ax.set_aspect("equal")
+            ax.set_title(f"seed {seed}: {name} proposals ({len(pool)} valid), "
+                         "black: the plain search's path", fontsize=9)
+    fig.tight_layout()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_target(out) as tmp:
+        fig.savefig(tmp, dpi=90, format="png")
+    plt.close(fig)
 
 
 if __name__ == "__main__":

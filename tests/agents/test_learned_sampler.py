@@ -1,4 +1,5 @@
-"""The learned RRT sampler: a CVAE trained on expert plans, mixed into the adaptive sampler."""
+"""The learned RRT sampler: a scene-conditioned density of the bases' configurations, trained on
+the base paths of successful searches, mixed into the adaptive sampler; and its data."""
 
 from __future__ import annotations
 
@@ -9,114 +10,177 @@ import numpy as np
 import pytest
 
 pytest.importorskip("torch")
+pytest.importorskip("zuko")
 
 from agents.learned_sampler import (
-    CVAE,
-    LearnedSampler,
-    collect_plan_samples,
-    condition,
-    plan_samples,
-    train_cvae,
+    draw,
+    learned_pool,
+    learned_sampler,
+    load_dataset,
+    load_model,
+    save_model,
+    scenario_arrays,
+    split,
+    train_model,
+)
+from agents.sampler_data import (
+    EvalTask,
+    base_search,
+    build_dataset,
+    collect_paths,
+    run_eval_task,
+    search_checker,
 )
 from mcdpr_gym.scenario import scenario_from_seed
 from planners.collaborative import plan_scenario
+from planners.samplers import MixtureSampler
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "planners"))
 from recheck import recheck_plan
 
+SEEDS = list(range(12))
+
 
 @pytest.fixture(scope="module")
-def training(tmp_path_factory):
+def dataset(tmp_path_factory):
     work = tmp_path_factory.mktemp("sampler")
-    x, c, n = collect_plan_samples([2, 8, 9], work, time_limit=20.0, progress=False, jobs=1)
-    assert n == 3
-    return work, x, c
+    rows = collect_paths(SEEDS, work, progress=False, jobs=1)
+    assert sum(r["success"] for r in rows) >= 10
+    return work, build_dataset(SEEDS, work, command="test")
 
 
-@pytest.fixture(scope="module")
-def model(training):
-    _, x, c = training
-    m, losses = train_cvae(x, c, epochs=60, seed=0)
-    assert losses[-1] < 0.5 * losses[0]
+@pytest.fixture(scope="module", params=["flow", "cvae"])
+def model(request, dataset):
+    data = load_dataset(dataset[1])
+    m, losses = train_model(data, np.arange(len(data.seeds)), request.param, epochs=6,
+                            batch_size=256, seed=0)
+    assert losses[-1] < losses[0]
     return m
 
 
-def test_a_held_out_run_with_and_without_the_model(model, tmp_path):
-    from agents.learned_sampler import EvalTask, run_eval_task
-    from mcdpr_gym.io import file_digest
+def test_dataset_holds_each_search_path_and_is_not_planned_again(dataset, monkeypatch):
+    import agents.sampler_data as sd
 
-    path = model.save(tmp_path / "cvae.pt")
-    plain = run_eval_task(EvalTask(2, 0.0, str(path), 20.0, file_digest(path)))
-    mixed = run_eval_task(EvalTask(2, 0.5, str(path), 20.0, file_digest(path)))
-    alone = plan_scenario(scenario_from_seed(2), seed=2, time_limit=20.0)
-    assert plain["success"] and plain["nodes"] == alone.stats["nodes"]  # λ = 0: the planner
-    assert mixed["checks"] > 0 and mixed["cpu_s"] > 0 and mixed["error"] == ""
-
-
-def test_training_plans_are_saved_and_not_planned_again(training, monkeypatch):
-    import agents.learned_sampler as ls
-
-    work, x, c = training
-    plan = plan_scenario(scenario_from_seed(8), seed=8, time_limit=20.0)
-    x8, _ = plan_samples(plan)
-    (path,) = (work / "plans").glob("8-*.npz")
+    work, path = dataset
     with np.load(path) as z:
-        np.testing.assert_array_equal(z["x"], x8)  # the plan's waypoints, as planned alone
-    monkeypatch.setattr(ls, "run_plan_task", lambda task: pytest.fail("planned again"))
-    x2, c2, n = collect_plan_samples([2, 8, 9], work, time_limit=20.0, progress=False, jobs=1)
-    np.testing.assert_array_equal(x2, x)
-    np.testing.assert_array_equal(c2, c)
-    assert n == 3
+        seeds, off, M = z["seeds"], z["offsets"], z["M"]
+        assert z["obstacles"].shape == (len(seeds), 10, 3)
+    s = int(seeds[3])
+    res, _, _ = base_search(s, "paper")
+    np.testing.assert_allclose(M[off[3]: off[4]], res.tree.pos[res.path], atol=1e-6)
+    monkeypatch.setattr(sd, "run_path_task", lambda task: pytest.fail("searched again"))
+    rows = collect_paths(SEEDS, work, progress=False, jobs=1)
+    assert [r["seed"] for r in rows] == SEEDS
 
 
-def test_condition_and_samples_are_normalised():
-    scn = scenario_from_seed(4)
-    c = condition(scn)
-    assert c.dtype == np.float32 and c.shape == (8 + 8 + 3 * len(scn.obstacles),)
-    assert np.all((c >= 0) & (c <= 1))
+def test_scene_view_is_normalised_and_the_split_is_by_scene(dataset):
+    obs, ends = scenario_arrays(scenario_from_seed(4))
+    assert obs.dtype == np.float32 and obs.shape == (10, 3) and ends.shape == (16,)
+    assert np.all((obs[:, :2] >= 0) & (obs[:, :2] <= 1)) and np.all((ends >= 0) & (ends <= 1))
+    data = load_dataset(dataset[1])
+    train, val = split(data, 0.25, 0)
+    assert not set(train) & set(val) and len(train) + len(val) == len(data.seeds)
+
+
+def test_the_encoder_is_permutation_invariant(model):
+    import torch
+
+    obs, ends = scenario_arrays(scenario_from_seed(5))
+    o = torch.as_tensor(obs)[None]
+    m = torch.ones(1, len(obs), dtype=torch.bool)
+    e = torch.as_tensor(ends)[None]
+    with torch.no_grad():
+        c = model.encoder(o, m, e)
+        c_perm = model.encoder(o[:, torch.randperm(len(obs))], m, e)
+    torch.testing.assert_close(c, c_perm, rtol=1e-5, atol=1e-5)
+
+
+@pytest.mark.parametrize("kind", ["flow", "cvae"])
+def test_the_model_learns_where_the_scene_puts_the_configurations(kind):
+    """Synthetic scenes whose configurations sit beside their one obstacle: the draws must
+    follow the obstacle when it moves (a condition that ignored the scene could not)."""
+    from agents.learned_sampler import Dataset
+
+    rng = np.random.default_rng(0)
+    S, per = 200, 20
+    centres = rng.uniform(0.2, 0.8, (S, 2))
+    offsets = np.array([[-0.1, -0.1], [0.1, -0.1], [0.1, 0.1], [-0.1, 0.1]])
+    scene = np.repeat(np.arange(S), per)
+    x = (centres[scene, None, :] + offsets + rng.normal(scale=0.01, size=(S * per, 4, 2)))
+    obs = np.concatenate([centres, np.full((S, 1), 0.05)], axis=1)[:, None, :]
+    data = Dataset(x.reshape(-1, 8).astype(np.float32), scene, obs.astype(np.float32),
+                   np.full((S, 16), 0.5, dtype=np.float32), np.arange(S),
+                   np.arange(0, S * per + 1, per))
+    m, _ = train_model(data, np.arange(S), kind, epochs=25, batch_size=128, seed=0)
+    for c in ([0.3, 0.4], [0.7, 0.6]):
+        o = np.array([[*c, 0.05]], dtype=np.float32)
+        mean = draw(m, o, data.ends[0], 256, seed=2).reshape(-1, 4, 2).mean(axis=(0, 1))
+        assert np.abs(mean - c).max() < 0.06, (c, mean)
+
+
+def test_samples_spread_the_latent_is_used(model):
+    """Draws for one scene differ from each other (no collapse onto one configuration) and
+    reproduce per seed."""
+    obs, ends = scenario_arrays(scenario_from_seed(6))
+    a, b = draw(model, obs, ends, 256, seed=1), draw(model, obs, ends, 256, seed=1)
+    np.testing.assert_array_equal(a, b)
+    assert np.std(a, axis=0).min() > 0.01  # every coordinate varies (arena units)
+
+
+def test_the_pool_respects_the_arena_and_keeps_only_valid_configurations(model):
+    checker = search_checker(7, "paper")
+    pool, info = learned_pool(model, checker, 256, seed=3)
+    assert info["drawn"] == 256 and info["kept"] == len(pool) > 0
+    assert np.all((pool >= checker.lower) & (pool <= checker.upper))
+    for M in pool[:40]:
+        assert not checker.state_violations(M).any()  # the NumPy check agrees with the kernel
+    assert checker.collision_checks >= 256  # the rejection is counted
 
 
 def test_lambda_zero_is_the_plain_adaptive_planner(model):
-    scn = scenario_from_seed(2)  # plans in seconds: far from the (wall-clock) time limit
+    scn = scenario_from_seed(2)
     plain = plan_scenario(scn, seed=0, time_limit=60.0)
+    checker = search_checker(2, "paper")
     mixed = plan_scenario(scn, seed=0, time_limit=60.0,
-                          sampler=LearnedSampler(model, scn, lam=0.0))
-    assert plain.success == mixed.success
+                          sampler=learned_sampler(model, checker, lam=0.0))
     for key in ("bases", "ee"):
         np.testing.assert_array_equal(plain.waypoints[key], mixed.waypoints[key])
         np.testing.assert_array_equal(plain.trajectory[key], mixed.trajectory[key])
 
 
-def test_learned_sampler_plugs_into_the_rrt_and_the_plan_passes_the_recheck(model):
-    scn = scenario_from_seed(2)
-    sampler = LearnedSampler(model, scn, lam=0.5)
+def test_a_plan_with_the_learned_sampler_passes_the_recheck(model):
+    scn = scenario_from_seed(9)
+    sampler = learned_sampler(model, search_checker(9, "paper"), lam=0.5)
+    assert isinstance(sampler, MixtureSampler) and len(sampler.pool) > 0
     plan = plan_scenario(scn, seed=1, time_limit=60.0, sampler=sampler)
     assert plan.success, plan.message
     assert plan.stats["sampler"] == "learned(λ=0.5)"
     assert recheck_plan(plan.to_dict()) == []
-    pool = sampler.pool()
-    assert pool.shape == (512, 4, 2) and np.all(np.isfinite(pool))
 
 
-def test_model_round_trips_and_bad_lambda_is_refused(model, tmp_path):
-    path = model.save(tmp_path / "cvae.pt")
-    again = CVAE.load(path)
-    c = condition(scenario_from_seed(6))
-    np.testing.assert_array_equal(model.sample(c, 16, seed=1), again.sample(c, 16, seed=1))
-    with pytest.raises(ValueError, match="lam"):
-        LearnedSampler(model, scenario_from_seed(6), lam=1.5)
+def test_model_round_trips_and_bad_files_are_named(model, tmp_path):
+    path = save_model(model, tmp_path / "m.pt", {"note": "test"})
+    again = load_model(path)
+    obs, ends = scenario_arrays(scenario_from_seed(6))
+    np.testing.assert_array_equal(draw(model, obs, ends, 16, 1), draw(again, obs, ends, 16, 1))
+    assert again.meta == {"note": "test"}
+    bad = tmp_path / "bad.pt"
+    bad.write_bytes(b"not a model")
+    with pytest.raises(ValueError, match=r"bad\.pt"):
+        load_model(bad)
 
 
-def test_the_latent_is_used_samples_spread_along_the_data():
-    """Configurations along one segment, one condition: a collapsed posterior would decode every
-    sample to the segment's midpoint (the plan's mean configuration, inside an obstacle on most
-    paper scenarios); the trained decoder must spread its samples along the segment."""
-    rng = np.random.default_rng(0)
-    a, b = rng.uniform(0.2, 0.4, 8), rng.uniform(0.6, 0.8, 8)
-    t = rng.uniform(0.0, 1.0, 2000)
-    x = (a + t[:, None] * (b - a)).astype(np.float32)
-    c = np.tile(np.float32([0.1, 0.5, 0.9]), (len(x), 1))
-    m, _ = train_cvae(x, c, epochs=40, seed=0)
-    s = m.sample(c[0], 512, seed=1)
-    t_hat = (s - a) @ (b - a) / np.sum((b - a) ** 2)
-    assert np.std(t_hat) > 0.5 * np.std(t)
+def test_held_out_runs_share_seeds_and_budgets(model, tmp_path):
+    path = save_model(model, tmp_path / "m.pt")
+    from mcdpr_gym.io import file_digest
+
+    plain = run_eval_task(EvalTask(100003, "paper", "learned", 0.0, max_iterations=3000))
+    res, chk, _ = base_search(100003, "paper", max_iterations=3000)
+    assert (plain["success"], plain["iterations"], plain["checks"]) == \
+        (res.success, res.iterations, chk.collision_checks)
+    mixed = run_eval_task(EvalTask(100003, "paper", "learned", 0.5, str(path), file_digest(path),
+                                   max_iterations=3000))
+    heur = run_eval_task(EvalTask(100003, "paper", "visibility", 0.5, max_iterations=3000))
+    for r in (mixed, heur):
+        assert r["pool_kept"] > 0 and r["pool_s"] > 0 and r["cpu_s"] > r["pool_s"]
+        assert r["iterations"] <= 3000
