@@ -188,10 +188,12 @@ def draw_sample(rng, kind, p_goal, pool, lam, goal, lower, upper, r_gc, frontier
     if kind == ADAPTIVE and lam > 0.0 and pool.shape[0] > 0 and goal_ext[frontier].all() \
             and rng.uniform() < lam:
         pick = pool[rng.integers(0, pool.shape[0])]
-        for j in range(4):
-            for k in range(2):
-                out[j, k] = min(max(pick[j, k], lower[k]), upper[k])
-    elif kind == ADAPTIVE:
+        if edge_cost_eq15(pick, goal) < edge_cost_eq15(pos[frontier], goal):
+            for j in range(4):
+                for k in range(2):
+                    out[j, k] = min(max(pick[j, k], lower[k]), upper[k])
+            return
+    if kind == ADAPTIVE:
         adaptive_sample_alg2(rng, goal, lower, upper, r_gc, frontier, pos, goal_ext, tries,
                              fails, lo, n, out)
     elif kind == GOAL_BIAS and rng.uniform() < p_goal:

@@ -7,6 +7,7 @@ generator it is given (never a global one). A learned sampler plugs in the same 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Protocol
 
@@ -115,10 +116,25 @@ class AdaptiveSampler:
         return np.where(np.any(rates > 0.0, axis=0), np.maximum(ctx.r_gc, reach), ctx.r_gc)
 
 
+def _to_goal(M: np.ndarray, goal: np.ndarray) -> float:
+    """Eq. 15 distance [m] from configuration ``M (4, 2)`` to the goal: summed base distances,
+    added in base order (as the compiled loop adds them)."""
+    total = 0.0
+    for j in range(4):
+        dx, dy = float(goal[j, 0] - M[j, 0]), float(goal[j, 1] - M[j, 1])
+        total += math.sqrt(dx * dx + dy * dy)
+    return total
+
+
 @dataclass
 class MixtureSampler:
-    """With probability ``lam`` a configuration drawn from ``pool`` (a proposal distribution's
-    samples, ``(P, 4, 2)`` [m]: a learned model's or a heuristic's), otherwise Algorithm 2, which
+    """Algorithm 2 with its exploration partly replaced by a proposal distribution's samples
+    ``pool (P, 4, 2)`` [m] (a learned model's or a heuristic's).
+
+    Where Algorithm 2 takes a greedy goal step (a base whose goal was not yet tried from the
+    frontier), it is kept. Otherwise, with probability ``lam``, a configuration is drawn from the
+    pool and used if it lies closer to the goal than the frontier (eq. 15 distances), so that
+    proposals behind the search do not pull it back; every other draw is Algorithm 2's, which
     keeps the planner probabilistically complete.
 
     Draws pick from the pool with the planner's generator (``rng.integers``), so that a run is
@@ -149,7 +165,9 @@ class MixtureSampler:
 
     def sample(self, rng: np.random.Generator, ctx: SamplingContext) -> np.ndarray:
         if self.active and ctx.goal_extended[ctx.parent].all() and rng.uniform() < self.lam:
-            return np.clip(self.pool[rng.integers(len(self.pool))], ctx.lower, ctx.upper)
+            pick = self.pool[rng.integers(len(self.pool))]
+            if _to_goal(pick, ctx.goal) < _to_goal(ctx.positions[ctx.parent], ctx.goal):
+                return np.clip(pick, ctx.lower, ctx.upper)
         return self.fallback.sample(rng, ctx)
 
 

@@ -68,6 +68,7 @@ def main() -> None:
     ap.add_argument("--lp-calls", type=int, default=300, help="LP calls to time")
     ap.add_argument("--states", type=int, default=4096, help="states per batch (kernels)")
     ap.add_argument("--skip-compile", action="store_true", help="no cold compile timing")
+    ap.add_argument("--rrt-seeds", type=int, default=4, help="searches in the RRT-loop timing")
     args = ap.parse_args()
     preset = get_preset("paper")
     robot, limits = preset.robot, preset.constraints
@@ -105,6 +106,7 @@ def main() -> None:
     t_cf = _median_time(lambda: closed_form_tensions(cs_all.u, robot), args.repeats)
     print(f"closed-form tensions batched: {t_cf / args.cells * 1e6:8.3f} µs per state")
     bench_kernels(args.states, args.repeats)
+    bench_rrt(range(args.rrt_seeds), 20_000)
     bench_startup(args.skip_compile)
 
 
@@ -204,6 +206,32 @@ def bench_kernels(n_states: int, repeats: int) -> None:
         _row(name, t_ref, t_ker, "µs per state")
 
 
+def bench_rrt(seeds: range, max_iterations: int) -> None:
+    """The RRT's inner loop: compiled (planners.rrt_kernels) against the Python loop, the same
+    searches (byte-identical trees), per iteration and per search."""
+    from mcdpr_gym.config import get_preset
+    from planners.rrt import BaseRRT
+    from planners.samplers import AdaptiveSampler
+    from planners.validity import Checker
+
+    preset = get_preset("paper")
+    totals = {True: [0.0, 0], False: [0.0, 0]}
+    for seed in seeds:
+        scn = scenario_from_seed(seed)
+        for compiled in (True, False):
+            chk = Checker(scn, preset, use_kernels=compiled)
+            rrt = BaseRRT(chk, preset, AdaptiveSampler(), max_iterations=max_iterations)
+            t0 = time.process_time()
+            res = rrt.solve(np.random.default_rng(seed), 600.0)
+            totals[compiled][0] += time.process_time() - t0
+            totals[compiled][1] += res.iterations
+    (tc, nc), (tp, npy) = totals[True], totals[False]
+    print(f"\nRRT base search (adaptive, paper seeds {seeds.start}-{seeds.stop - 1}, witnesses "
+          f"included): Python loop {tp / npy * 1e6:.1f} µs per iteration, compiled "
+          f"{tc / nc * 1e6:.1f} µs ({tp / tc:.1f}×); {npy} iterations, "
+          f"{tp:.2f} s vs {tc:.2f} s CPU")
+
+
 def _python(code: str, env: dict[str, str] | None = None) -> str:
     return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           check=True, env={**os.environ, **(env or {})}).stdout.strip()
@@ -217,12 +245,14 @@ def bench_startup(skip_compile: bool) -> None:
     if not skip_compile:
         with tempfile.TemporaryDirectory() as cache:
             code = ("import time; from mcdpr_gym.model import kernels as K; "
-                    "t = time.perf_counter(); K.warm_up(); print(f'{time.perf_counter() - t:.2f}')")
+                    "t = time.perf_counter(); K.warm_up(); "
+                    "import planners.rrt_kernels as R; R.warm_up(); "
+                    "print(f'{time.perf_counter() - t:.2f}')")
             cold = _python(code, {"NUMBA_CACHE_DIR": cache})
             warm = _python(code, {"NUMBA_CACHE_DIR": cache})
-        print(f"  kernels cold compile (empty NUMBA_CACHE_DIR): {cold} s; "
+        print(f"  model kernels + RRT loop, cold compile (empty NUMBA_CACHE_DIR): {cold} s; "
               f"load from that cache: {warm} s")
-    for mod in ("mcdpr_gym", "mcdpr_gym.model.kernels", "planners.validity"):
+    for mod in ("mcdpr_gym", "mcdpr_gym.model.kernels", "planners.validity", "planners.rrt"):
         times = sorted(float(_python(timed.format(mod=mod))) for _ in range(3))
         print(f"  warm import {mod:<26}: {times[1]:.3f} s (median of 3)")
 

@@ -14,8 +14,8 @@ of a proposal distribution, with ``--val-draws`` draws per scene:
   ``--val-lambda``, on ``--val-searches`` validation scenes (CPU time including inference), beside
   the plain search's (``lambda0_*``): what the model is for.
 
-The model with the least median CPU time of the search is saved to ``--out`` with its
-measurements, and the table of all candidates goes to ``--report`` (JSON).
+Every candidate is saved beside ``--out`` (``OUT-KIND.pt``); the one with the least median CPU
+time of the search is also saved to ``--out`` with its measurements, and the table of all candidates goes to ``--report`` (JSON).
 
     python scripts/train_learned_sampler.py --dataset runs/sampler-data/dataset.npz \\
         --models flow,cvae --epochs 30 --out checkpoints/sampler_flow.pt \\
@@ -120,6 +120,8 @@ def main() -> None:
         rows.append({"model": kind, **model.config, "epochs": args.epochs,
                      "loss_first": losses[0], "loss_last": losses[-1], "train_s": train_s, **m})
         models[kind] = model
+        save_model(model, args.out.with_name(f"{args.out.stem}-{kind}{args.out.suffix}"),
+                   {"dataset": str(args.dataset), **rows[-1]})
         print(rows[-1])
     best = min(rows, key=lambda r: (r["median_cpu_s"], r["median_checks"]))
     meta = {"chosen_by": "least median CPU time of the validation searches",

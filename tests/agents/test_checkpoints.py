@@ -1,5 +1,5 @@
 """The committed checkpoints: their README records the sha256 of every file, the SB3 policies
-run in `mcdpr benchmark`, and the CVAE samples configurations inside the arena."""
+run in `mcdpr benchmark`, and the learned sampler draws valid configurations in the arena."""
 
 from __future__ import annotations
 
@@ -43,13 +43,12 @@ def test_committed_policies_run_in_the_benchmark(tmp_path):
         assert f"| {name} | 1 |" in table
 
 
-def test_committed_cvae_samples_inside_the_arena():
-    from agents.learned_sampler import CVAE, POOL, LearnedSampler
-    from mcdpr_gym.scenario import scenario_from_seed
+def test_committed_sampler_draws_valid_configurations_inside_the_arena():
+    from agents.learned_sampler import POOL, learned_pool, load_model
+    from agents.sampler_data import search_checker
 
-    scn = scenario_from_seed(100000)
-    pool = LearnedSampler(CVAE.load(CHECKPOINTS / "sampler_cvae.pt"), scn, lam=0.5).pool()
-    lo, hi = np.asarray(scn.arena[:2]), np.asarray(scn.arena[2:])
-    assert pool.shape == (POOL, 4, 2) and np.isfinite(pool).all()
-    inside = np.all((pool >= lo - 0.5) & (pool <= hi + 0.5), axis=-1)
-    assert inside.mean() > 0.95
+    checker = search_checker(100000, "paper")
+    pool, info = learned_pool(load_model(CHECKPOINTS / "sampler_flow.pt"), checker, POOL, seed=0)
+    assert info["drawn"] == POOL and 0.2 * POOL < len(pool) <= POOL
+    assert np.all((pool >= checker.lower) & (pool <= checker.upper))
+    assert not any(checker.state_violations(M).any() for M in pool[:50])

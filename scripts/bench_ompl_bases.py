@@ -1,0 +1,123 @@
+"""OMPL's RRTConnect on the bases alone against our compiled base search and our full plan, on
+the same scenarios: how far the compiled core has come against a C++ planner driven through
+Python callbacks.
+
+For every seed, in one process, with the checker of :func:`planners.collaborative.plan_scenario`
+(paper preset, its margins and clearance):
+
+* ``ompl_cpu_s``: CPU time of OMPL's own search (``SimpleSetup.solve`` of RRTConnect in the 8-D
+  base space, with our exact state check as its Python validity callback, range 2η, stopped at
+  the first exact solution or ``--time-limit``); no simplification, no check of its path's
+  edges: the base search alone;
+* ``ours_rrt_cpu_s``: CPU time of our base search (adaptive RRT, compiled loop, end-effector
+  witnesses included), the same seed's generator;
+* ``ours_plan_cpu_s`` (with ``--runs-csv``): the full plan's CPU time of that seed in a
+  ``mcdpr batch`` of adaptive-rrt (its ``planning_time_s``).
+
+Prints medians and the ratios of ours to OMPL's, and writes ``--out`` (CSV).
+
+    python scripts/bench_ompl_bases.py --seeds 60000-60999 \\
+        --runs-csv results/compiled-core/batch1000/runs.csv \\
+        --out results/compiled-core/ompl_bases.csv
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import io
+import statistics
+import time
+from pathlib import Path
+
+import numpy as np
+
+from mcdpr_gym.config import get_preset
+from mcdpr_gym.io import write_text_atomic
+from mcdpr_gym.scenario import scenario_from_seed
+from planners.baselines.ompl_bases import OMPLBasePlanner, OMPLSampler, ompl_modules
+from planners.cli import parse_seeds
+from planners.collaborative import PlanOptions, clearance_preset, with_margins
+from planners.registry import make_base_planner
+from planners.validity import Checker
+
+
+def _checker(seed: int) -> Checker:
+    options = PlanOptions()
+    pre = with_margins(get_preset("paper"), options)
+    scn = scenario_from_seed(seed, pre)
+    return Checker(scn, clearance_preset(scn, pre), slack=(*options.slack,),
+                   tip_margin=pre.planner.tip_margin)
+
+
+def ompl_search(seed: int, time_limit: float) -> tuple[bool, float]:
+    """(exact solution found, CPU seconds) of OMPL RRTConnect's search alone."""
+    ob, og, ou = ompl_modules()
+    chk = _checker(seed)
+    planner = OMPLBasePlanner(chk, chk.preset, OMPLSampler())
+    ou.setLogLevel(ou.LOG_NONE)
+    ou.RNG.setSeed(int(np.random.default_rng(seed).integers(1, 2**31 - 1)))
+    ss = planner._setup(ob, og)
+    pdef = ss.getProblemDefinition()
+    ptc = ob.plannerOrTerminationCondition(ob.timedPlannerTerminationCondition(time_limit),
+                                           ob.exactSolnPlannerTerminationCondition(pdef))
+    t0 = time.process_time()
+    ss.solve(ptc)
+    return bool(ss.haveExactSolutionPath()), time.process_time() - t0
+
+
+def our_search(seed: int, time_limit: float) -> tuple[bool, float]:
+    """(success, CPU seconds) of our base search (adaptive RRT, compiled loop)."""
+    chk = _checker(seed)
+    rrt = make_base_planner("adaptive-rrt", chk, chk.preset, None)
+    t0 = time.process_time()
+    res = rrt.solve(np.random.default_rng(seed), time_limit)
+    return bool(res.success), time.process_time() - t0
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seeds", default="60000-60099", help="scenario seeds")
+    ap.add_argument("--time-limit", type=float, default=10.0, help="per search [s]")
+    ap.add_argument("--runs-csv", type=Path, default=None,
+                    help="runs.csv of a mcdpr batch of adaptive-rrt on the same seeds")
+    ap.add_argument("--out", type=Path, default=None, help="per-seed CSV")
+    args = ap.parse_args()
+    plan_cpu: dict[int, float] = {}
+    if args.runs_csv is not None:
+        with open(args.runs_csv, newline="") as fh:
+            for row in csv.DictReader(fh):
+                if row["planner"] == "adaptive-rrt" and row["success"] in ("True", "true", "1"):
+                    plan_cpu[int(row["seed"])] = float(row["planning_time_s"])
+    from tqdm import tqdm
+
+    rows = []
+    for seed in tqdm(parse_seeds(args.seeds), desc="seeds", unit="seed"):
+        ok_o, cpu_o = ompl_search(seed, args.time_limit)
+        ok_r, cpu_r = our_search(seed, args.time_limit)
+        rows.append({"seed": seed, "ompl_solved": ok_o, "ompl_cpu_s": cpu_o,
+                     "ours_rrt_solved": ok_r, "ours_rrt_cpu_s": cpu_r,
+                     "ours_plan_cpu_s": plan_cpu.get(seed, float("nan"))})
+    med = {k: statistics.median(r[k] for r in rows if np.isfinite(r[k]))
+           for k in ("ompl_cpu_s", "ours_rrt_cpu_s", "ours_plan_cpu_s")
+           if any(np.isfinite(r[k]) for r in rows)}
+    print(f"{len(rows)} scenarios: OMPL RRTConnect solved "
+          f"{sum(r['ompl_solved'] for r in rows)}, our base search "
+          f"{sum(r['ours_rrt_solved'] for r in rows)}")
+    for k, v in med.items():
+        print(f"  median {k}: {v:.4f}")
+    if "ours_plan_cpu_s" in med:
+        print(f"  ratio median full plan / median OMPL base search: "
+              f"{med['ours_plan_cpu_s'] / med['ompl_cpu_s']:.2f}")
+    print(f"  ratio median our base search / median OMPL base search: "
+          f"{med['ours_rrt_cpu_s'] / med['ompl_cpu_s']:.2f}")
+    if args.out is not None:
+        buf = io.StringIO()
+        w = csv.DictWriter(buf, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+        write_text_atomic(args.out, buf.getvalue())
+
+
+if __name__ == "__main__":
+    main()
