@@ -15,7 +15,8 @@ of a proposal distribution, with ``--val-draws`` draws per scene:
   the plain search's (``lambda0_*``): what the model is for.
 
 Every candidate is saved beside ``--out`` (``OUT-KIND.pt``); the one with the least median CPU
-time of the search is also saved to ``--out`` with its measurements, and the table of all candidates goes to ``--report`` (JSON).
+time of the search is also saved to ``--out`` with its measurements, and the table of all
+candidates goes to ``--report`` (JSON).
 
     python scripts/train_learned_sampler.py --dataset runs/sampler-data/dataset.npz \\
         --models flow,cvae --epochs 30 --out checkpoints/sampler_flow.pt \\
