@@ -18,6 +18,7 @@ takes effect when numba is first imported here; set ``NUMBA_CACHE_DIR`` yourself
 
 from __future__ import annotations
 
+import hashlib
 import math
 import os
 from pathlib import Path
@@ -38,6 +39,56 @@ def _set_cache_dir() -> None:
 
 
 _set_cache_dir()
+
+# Every module of compiled kernels (paths from the installed packages' root). numba checks a
+# cached function against its own module's source only: a kernel that calls one of another
+# module keeps the callee's old code, inlined, after that module changes. So the caches of all
+# of them are dropped together whenever any of their sources changes (:func:`refresh_caches`).
+_ROOT = Path(__file__).resolve().parents[2]
+KERNEL_SOURCES = tuple(_ROOT / f for f in (
+    "mcdpr_gym/model/kernels.py", "mcdpr_gym/model/statics_kernels.py",
+    "mcdpr_gym/envs/step_kernels.py", "mcdpr_gym/sim/force_kernels.py",
+    "planners/rrt_kernels.py"))
+STAMP = "mcdpr-kernel-sources.sha256"
+
+
+def _cache_folder(py_file: Path, cache_dir: str) -> Path:
+    """Where numba caches the functions of ``py_file`` (numba.core.caching's locators:
+    ``NUMBA_CACHE_DIR`` when set, else ``__pycache__`` beside the file)."""
+    if cache_dir:
+        sub = py_file.parent
+        return Path(cache_dir) / f"{sub.name}_{hashlib.sha1(str(sub).encode()).hexdigest()}"
+    return py_file.parent / "__pycache__"
+
+
+def refresh_caches(sources: tuple[Path, ...] = KERNEL_SOURCES) -> bool:
+    """Delete numba's cached kernels of every module in ``sources`` when the digest of their
+    sources differs from the one recorded at the last refresh (then record it); True when it
+    deleted. Runs at the import of this module, before any kernel is loaded. Best effort: a
+    folder that cannot be written is left as it is (numba cannot cache there either)."""
+    present = [f for f in sources if f.is_file()]
+    digest = hashlib.sha256(b"".join(f.read_bytes() for f in present)).hexdigest()
+    cache_dir = os.environ.get("NUMBA_CACHE_DIR", "")
+    stamp = _cache_folder(present[0], cache_dir) / STAMP
+    try:
+        if stamp.read_text() == digest:
+            return False
+    except OSError:
+        pass
+    try:
+        for f in present:
+            for old in _cache_folder(f, cache_dir).glob(f"{f.stem}.*.nb[ci]"):
+                old.unlink(missing_ok=True)
+        stamp.parent.mkdir(parents=True, exist_ok=True)
+        tmp = stamp.with_name(f"{STAMP}.{os.getpid()}.tmp")
+        tmp.write_text(digest)
+        os.replace(tmp, stamp)
+    except OSError:
+        return False
+    return True
+
+
+refresh_caches()
 
 import numba  # noqa: E402  (after the cache location is settled)
 import numpy as np  # noqa: E402

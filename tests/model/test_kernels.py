@@ -263,3 +263,36 @@ def test_compiled_plans_pass_the_recheck_and_equal_the_reference(tmp_path, monke
 @pytest.mark.slow
 def test_compiled_plans_pass_the_recheck_20_seeds(tmp_path, monkeypatch):
     _recheck_seeds(range(100, 120), tmp_path, monkeypatch, compare=False)
+
+
+def test_caches_of_all_kernel_modules_are_dropped_when_any_source_changes(tmp_path, monkeypatch):
+    """numba checks a cached kernel against its own module only; a caller would keep a changed
+    callee's old code. refresh_caches drops the caches of every kernel module together."""
+    from numba.core.caching import UserProvidedCacheLocator
+
+    a, b = tmp_path / "a_kernels.py", tmp_path / "b_kernels.py"
+    a.write_text("x = 1\n")
+    b.write_text("y = 1\n")
+    pyc = tmp_path / "__pycache__"
+    pyc.mkdir()
+
+    def cached() -> list[str]:
+        for name in ("a_kernels.f-3.py311.nbi", "a_kernels.f-3.py311.1.nbc",
+                     "b_kernels.g-9.py311.nbi", "other.h-1.py311.nbi"):
+            (pyc / name).write_text("")
+        return sorted(p.name for p in pyc.iterdir() if p.suffix in (".nbi", ".nbc"))
+
+    monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
+    cached()
+    assert K.refresh_caches((a, b))  # no stamp yet: dropped
+    assert sorted(p.name for p in pyc.glob("*.nb?")) == ["other.h-1.py311.nbi"]
+    cached()
+    assert not K.refresh_caches((a, b))  # unchanged sources: kept
+    assert len(list(pyc.glob("*.nb?"))) == 4
+    b.write_text("y = 2\n")  # a callee changes: the caller's cache goes too
+    assert K.refresh_caches((a, b))
+    assert sorted(p.name for p in pyc.glob("*.nb?")) == ["other.h-1.py311.nbi"]
+    # with NUMBA_CACHE_DIR, the folder is numba's own choice for the file
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "cache"))
+    want = tmp_path / "cache" / UserProvidedCacheLocator.get_suitable_cache_subpath(str(a))
+    assert K._cache_folder(a, str(tmp_path / "cache")) == want
