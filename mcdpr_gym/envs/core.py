@@ -26,13 +26,16 @@ N_BASES = 4
 ACTION_DIM = 2 * N_BASES + 3  # (speed, turn) per base, then the end-effector velocity
 # where a collision margin ends an episode, in the order it is tested
 COLLISIONS = ("base_separation", "base_obstacle", "cable_obstacle", "arena")
+# endings that are violations (every ending but success)
+VIOLATIONS = ("tipping", *COLLISIONS, "cable_length")
 REWARD_TERMS = ("progress", "margin", "gamma", "effort", "collision", "tipping", "success")
+SHAPED_TERMS = ("progress", "margin", "gamma")  # Φ-differences, the potentials of potentials()
 OBS_LIMIT = 1.0e3  # observation bounds (every value is clipped to ±this; metres, m/s, …)
 MARGIN_CUTOFF = 0.5  # cable–obstacle distances beyond L_c + this are lower bounds [m]
 
 
 def _default_weights() -> dict[str, float]:
-    return {"progress": 1.0, "margin": 0.5, "gamma": 0.05, "effort": 0.01,
+    return {"progress": 1.0, "margin": 0.5, "gamma": 1.0, "effort": 0.01,
             "collision": 10.0, "tipping": 10.0, "success": 10.0}
 
 
@@ -49,13 +52,15 @@ class EnvConfig:
     goal_tolerance: float = 0.3  # a base is at its goal within this distance [m] (r_gc)
     ee_goal_tolerance: float = 0.1  # the end-effector is at its goal within this [m]
     tip_angle_deg: float = 10.0  # PyBullet: a base tilted more than this has tipped [deg]
-    margin_band: float = 0.1  # the margin term penalises margins below this [m]
+    margin_band: float = 0.1  # the margin potential penalises margins below this [m]
+    gamma_ref: float = 1.0  # the gamma potential penalises γ_k + γ_s below this [-]
+    horizon: int = 3000  # goal-conditioned: a violation costs this many −1 steps [steps]
     n_near: int = 2  # nearest obstacles observed per base
     weights: dict[str, float] = field(default_factory=_default_weights)
 
     def __post_init__(self) -> None:
         for f in fields(self):
-            if f.name in ("weights", "n_near"):
+            if f.name in ("weights", "n_near", "horizon"):
                 continue
             v = getattr(self, f.name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v) \
@@ -66,8 +71,10 @@ class EnvConfig:
             raise ValueError(f"EnvConfig.physics_hz = {self.physics_hz!r}, control_dt = "
                              f"{self.control_dt!r}: expected physics_hz · control_dt to be a "
                              "positive integer (physics steps per env step)")
-        if isinstance(self.n_near, bool) or not isinstance(self.n_near, int) or self.n_near < 1:
-            raise ValueError(f"EnvConfig.n_near = {self.n_near!r}: expected an integer >= 1")
+        for name in ("n_near", "horizon"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise ValueError(f"EnvConfig.{name} = {v!r}: expected an integer >= 1")
         if not isinstance(self.weights, Mapping) or any(
                 isinstance(w, bool) or not isinstance(w, (int, float)) or not np.isfinite(w)
                 for w in self.weights.values()):
@@ -287,9 +294,30 @@ def is_success(achieved: np.ndarray, desired: np.ndarray, cfg: EnvConfig) -> np.
     return np.all(base < cfg.goal_tolerance, axis=-1) & (ee < cfg.ee_goal_tolerance)
 
 
-def goal_reward(achieved: np.ndarray, desired: np.ndarray, cfg: EnvConfig) -> np.ndarray:
-    """The goal-conditioned envs' sparse reward (float32): 0 where :func:`is_success`, else −1."""
-    return np.where(is_success(achieved, desired, cfg), 0.0, -1.0).astype(np.float32)
+def goal_reward(achieved: np.ndarray, desired: np.ndarray, cfg: EnvConfig,
+                info: Any = None) -> np.ndarray:
+    """The goal-conditioned envs' sparse reward (float32): 0 where :func:`is_success`, else −1;
+    −``cfg.horizon`` where ``info`` (a dict, or a sequence / array of dicts over the leading
+    axis, as HER passes them) says the step ended in a violation: ending early by a violation
+    costs more than the −1 steps of a whole episode of trying."""
+    r = np.where(is_success(achieved, desired, cfg), 0.0, -1.0)
+    bad = violation_of(info, r.shape)
+    return np.where(bad, -float(cfg.horizon), r).astype(np.float32)
+
+
+def violation_of(info: Any, shape: tuple[int, ...]) -> np.ndarray:
+    """Bool ``shape``: did ``info["termination"]`` (one dict, or dicts over the leading axis)
+    name a violation of :data:`VIOLATIONS`? False where there is no such info."""
+    if info is None:
+        return np.zeros(shape, dtype=bool)
+    if isinstance(info, Mapping):
+        end = info.get("termination", "")
+        if isinstance(end, np.ndarray):  # the vector env's info: one array of names
+            return np.broadcast_to(np.isin(end, VIOLATIONS), shape).copy()
+        return np.full(shape, end in VIOLATIONS, dtype=bool)
+    flat = [isinstance(d, Mapping) and d.get("termination", "") in VIOLATIONS
+            for d in np.asarray(info, dtype=object).reshape(-1)]
+    return np.asarray(flat, dtype=bool).reshape(shape)
 
 
 def ending(margin: Mapping[str, np.ndarray | float], tipped: np.ndarray, success: np.ndarray
@@ -304,23 +332,43 @@ def ending(margin: Mapping[str, np.ndarray | float], tipped: np.ndarray, success
     return np.where(tipped, "tipping", out)
 
 
-def reward_terms(progress: np.ndarray, margin: Mapping[str, np.ndarray | float], gamma: np.ndarray,
-                 action: np.ndarray, end: np.ndarray, cfg: EnvConfig) -> dict[str, np.ndarray]:
-    """The named reward terms, each ``(...)`` (the reward is ``Σ weights[k] · terms[k]``):
+def potentials(distance: np.ndarray | float, margin: Mapping[str, np.ndarray | float],
+               gamma: np.ndarray, cfg: EnvConfig) -> np.ndarray:
+    """The shaping potentials Φ of :data:`SHAPED_TERMS`, shape ``(..., 3)``, each ≤ 0:
 
-    * progress: decrease of :func:`goal_distance` in this step [m];
-    * margin: ``−Σ max(0, 1 − margin / margin_band)`` over the margins, in ``[−5, 0]`` once
-      clipped per constraint at −1;
-    * gamma: γ_k + γ_s; effort: ``−mean(a²)``;
-    * collision, tipping: −1 when the episode ends so; success: +1 when it ends so.
+    * progress: ``−goal_distance`` [m];
+    * margin: ``−Σ clip(1 − margin / margin_band, 0, 1)`` over the margins, in ``[−5, 0]``;
+    * gamma: ``min(γ_k + γ_s, gamma_ref) − gamma_ref``, in ``[−gamma_ref, 0]``.
     """
     m = np.stack([margin[k] for k in (*COLLISIONS, "cable_length")], axis=-1)
+    pen = np.clip(1.0 - m / cfg.margin_band, 0.0, 1.0).sum(axis=-1)
+    g = np.minimum(np.asarray(gamma).sum(axis=-1), cfg.gamma_ref) - cfg.gamma_ref
+    return np.stack(np.broadcast_arrays(-np.asarray(distance, dtype=float), -pen, g), axis=-1)
+
+
+def reward_terms(phi_prev: np.ndarray, phi: np.ndarray, phi_start: np.ndarray,
+                 action: np.ndarray, end: np.ndarray) -> dict[str, np.ndarray]:
+    """The named reward terms, each ``(...)`` (the reward is ``Σ weights[k] · terms[k]``):
+
+    * progress, margin, gamma: potential-based shaping (Ng et al. 1999, undiscounted)
+      ``Φ(s') − Φ(s)`` of :func:`potentials` (``phi_prev``, ``phi``: ``(..., 3)``), so an
+      episode's sum is ``Φ(s_T) − Φ(s_0)``; when the step ends in a violation the end state's
+      potential is the start's, ``Φ(s_T) := Φ(s_0)`` (``phi_start``), so a crash keeps none of
+      the shaping it collected (a sum of 0);
+    * effort: ``−mean(a²)``;
+    * collision: −1 when the episode ends in a collision or a cable length (eq. 2, 3, 5, 6,
+      arena); tipping: −1 when a base tips; success: +1 when it ends so.
+
+    No term pays for time alive: standing still earns 0 per step.
+    """
+    bad = np.isin(end, VIOLATIONS)[..., None]
+    delta = np.where(bad, phi_start, phi) - phi_prev
     return {
-        "progress": progress,
-        "margin": -np.clip(1.0 - m / cfg.margin_band, 0.0, 1.0).sum(axis=-1),
-        "gamma": gamma.sum(axis=-1),
+        "progress": delta[..., 0],
+        "margin": delta[..., 1],
+        "gamma": delta[..., 2],
         "effort": -np.mean(action**2, axis=-1),
-        "collision": -np.isin(end, COLLISIONS).astype(float),
+        "collision": -np.isin(end, (*COLLISIONS, "cable_length")).astype(float),
         "tipping": -(end == "tipping").astype(float),
         "success": (end == "success").astype(float),
     }

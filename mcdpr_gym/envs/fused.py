@@ -105,6 +105,7 @@ class FusedKinematic:
             r_m=float(robot.base_radius), L_m=float(limits.L_m), L_c=float(limits.L_c),
             l_min=float(limits.l_min), l_max=float(limits.l_max),
             cutoff=float(limits.L_c + core.MARGIN_CUTOFF), margin_band=float(cfg.margin_band),
+            gamma_ref=float(cfg.gamma_ref), horizon=float(cfg.horizon),
             goal_tol=float(cfg.goal_tolerance), ee_goal_tol=float(cfg.ee_goal_tolerance),
             n_near=int(cfg.n_near), goal_conditioned=bool(goal_conditioned))
         c = np.ascontiguousarray
@@ -121,6 +122,7 @@ class FusedKinematic:
             scenario=z(n, dtype=np.int64), bases=z((n, 4, 3)), base_speeds=z((n, 4, 2)),
             ee=z((n, 3)), ee_velocity=z((n, 3)), distance=z(n), tensions=z((n, 8)),
             gamma=z((n, 2)), wrench_ok=z(n, dtype=bool), margins=z((n, 5)),
+            potential=z((n, 3)), start_potential=z((n, 3)),
             terms=z((n, len(core.REWARD_TERMS))), reward=z(n), success=z(n, dtype=bool),
             end=z(n, dtype=np.int64), obs=z((n, dim), dtype=np.float32),
             achieved=z((n, 11), dtype=np.float32), desired=z((n, 11), dtype=np.float32))

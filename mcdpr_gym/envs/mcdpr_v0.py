@@ -81,8 +81,11 @@ class MCDPREnv(gym.Env):
 
     **Reward** ``Σ weights[k] · terms[k]`` over the terms of :data:`core.REWARD_TERMS`
     (progress, margin, gamma, effort, collision, tipping, success; see
-    :func:`core.reward_terms`), each in ``info["reward_terms"]``; the goal-conditioned variant's
-    reward is :meth:`compute_reward`: 0 on success, −1 otherwise.
+    :func:`core.reward_terms`), each in ``info["reward_terms"]``: progress, margin and gamma are
+    potential-based shaping ``Φ(s') − Φ(s)`` (:func:`core.potentials`; a violation's end state
+    gets the start's potentials), no term pays for time alive. The goal-conditioned variant's
+    reward is :meth:`compute_reward`: 0 on success, −1 otherwise, −``EnvConfig.horizon`` on a
+    violation. docs/env.md has a worked example.
 
     **Start.** ``reset(seed)`` draws a paper-style scenario from the env's generator;
     ``options={"scenario": Scenario | dict | path}`` or ``{"scenario_seed": int}`` picks one.
@@ -95,7 +98,8 @@ class MCDPREnv(gym.Env):
     **Expert.** ``expert="adaptive-rrt"`` (any planner name, or an object with ``reset``/``act``)
     plans at every reset; :meth:`expert_action` is its action for the current state.
 
-    **Version history.** v0: first release.
+    **Version history.** v0: first release; 2026-12-15, the reward without a survival bonus
+    (shaping, violation penalties; the id was kept, see docs/env.md).
     """
 
     # an instance attribute in gymnasium.Env (each env sets its own render_fps in __init__)
@@ -161,6 +165,8 @@ class MCDPREnv(gym.Env):
         self._margins = self._margins_of(self._state)
         self._distance = float(core.goal_distance(self._state["bases"][:, :2], self._state["ee"],
                                                   self._goals))
+        self._phi0 = self._phi = core.potentials(self._distance, self._margins,
+                                                 self._state["gamma"], self.config)
         if self._expert is not None:
             self._expert.reset(scn, preset, self.config, expert_seed, backend=self.backend)
         return self._observation(), self._info("", None)
@@ -185,13 +191,13 @@ class MCDPREnv(gym.Env):
         success = core.is_success(achieved, desired, self.config)
         end = str(core.ending(m, s["tipped"], success)[()])
         distance = float(core.goal_distance(s["bases"][:, :2], s["ee"], self._goals))
-        terms = core.reward_terms(np.array(self._distance - distance), m, s["gamma"], a,
-                                  np.array(end), self.config)
-        self._distance = distance
+        phi = core.potentials(distance, m, s["gamma"], self.config)
+        terms = core.reward_terms(self._phi, phi, self._phi0, a, np.array(end))
+        self._distance, self._phi = distance, phi
         self._ended = end != ""
         info = self._info(end, terms)
         if self.goal_conditioned:
-            reward = float(core.goal_reward(achieved, desired, self.config))
+            reward = float(core.goal_reward(achieved, desired, self.config, info))
         else:
             reward = float(core.total_reward(terms, self.config))
         if self.render_mode == "human":
@@ -392,6 +398,8 @@ class MCDPRGoalEnv(MCDPREnv):
     def compute_reward(self, achieved_goal: np.ndarray, desired_goal: np.ndarray,
                        info: Any) -> np.ndarray:
         """Sparse goal reward, vectorised over leading axes: 0 where every base is within
-        ``goal_tolerance`` of its goal and the cube within ``ee_goal_tolerance``, else −1.
-        Needs no ``info`` (HER relabels with empty ones)."""
-        return core.goal_reward(np.asarray(achieved_goal), np.asarray(desired_goal), self.config)
+        ``goal_tolerance`` of its goal and the cube within ``ee_goal_tolerance``, else −1;
+        −``EnvConfig.horizon`` where ``info`` (one dict, or dicts over the leading axis) names a
+        violation in ``"termination"``; without info (or empty ones) only the goals count."""
+        return core.goal_reward(np.asarray(achieved_goal), np.asarray(desired_goal), self.config,
+                                info)

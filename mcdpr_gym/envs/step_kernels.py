@@ -67,6 +67,8 @@ class Params(NamedTuple):
     l_max: float  # eq. 6 [m]
     cutoff: float  # eq. 5 exact below this distance [m] (L_c + core.MARGIN_CUTOFF)
     margin_band: float  # [m]
+    gamma_ref: float  # the gamma potential's reference [-]
+    horizon: float  # goal-conditioned: a violation's reward is −horizon
     goal_tol: float  # [m], compared in float32 as core.is_success
     ee_goal_tol: float  # [m]
     n_near: int  # nearest obstacles observed per base
@@ -110,6 +112,8 @@ class Batch(NamedTuple):
     gamma: np.ndarray  # (N, 2) γ_k, γ_s
     wrench_ok: np.ndarray  # (N,) bool: eq. 7
     margins: np.ndarray  # (N, 5) [m], columns M_*
+    potential: np.ndarray  # (N, 3) Φ of core.potentials: the last step's in, this step's out
+    start_potential: np.ndarray  # (N, 3) Φ at the episode's start
     terms: np.ndarray  # (N, 7) reward terms, core.REWARD_TERMS order
     reward: np.ndarray  # (N,)
     success: np.ndarray  # (N,) bool: core.is_success
@@ -332,20 +336,30 @@ def ending_code(margins, tipped, success):
 
 
 @_jit
-def reward_terms_into(progress, margins, gamma, a, end, band, terms):
-    """core.reward_terms into ``terms (7,)``: progress [m]; margin ``−Σ clip(1 − m / band, 0,
-    1)``; γ_k + γ_s; effort ``−mean(a²)``; collision, tipping (−1) and success (+1) by ``end``."""
+def potentials_into(distance, margins, gamma, band, gamma_ref, phi):
+    """core.potentials into ``phi (3,)``: ``Φ_progress = −distance``, ``Φ_margin = −Σ clip(1 −
+    m / band, 0, 1)``, ``Φ_gamma = min(γ_k + γ_s, γ_ref) − γ_ref``."""
     pen = 0.0
     for c in range(5):
         pen += min(max(1.0 - margins[c] / band, 0.0), 1.0)
+    phi[0] = -distance
+    phi[1] = -pen
+    phi[2] = min(gamma[0] + gamma[1], gamma_ref) - gamma_ref
+
+
+@_jit
+def reward_terms_into(phi_prev, phi, phi_start, a, end, terms):
+    """core.reward_terms into ``terms (7,)``: the shaping ``Φ(s') − Φ(s)`` of progress, margin,
+    gamma (``Φ(s') := Φ(s_0)`` when ``end`` is a violation); effort ``−mean(a²)``; collision
+    (incl. cable length), tipping (−1) and success (+1) by ``end``."""
+    violation = END_TIPPING <= end <= END_CABLE_LENGTH
+    for k in range(3):
+        terms[k] = (phi_start[k] if violation else phi[k]) - phi_prev[k]
     effort = 0.0
     for k in range(a.shape[0]):
         effort += a[k] * a[k]
-    terms[0] = progress
-    terms[1] = -pen
-    terms[2] = gamma[0] + gamma[1]
     terms[3] = -effort / a.shape[0]
-    terms[4] = -1.0 if END_COLLISION_0 <= end < END_CABLE_LENGTH else 0.0
+    terms[4] = -1.0 if END_COLLISION_0 <= end <= END_CABLE_LENGTH else 0.0
     terms[5] = -1.0 if end == END_TIPPING else 0.0
     terms[6] = 1.0 if end == END_SUCCESS else 0.0
 
@@ -418,6 +432,7 @@ class Workspace(NamedTuple):
     k: np.ndarray  # (4,) int64 vertex counts
     near: np.ndarray  # (4, n_near, 3)
     clear: np.ndarray  # (Q,)
+    phi: np.ndarray  # (3,) potentials of the new state
 
 
 @_jit
@@ -426,7 +441,7 @@ def workspace(n_near, q_n):
     return Workspace(np.empty((8, 3)), np.empty((8, 3)), np.empty((8, 3)), np.empty(8),
                      np.empty((4, 3)), np.empty((4, 3, 2)), np.empty((4, MAX_VERTS, 2)),
                      np.empty(4, dtype=np.int64), np.empty((4, n_near, 3)),
-                     np.empty(max(q_n, 1)))
+                     np.empty(max(q_n, 1)), np.empty(3))
 
 
 @_jit
@@ -478,14 +493,21 @@ def env_step(i, p, ra, pool, b, limit, hold, w):
     end = END_NONE if restart else ending_code(b.margins[i], not ok, success)
     b.end[i] = end
     distance = goal_distance(bases, ee, gb, ge)
-    progress = 0.0 if restart else b.distance[i] - distance
     b.distance[i] = distance
-    reward_terms_into(progress, b.margins[i], b.gamma[i], b.actions[i], end, p.margin_band,
+    potentials_into(distance, b.margins[i], b.gamma[i], p.margin_band, p.gamma_ref, w.phi)
+    if restart:
+        b.potential[i] = w.phi
+        b.start_potential[i] = w.phi
+    reward_terms_into(b.potential[i], w.phi, b.start_potential[i], b.actions[i], end,
                       b.terms[i])
+    b.potential[i] = w.phi
     if restart:
         b.reward[i] = 0.0
     elif p.goal_conditioned:
-        b.reward[i] = 0.0 if success else -1.0
+        if END_TIPPING <= end <= END_CABLE_LENGTH:
+            b.reward[i] = -p.horizon
+        else:
+            b.reward[i] = 0.0 if success else -1.0
     else:
         b.reward[i] = weighted_sum(b.terms[i], ra.weights)
     nearest_obstacles_into(bases, obstacles, p.r_m, w.near, w.clear)

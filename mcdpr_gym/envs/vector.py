@@ -139,6 +139,7 @@ class MCDPRVectorEnv(VectorEnv):
             return self._fused_observation(), {"is_success": np.zeros(self.num_envs, dtype=bool)}
         self._evaluate()
         self._distance = self._goal_distance()
+        self._phi0 = self._phi = self._potentials()
         obs = self._observation()
         return obs, {"is_success": np.zeros(self.num_envs, dtype=bool)}
 
@@ -155,6 +156,9 @@ class MCDPRVectorEnv(VectorEnv):
         else:
             self._evaluate()
             self._distance = np.where(mask, self._goal_distance(), self._distance)
+            phi = self._potentials()
+            self._phi = np.where(mask[:, None], phi, self._phi)
+            self._phi0 = np.where(mask[:, None], phi, self._phi0)
             obs = self._observation()
         return obs, {"is_success": np.zeros(self.num_envs, dtype=bool)}
 
@@ -175,13 +179,14 @@ class MCDPRVectorEnv(VectorEnv):
         success = core.is_success(achieved, desired, self.config)
         end = core.ending(self._margins, self._state["tipped"], success)
         end[restart] = ""
-        distance = self._goal_distance()
-        progress = np.where(restart, 0.0, self._distance - distance)
-        self._distance = distance
-        terms = core.reward_terms(progress, self._margins, self._state["gamma"], a, end,
-                                  self.config)
+        self._distance = self._goal_distance()
+        phi = self._potentials()
+        self._phi0 = np.where(restart[:, None], phi, self._phi0)
+        phi_prev = np.where(restart[:, None], phi, self._phi)
+        terms = core.reward_terms(phi_prev, phi, self._phi0, a, end)
+        self._phi = phi
         if self.goal_conditioned:
-            reward = self.compute_reward(achieved, desired, None)
+            reward = self.compute_reward(achieved, desired, {"termination": end})
         else:
             reward = core.total_reward(terms, self.config).astype(np.float32)
         reward = np.where(restart, 0.0, reward).astype(np.float32)
@@ -220,8 +225,10 @@ class MCDPRVectorEnv(VectorEnv):
 
     def compute_reward(self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any
                        ) -> np.ndarray:
-        """0 where the goals are reached, −1 elsewhere (as the single env)."""
-        return core.goal_reward(np.asarray(achieved_goal), np.asarray(desired_goal), self.config)
+        """0 where the goals are reached, −1 elsewhere, −``EnvConfig.horizon`` where ``info``
+        names a violation (as the single env)."""
+        return core.goal_reward(np.asarray(achieved_goal), np.asarray(desired_goal), self.config,
+                                info)
 
     def render(self) -> tuple[np.ndarray, ...] | None:
         """A top view of each env, as Gymnasium's vector envs return their frames."""
@@ -258,6 +265,10 @@ class MCDPRVectorEnv(VectorEnv):
     def _goal_distance(self) -> np.ndarray:
         s = self._state
         return core.goal_distance(s["bases"][..., :2], s["ee"], self._goals)
+
+    def _potentials(self) -> np.ndarray:
+        return core.potentials(self._goal_distance(), self._margins, self._state["gamma"],
+                               self.config)
 
     def _goal_vectors(self) -> tuple[np.ndarray, np.ndarray]:
         return core.goal_vectors(self._state, self._goals)
