@@ -11,6 +11,8 @@ Scenarios are the paper scenarios of seeds ``first_seed …`` (default 100000: d
 training use other seeds and generator-drawn scenarios). Per episode: outcome, collision, tipping,
 the bases' travelled path length [m], time to goal [s] (successes), average γ = γ_k + γ_s over the
 steps, and wall-clock compute [s] (planning plus every action's inference, not the simulation).
+Per agent (``table.md``, ``summary.csv``): the rates, success with its 95 % Wilson interval
+(:func:`wilson_interval`), and the means.
 
 Episodes run on the execution layer (:mod:`mcdpr_gym.execution`), one task per (agent, seed);
 ``DIR/episodes.jsonl`` records each finished episode, so the same command run again resumes. An
@@ -207,16 +209,39 @@ def _mean(values: Sequence[float]) -> float:
     return float(np.mean(vals)) if vals else math.nan
 
 
+Z_95 = 1.959963984540054  # the standard normal's 97.5 % quantile
+
+
+def wilson_interval(k: int, n: int, z: float = Z_95) -> tuple[float, float]:
+    """The Wilson score interval of a binomial proportion, ``k`` successes of ``n`` (95 % by
+    default), as fractions in [0, 1]:
+
+        (p + z²/2n ± z·√(p(1 − p)/n + z²/4n²)) / (1 + z²/n),  p = k / n
+
+    ``(nan, nan)`` for ``n = 0``; ``ValueError`` unless ``0 ≤ k ≤ n``."""
+    if n < 0 or k < 0 or k > n:
+        raise ValueError(f"wilson_interval: expected 0 <= k <= n, got k = {k}, n = {n}")
+    if n == 0:
+        return math.nan, math.nan
+    p, z2 = k / n, z * z
+    centre = (p + z2 / (2 * n)) / (1 + z2 / n)
+    half = z / (1 + z2 / n) * math.sqrt(p * (1 - p) / n + z2 / (4 * n * n))
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
 def summary(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
-    """Per agent: episodes, success / collision / tipping rates [%], mean path length [m] and
-    time to goal [s] over successes, mean γ, mean compute per episode [s]."""
+    """Per agent: episodes, success / collision / tipping rates [%] (success with its 95 %
+    Wilson interval), mean path length [m] and time to goal [s] over successes, mean γ, mean
+    compute per episode [s]."""
     out = []
     for name in dict.fromkeys(r["agent"] for r in rows):
         mine = [r for r in rows if r["agent"] == name]
         ok = [r for r in mine if r["success"]]
         n = len(mine)
+        lo, hi = wilson_interval(len(ok), n)
         out.append({"agent": name, "episodes": n,
                     "success_pct": 100.0 * len(ok) / n,
+                    "success_lo_pct": 100.0 * lo, "success_hi_pct": 100.0 * hi,
                     "collision_pct": 100.0 * sum(r["collision"] for r in mine) / n,
                     "tipping_pct": 100.0 * sum(r["tipping"] for r in mine) / n,
                     "path_length_m": _mean([r["path_length_m"] for r in ok]),
@@ -231,19 +256,31 @@ def _fmt(v: float, spec: str) -> str:
 
 
 def table_markdown(summ: Sequence[dict[str, Any]], footer: str = "") -> str:
-    lines = ["| Agent | Episodes | Success [%] | Collisions [%] | Tipping [%] | Path length [m] "
-             "| Time to goal [s] | Average γ | Compute per episode [s] |",
+    lines = ["| Agent | Episodes | Success [%] (95 % CI) | Collisions [%] | Tipping [%] "
+             "| Path length [m] | Time to goal [s] | Average γ | Compute per episode [s] |",
              "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for s in summ:
         lines.append(f"| {s['agent']} | {s['episodes']} | {s['success_pct']:.0f} "
+                     f"[{s['success_lo_pct']:.0f}, {s['success_hi_pct']:.0f}] "
                      f"| {s['collision_pct']:.0f} | {s['tipping_pct']:.0f} "
                      f"| {_fmt(s['path_length_m'], '.2f')} | {_fmt(s['time_to_goal_s'], '.1f')} "
                      f"| {_fmt(s['gamma_avg'], '.3f')} | {_fmt(s['compute_s'], '.3f')} |")
     lines.append("")
-    lines.append("Path length and time to goal over successful episodes; γ and compute over all.")
+    lines.append("Success with its 95 % Wilson score interval; path length and time to goal "
+                 "over successful episodes; γ and compute over all.")
     if footer:
         lines += ["", footer]
     return "\n".join(lines) + "\n"
+
+
+def summary_csv(summ: Sequence[dict[str, Any]]) -> str:
+    """:func:`summary`'s rows as CSV (one per agent, success's interval bounds included)."""
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=list(summ[0]) if summ else ["agent"],
+                       lineterminator="\n")
+    w.writeheader()
+    w.writerows(summ)
+    return buf.getvalue()
 
 
 def rows_csv(rows: Sequence[dict[str, Any]]) -> str:

@@ -139,9 +139,10 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
     table = bm.table_markdown(summ, footer)
     write_text_atomic(Path(out) / "episodes.csv", bm.rows_csv(rows))
     write_text_atomic(Path(out) / "table.md", table)
+    write_text_atomic(Path(out) / "summary.csv", bm.summary_csv(summ))
     figures = bm.plot(rows, summ, Path(out))
     print(table, end="")
-    print(f"\nwrote {out / 'table.md'}, {out / 'episodes.csv'}, " +
+    print(f"\nwrote {out / 'table.md'}, {out / 'summary.csv'}, {out / 'episodes.csv'}, " +
           ", ".join(str(p) for p in figures))
     return 0
 
