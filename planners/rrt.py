@@ -21,6 +21,7 @@ from mcdpr_gym.config import Preset
 from mcdpr_gym.model import kernels
 from planners import rrt_kernels
 from planners.samplers import Sampler, SamplingContext
+from planners.smoothing import move_headings
 from planners.validity import Checker
 
 SNAP = rrt_kernels.SNAP  # a base within SNAP·η of its goal moves onto it [-]
@@ -168,8 +169,7 @@ class BaseRRT:
         moving = n > 1e-12
         direction = np.where(moving[:, None], d / np.where(moving, n, 1.0)[:, None],
                              tree.direction[parent])
-        heading = np.where(moving, np.arctan2(d[:, 1], d[:, 0]), tree.heading[parent])
-        return direction, heading
+        return direction, move_headings(d, tree.heading[parent])
 
     def _edge_violations(self, tree: Tree, parent: int, M1: np.ndarray) -> np.ndarray:
         """Per-base violation flags of the move ``parent → M1`` (eq. 2–4, arena)."""

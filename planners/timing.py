@@ -50,6 +50,7 @@ from mcdpr_gym.model import kernels
 from planners.smoothing import (
     PathSpline,
     Trajectory,
+    drive_wheel_speeds,
     fit_base_path,
     fit_ee_path,
     sample_times,
@@ -192,9 +193,8 @@ class MotionPath:
         dp, ddp, dth = st["dp"], st["ddp"], st["dth"]
         fwd = c * dp[..., 0] + s * dp[..., 1]
         dfwd = dth * (-s * dp[..., 0] + c * dp[..., 1]) + c * ddp[..., 0] + s * ddp[..., 1]
-        half, r = 0.5 * self.track, self.robot.wheel_radius
-        w1 = np.stack([fwd - half * dth, fwd + half * dth], axis=-1) / r
-        w2 = np.stack([dfwd - half * st["ddth"], dfwd + half * st["ddth"]], axis=-1) / r
+        w1 = drive_wheel_speeds(fwd, dth, self.track, self.robot.wheel_radius)
+        w2 = drive_wheel_speeds(dfwd, st["ddth"], self.track, self.robot.wheel_radius)
         return w1.reshape(len(fwd), -1), w2.reshape(len(fwd), -1)
 
     def __call__(self, u: np.ndarray | float, order: int = 0) -> np.ndarray:
