@@ -10,7 +10,7 @@ angles in radians. Base j of a formation sits at angle ``225° + 90° j`` around
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -206,8 +206,38 @@ def _place_obstacles(rng: np.random.Generator, preset: Preset, start_c: np.ndarr
     return placed
 
 
+@dataclass(frozen=True)
+class Difficulty:
+    """One graded task: how many obstacles (the target included) and how far the start
+    formation's centre lies from the target [m] (``None``: the paper placement, the start near
+    the arena's left end)."""
+
+    n_obstacles: int | None  # None: the preset's SceneConfig.n_obstacles
+    distance: tuple[float, float] | None
+
+
+# difficulty level -> its scene; the last level is the paper task (the default everywhere)
+DIFFICULTIES: tuple[Difficulty, ...] = (
+    Difficulty(n_obstacles=1, distance=(0.5, 1.0)),  # the target only, the goal next door
+    Difficulty(n_obstacles=1, distance=(2.5, 4.0)),  # the target only, a few metres
+    Difficulty(n_obstacles=5, distance=None),  # half the obstacles, the paper distance
+    Difficulty(n_obstacles=None, distance=None),  # the paper task: the preset's scene
+)
+MAX_DIFFICULTY = len(DIFFICULTIES) - 1
+
+
+def check_difficulty(value: Any, name: str = "difficulty") -> int:
+    """``value`` as a difficulty level in ``0 … MAX_DIFFICULTY``; ``ValueError`` naming
+    ``name`` otherwise."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) \
+            or not 0 <= value <= MAX_DIFFICULTY:
+        raise ValueError(f"{name} = {value!r}: expected an integer in 0 … {MAX_DIFFICULTY} "
+                         f"(0 the easiest, {MAX_DIFFICULTY} the paper task)")
+    return int(value)
+
+
 def generate_scenario(rng: np.random.Generator, preset: Preset | str = "paper",
-                      max_tries: int = 200) -> Scenario:
+                      max_tries: int = 200, difficulty: int | None = None) -> Scenario:
     """A random paper-style scenario (docs/model.md, *Scene of the paper preset*), valid by
     :func:`scenario_problems`.
 
@@ -217,8 +247,15 @@ def generate_scenario(rng: np.random.Generator, preset: Preset | str = "paper",
     line from start to target, so that straight paths are usually blocked. Bases start facing
     their goals; the end-effector starts above the start formation's centre and ends
     ``ee_goal_clearance`` above the target obstacle's top.
+
+    ``difficulty`` (a level of :data:`DIFFICULTIES`; ``None``: the preset's scene, the paper
+    task) sets the obstacle count and, for the easy levels, the start centre at a distance
+    drawn from the level's range straight left of the target.
     """
     preset = get_preset(preset) if isinstance(preset, str) else preset
+    level = None if difficulty is None else DIFFICULTIES[check_difficulty(difficulty)]
+    if level is not None and level.n_obstacles is not None:
+        preset = replace(preset, scene=replace(preset.scene, n_obstacles=level.n_obstacles))
     sc = preset.scene
     xmin, ymin, xmax, ymax = sc.arena
     height = ymax - ymin
@@ -227,6 +264,8 @@ def generate_scenario(rng: np.random.Generator, preset: Preset | str = "paper",
                             ymin + height * rng.uniform(0.35, 0.65)])
         target_c = np.array([xmax - rng.uniform(1.2, 1.8),
                              ymin + height * rng.uniform(0.35, 0.65)])
+        if level is not None and level.distance is not None:
+            start_c = target_c - [rng.uniform(*level.distance), 0.0]
         start = formation(start_c, sc.start_side)
         goal = formation(target_c, sc.goal_side)
         clear = preset.robot.base_radius + sc.obstacle_radius + 0.3
@@ -250,11 +289,13 @@ def generate_scenario(rng: np.random.Generator, preset: Preset | str = "paper",
     raise RuntimeError(f"no valid scenario after {max_tries} tries; check SceneConfig")
 
 
-def scenario_from_seed(seed: int, preset: Preset | str = "paper") -> Scenario:
-    """The paper-style scenario of integer ``seed`` (same seed, same scenario)."""
+def scenario_from_seed(seed: int, preset: Preset | str = "paper",
+                       difficulty: int | None = None) -> Scenario:
+    """The paper-style scenario of integer ``seed`` (same seed, same scenario), at
+    ``difficulty`` (:func:`generate_scenario`)."""
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ValueError(f"seed = {seed!r}: expected a non-negative integer")
-    scn = generate_scenario(np.random.default_rng(int(seed)), preset)
+    scn = generate_scenario(np.random.default_rng(int(seed)), preset, difficulty=difficulty)
     return Scenario(**{**scn.__dict__, "seed": int(seed)})
 
 

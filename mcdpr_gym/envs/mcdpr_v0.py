@@ -16,7 +16,9 @@ from mcdpr_gym.envs.experts import Expert, make_expert
 from mcdpr_gym.envs.render import topview
 from mcdpr_gym.model import kernels
 from mcdpr_gym.scenario import (
+    MAX_DIFFICULTY,
     Scenario,
+    check_difficulty,
     generate_scenario,
     load_scenario,
     scenario_from_seed,
@@ -89,6 +91,10 @@ class MCDPREnv(gym.Env):
 
     **Start.** ``reset(seed)`` draws a paper-style scenario from the env's generator;
     ``options={"scenario": Scenario | dict | path}`` or ``{"scenario_seed": int}`` picks one.
+    **Difficulty** (``difficulty=`` or ``options={"difficulty": k}``, kept for later resets;
+    :meth:`set_difficulty`): the graded tasks of :data:`mcdpr_gym.scenario.DIFFICULTIES`, 0 (the
+    target obstacle only, the goal formation 0.5–1 m away) … 3 (the paper task, the default) for
+    the drawn and the ``scenario_seed`` scenarios.
 
     **Episode end.** ``terminated`` on success, a collision (eq. 2, 3, 5, arena), a cable length
     outside ``[l_min, l_max]`` (eq. 6) or tipping; ``info["termination"]`` names which (or "").
@@ -112,7 +118,7 @@ class MCDPREnv(gym.Env):
                  render_mode: str | None = None,
                  scenario: Any = None, expert: str | Expert | None = None,
                  expert_options: dict[str, Any] | None = None, width: int = 320,
-                 height: int = 240) -> None:
+                 height: int = 240, difficulty: int = MAX_DIFFICULTY) -> None:
         self._init_kwargs = {k: v for k, v in locals().items()
                              if k not in ("self", "__class__")}
         if backend not in BACKENDS:
@@ -121,6 +127,7 @@ class MCDPREnv(gym.Env):
             raise ValueError(f"render_mode = {render_mode!r}: expected None or one of "
                              f"{', '.join(self.metadata['render_modes'])}")
         self.backend, self.render_mode = backend, render_mode
+        self.difficulty = check_difficulty(difficulty)
         self.preset = get_preset(preset) if isinstance(preset, str) else preset
         self.config = core.as_env_config(config)
         self.width, self.height = int(width), int(height)
@@ -247,6 +254,11 @@ class MCDPREnv(gym.Env):
             plt.close(self._figure)
             self._figure = None
 
+    def set_difficulty(self, difficulty: int) -> None:
+        """The difficulty level of the scenarios drawn from the next reset on (what a
+        curriculum calls through ``env_method``); ``ValueError`` unless in 0 … 3."""
+        self.difficulty = check_difficulty(difficulty)
+
     # -- the expert -------------------------------------------------------------------------
     def expert_action(self) -> np.ndarray:
         """The expert's action (float32, in the action space) for the current state."""
@@ -277,19 +289,25 @@ class MCDPREnv(gym.Env):
     def _pick_scenario(self, options: dict[str, Any]) -> Scenario:
         if not isinstance(options, dict):
             raise ValueError(f"options: expected a dict, got {type(options).__name__}")
-        unknown = set(options) - {"scenario", "scenario_seed"}
+        unknown = set(options) - {"scenario", "scenario_seed", "difficulty"}
         if unknown:
             raise ValueError(f"options: unknown keys {sorted(map(str, unknown))}; expected "
-                             "'scenario' or 'scenario_seed'")
+                             "'scenario', 'scenario_seed' or 'difficulty'")
+        if "difficulty" in options:
+            self.difficulty = check_difficulty(options["difficulty"], "options['difficulty']")
         if "scenario" in options and "scenario_seed" in options:
             raise ValueError("options: give 'scenario' or 'scenario_seed', not both")
         if "scenario" in options:
             return _scenario_option(options["scenario"])
         if "scenario_seed" in options:
-            return scenario_from_seed(options["scenario_seed"], self.preset)
+            return scenario_from_seed(options["scenario_seed"], self.preset, self._level())
         if self._fixed_scenario is not None:
             return self._fixed_scenario
-        return generate_scenario(self.np_random, self.preset)
+        return generate_scenario(self.np_random, self.preset, difficulty=self._level())
+
+    def _level(self) -> int | None:
+        """The difficulty for generation; None at the paper level (the preset's own scene)."""
+        return None if self.difficulty == MAX_DIFFICULTY else self.difficulty
 
     def _place(self, scn: Scenario, preset: Preset) -> None:
         if self._use_fused:

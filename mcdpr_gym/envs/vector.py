@@ -7,7 +7,10 @@ Made by ``gymnasium.make_vec("mcdpr_gym/MCDPRKinematic-v0", num_envs=N)`` (or th
 id). Autoreset follows Gymnasium's NEXT_STEP mode: the step after an episode ends resets that env
 (its action is ignored, reward 0, not terminated). Episodes draw their scenario from a pool of
 ``pool_size`` paper-style scenarios generated from the seed at the first ``reset`` (a new
-scenario costs milliseconds; thousands of envs reset every step).
+scenario costs milliseconds; thousands of envs reset every step), at ``difficulty`` (0 … 3,
+:data:`mcdpr_gym.scenario.DIFFICULTIES`; the paper task by default): ``difficulty=`` or
+``reset(options={"difficulty": k})`` draw a new pool, :meth:`MCDPRVectorEnv.set_difficulty`
+appends one that only the next episodes draw from (a curriculum's step).
 """
 
 from __future__ import annotations
@@ -24,7 +27,7 @@ from mcdpr_gym.envs.backends import KinematicRobot
 from mcdpr_gym.envs.mcdpr_v0 import scenario_goals
 from mcdpr_gym.envs.render import topview
 from mcdpr_gym.model import kernels
-from mcdpr_gym.scenario import Scenario, generate_scenario
+from mcdpr_gym.scenario import MAX_DIFFICULTY, Scenario, check_difficulty, generate_scenario
 
 
 def _pool_arrays(scenarios: list[Scenario]) -> dict[str, np.ndarray]:
@@ -70,7 +73,8 @@ class MCDPRVectorEnv(VectorEnv):
                  config: core.EnvConfig | dict[str, Any] | None = None,
                  goal_conditioned: bool = False, max_episode_steps: int = MAX_EPISODE_STEPS,
                  pool_size: int = 64, render_mode: str | None = None, width: int = 320,
-                 height: int = 240, threads: int | None = None) -> None:
+                 height: int = 240, threads: int | None = None,
+                 difficulty: int = MAX_DIFFICULTY) -> None:
         if backend != "kinematic":
             raise ValueError(f"backend = {backend!r}: the native vector env is kinematic only; "
                              "use gymnasium.make_vec(..., vectorization_mode='async') for PyBullet")
@@ -81,6 +85,7 @@ class MCDPRVectorEnv(VectorEnv):
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode = {render_mode!r}: expected None or 'rgb_array'")
         self.num_envs, self.render_mode = int(num_envs), render_mode
+        self.difficulty = check_difficulty(difficulty)
         self.preset = get_preset(preset) if isinstance(preset, str) else preset
         self.config = core.as_env_config(config)
         self.goal_conditioned = bool(goal_conditioned)
@@ -103,6 +108,7 @@ class MCDPRVectorEnv(VectorEnv):
             self.threads = 1
         self._pool: dict[str, np.ndarray] | None = None
         self.scenarios: list[Scenario] = []  # the pool, drawn at the first reset
+        self._draw_from = 0  # restarts draw from scenarios[_draw_from:] (the current level's)
 
     def scenario_of(self, i: int) -> Scenario:
         """The scenario env ``i`` is running now."""
@@ -116,19 +122,21 @@ class MCDPRVectorEnv(VectorEnv):
         pool; the others keep their state and observation."""
         options = dict(options or {})
         mask = _reset_mask(options.pop("reset_mask", None), self.num_envs)
+        level = self.difficulty
+        if "difficulty" in options:
+            level = check_difficulty(options.pop("difficulty"), "options['difficulty']")
         if options:
-            raise ValueError(f"options: the vector env takes only 'reset_mask', got "
-                             f"{sorted(map(str, options))}")
+            raise ValueError(f"options: the vector env takes only 'reset_mask' and "
+                             f"'difficulty', got {sorted(map(str, options))}")
+        changed, self.difficulty = level != self.difficulty, level
         if mask is not None:
+            if changed:
+                self._extend_pool()
             return self._partial_reset(mask)
         super().reset(seed=seed)
-        if self._pool is None or seed is not None:
-            self.scenarios = [generate_scenario(self.np_random, self.preset)
-                              for _ in range(self.pool_size)]
-            self._pool = _pool_arrays(self.scenarios)
-            if self._fused is not None:
-                self._fused.set_pool(fused.pool_of(
-                    self.scenarios, [scenario_goals(s) for s in self.scenarios]))
+        if self._pool is None or seed is not None or changed:
+            self.scenarios, self._draw_from = [], 0
+            self._extend_pool()
         self._scn = np.zeros(self.num_envs, dtype=np.int64)
         self._steps = np.zeros(self.num_envs, dtype=int)
         self._prev_done = np.zeros(self.num_envs, dtype=bool)
@@ -142,6 +150,27 @@ class MCDPRVectorEnv(VectorEnv):
         self._phi0 = self._phi = self._potentials()
         obs = self._observation()
         return obs, {"is_success": np.zeros(self.num_envs, dtype=bool)}
+
+    def set_difficulty(self, difficulty: int) -> None:
+        """Draw the scenarios of the envs' next episodes at ``difficulty`` (0 … 3): a new pool
+        of ``pool_size`` is appended, the running episodes keep theirs (what a curriculum
+        calls); ``ValueError`` for another value."""
+        level = check_difficulty(difficulty)
+        if level != self.difficulty:
+            self.difficulty = level
+            if self._pool is not None:
+                self._extend_pool()
+
+    def _extend_pool(self) -> None:
+        """Append ``pool_size`` scenarios of the current level; restarts draw from them."""
+        level = None if self.difficulty == MAX_DIFFICULTY else self.difficulty
+        self._draw_from = len(self.scenarios)
+        self.scenarios += [generate_scenario(self.np_random, self.preset, difficulty=level)
+                           for _ in range(self.pool_size)]
+        self._pool = _pool_arrays(self.scenarios)
+        if self._fused is not None:
+            self._fused.set_pool(fused.pool_of(
+                self.scenarios, [scenario_goals(s) for s in self.scenarios]))
 
     def _partial_reset(self, mask: np.ndarray) -> tuple[Any, dict[str, Any]]:
         if self._pool is None:
@@ -247,7 +276,8 @@ class MCDPRVectorEnv(VectorEnv):
         if p is None:
             raise RuntimeError("no scenario pool yet: call env.reset() first")
         idx = np.flatnonzero(mask)
-        self._scn[idx] = self.np_random.integers(self.pool_size, size=len(idx))
+        self._scn[idx] = self.np_random.integers(self._draw_from, len(self.scenarios),
+                                                 size=len(idx))
         if self._fused is not None:
             self._fused.batch.scenario[idx] = self._scn[idx]
             return
