@@ -83,7 +83,8 @@ def cmd_train(args: argparse.Namespace) -> int:
                           checkpoint_freq=args.checkpoint_freq,
                           max_episode_steps=args.max_episode_steps, runs_dir=args.runs_dir,
                           progress_bar=not args.quiet, init=args.init, overrides=overrides,
-                          num_envs=args.num_envs)
+                          num_envs=args.num_envs, difficulty=args.difficulty,
+                          curriculum=args.curriculum)
     out = train(cfg)
     print(f"mcdpr train: {args.algo} on {args.env} for {args.steps} steps; run folder {out}")
     print(f"  model {out / 'model.zip'}; TensorBoard: tensorboard --logdir {out / 'tb'}")
@@ -196,6 +197,14 @@ def add_commands(sub: Any) -> None:
                    help="envs stepped together: for the kinematic envs one native vector env "
                    "(compiled, no subprocesses; agents/sb3_vec.py), for the others SB3's "
                    "DummyVecEnv (default: the YAML's n_envs in a DummyVecEnv)")
+    p.add_argument("--difficulty", type=int, default=None, metavar="K",
+                   help="graded task 0 (the target only, the goal 0.5-1 m away) ... 3 (the "
+                   "paper task, the default; 0 with --curriculum): mcdpr_gym.scenario."
+                   "DIFFICULTIES")
+    p.add_argument("--curriculum", type=float, default=None, metavar="RATE",
+                   help="start at --difficulty (default 0) and raise the level by one whenever "
+                   "the success rate of the last 20 training episodes reaches RATE (0 < RATE "
+                   "<= 1, e.g. 0.8)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_train)
 

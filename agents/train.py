@@ -12,15 +12,25 @@ vector env (the kinematic ids) one :class:`mcdpr_gym.envs.vector.MCDPRVectorEnv`
 ``VecEnv`` interface (:mod:`agents.sb3_vec`: one compiled call per step, no process or Python
 object per env), for the others SB3's ``DummyVecEnv`` of N envs. Without it, the YAML's
 ``n_envs`` envs run in a ``DummyVecEnv`` as before.
+
+``difficulty`` (``--difficulty K``) trains on the graded tasks of
+:data:`mcdpr_gym.scenario.DIFFICULTIES` (0 the easiest … 3 the paper task, the default);
+``curriculum`` (``--curriculum RATE``) starts there (level 0 unless ``--difficulty`` says
+otherwise) and raises the level of the training and evaluation envs by one whenever the success
+rate of the last ``curriculum_window`` finished training episodes reaches RATE
+(:class:`Curriculum`; the level is logged as ``curriculum/difficulty``).
 """
 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from collections import deque
+from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 from typing import Any
+
+from mcdpr_gym.scenario import MAX_DIFFICULTY, check_difficulty
 
 ALGOS = ("ppo", "sac", "her")
 
@@ -54,8 +64,29 @@ class TrainConfig:
     init: str | None = None  # an SB3 zip (e.g. behaviour cloning) to start from
     overrides: dict[str, Any] | None = None  # hyperparameters replacing the YAML's (n_envs too)
     num_envs: int | None = None  # envs stepped together (native vector env where there is one)
+    difficulty: int | None = None  # graded task 0 … 3 (None: 3, the paper task; 0 with curriculum)
+    curriculum: float | None = None  # raise the level at this recent success rate (None: off)
+    curriculum_window: int = 20  # finished training episodes the success rate is taken over
+
+    @property
+    def start_difficulty(self) -> int:
+        """The level training starts at."""
+        if self.difficulty is not None:
+            return self.difficulty
+        return 0 if self.curriculum is not None else MAX_DIFFICULTY
 
     def __post_init__(self) -> None:
+        if self.difficulty is not None:
+            check_difficulty(self.difficulty, "--difficulty")
+        if self.curriculum is not None and (
+                isinstance(self.curriculum, bool) or not isinstance(self.curriculum, (int, float))
+                or not 0.0 < self.curriculum <= 1.0):
+            raise ValueError(f"--curriculum = {self.curriculum!r}: expected a success rate in "
+                             "(0, 1], e.g. 0.8")
+        if isinstance(self.curriculum_window, bool) or not isinstance(
+                self.curriculum_window, int) or self.curriculum_window < 1:
+            raise ValueError(f"curriculum_window = {self.curriculum_window!r}: expected an "
+                             "integer >= 1")
         if self.num_envs is not None and (isinstance(self.num_envs, bool) or not isinstance(
                 self.num_envs, int) or self.num_envs < 1):
             raise ValueError(f"--num-envs = {self.num_envs!r}: expected an integer >= 1")
@@ -67,6 +98,50 @@ class TrainConfig:
             if getattr(self, name) < 0:
                 raise ValueError(f"--{name.replace('_', '-')} = {getattr(self, name)}: "
                                  "expected a non-negative integer")
+
+
+@dataclass
+class Curriculum:
+    """Raise the difficulty ``level`` by one (to at most 3) whenever the success rate of the
+    last ``window`` finished episodes reaches ``threshold``; the window starts afresh at every
+    new level."""
+
+    level: int
+    threshold: float
+    window: int = 20
+    outcomes: deque[bool] = field(default_factory=deque)
+
+    def record(self, success: bool) -> int | None:
+        """Count one finished episode; the new level when it rises, else None."""
+        self.outcomes.append(bool(success))
+        while len(self.outcomes) > self.window:
+            self.outcomes.popleft()
+        if self.level >= MAX_DIFFICULTY or len(self.outcomes) < self.window \
+                or sum(self.outcomes) < self.threshold * self.window:
+            return None
+        self.level += 1
+        self.outcomes.clear()
+        return self.level
+
+
+def curriculum_callback(curriculum: Curriculum, envs: list[Any]) -> Any:
+    """An SB3 callback feeding :class:`Curriculum` the training episodes' ``is_success``; at
+    a new level it calls ``set_difficulty`` on every env of ``envs`` (``VecEnv``s) through
+    ``env_method``."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class CurriculumCallback(BaseCallback):
+        def _on_step(self) -> bool:
+            for done, info in zip(self.locals["dones"], self.locals["infos"], strict=True):
+                level = curriculum.record(bool(info.get("is_success", False))) if done else None
+                if level is not None:
+                    for env in envs:
+                        env.env_method("set_difficulty", level)
+                if done:
+                    self.logger.record("curriculum/difficulty", curriculum.level)
+            return True
+
+    return CurriculumCallback()
 
 
 def _algorithm(algo: str, hp: dict[str, Any]) -> tuple[Any, dict[str, Any]]:
@@ -83,7 +158,9 @@ def _make_env(cfg: TrainConfig, n_envs: int, seed: int) -> Any:
     one, else SB3's ``DummyVecEnv`` seeded ``seed, seed + 1, …``."""
     from stable_baselines3.common.env_util import make_vec_env
 
-    kwargs = {} if cfg.max_episode_steps is None else {"max_episode_steps": cfg.max_episode_steps}
+    kwargs: dict[str, Any] = {"difficulty": cfg.start_difficulty}
+    if cfg.max_episode_steps is not None:
+        kwargs["max_episode_steps"] = cfg.max_episode_steps
     if uses_native_vec_env(cfg):
         from agents.sb3_vec import make_native_vec_env
 
@@ -136,7 +213,8 @@ def train(cfg: TrainConfig) -> Path:
     (out / "hyperparams.yml").write_text(yaml.safe_dump(
         {"algo": cfg.algo, "env": cfg.env_id, "steps": cfg.steps, "seed": cfg.seed,
          "n_envs": n_envs, "vec_env": "native" if uses_native_vec_env(cfg) else "dummy",
-         "policy": policy,
+         "difficulty": cfg.start_difficulty, "curriculum": cfg.curriculum,
+         "curriculum_window": cfg.curriculum_window, "policy": policy,
          **{k: (v.__name__ if isinstance(v, type) else v) for k, v in hp.items()}}))
     env = _make_env(cfg, n_envs, cfg.seed)
     eval_env = _make_env(cfg, 1, cfg.seed + 10_000)  # other scenarios than training's
@@ -147,6 +225,10 @@ def train(cfg: TrainConfig) -> Path:
         model = cls(policy, env, seed=cfg.seed, device="cpu", verbose=0,
                     tensorboard_log=str(out / "tb"), **hp)
     callbacks: list[BaseCallback] = []
+    if cfg.curriculum is not None:
+        callbacks.append(curriculum_callback(
+            Curriculum(cfg.start_difficulty, cfg.curriculum, cfg.curriculum_window),
+            [env, eval_env]))
     if cfg.eval_freq:
         callbacks.append(EvalCallback(eval_env, n_eval_episodes=cfg.eval_episodes,
                                       eval_freq=max(1, cfg.eval_freq // n_envs),
