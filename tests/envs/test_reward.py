@@ -121,3 +121,13 @@ def test_env_config_checks_horizon_and_gamma_ref() -> None:
         core.EnvConfig(horizon=0)
     with pytest.raises(ValueError, match=r"EnvConfig\.gamma_ref"):
         core.EnvConfig(gamma_ref=-1.0)
+
+
+def test_the_numpy_reference_penalises_a_crash_alike(monkeypatch) -> None:
+    """The NumPy path (``MCDPR_KERNELS=numpy``, PyBullet's reward too) on the short episodes;
+    tests/envs/test_fused_step.py compares the two paths step by step."""
+    monkeypatch.setenv("MCDPR_KERNELS", "numpy")
+    crash = run("crash", shaping=True)
+    assert crash["end"] in VIOLATIONS and crash["return"] < -9.0
+    np.testing.assert_allclose(crash["shaped"], 0.0, atol=1e-9)
+    assert run("crash", GOAL_ID)["return"] < -3000.0
