@@ -35,6 +35,7 @@ import numpy as np
 
 from mcdpr_gym.execution import run_journaled
 from mcdpr_gym.io import file_digest
+from mcdpr_gym.scenario import MAX_DIFFICULTY, check_difficulty
 
 GOAL_TWIN = {"mcdpr_gym/MCDPR-v0": "mcdpr_gym/MCDPRGoal-v0",
              "mcdpr_gym/MCDPRKinematic-v0": "mcdpr_gym/MCDPRGoalKinematic-v0"}
@@ -91,24 +92,26 @@ def _sb3_policy(spec: AgentSpec, env: Any) -> Callable[[Any], np.ndarray]:
     return lambda obs: model.predict(obs, deterministic=True)[0]
 
 
-def _make(spec: AgentSpec, env_id: str, max_steps: int | None = None
+def _make(spec: AgentSpec, env_id: str, max_steps: int | None = None,
+          difficulty: int = MAX_DIFFICULTY
           ) -> tuple[Any, Callable[[int], Callable[[Any], np.ndarray]] | None]:
-    """The env of an agent and its policy maker: ``policy_for(seed)`` gives the episode of
-    ``seed`` its policy (the ``random`` agent draws from a generator seeded by the scenario
-    seed, so an episode does not depend on which episodes ran before it). None: the env's
-    expert acts."""
+    """The env of an agent (its scenarios at ``difficulty``) and its policy maker:
+    ``policy_for(seed)`` gives the episode of ``seed`` its policy (the ``random`` agent draws
+    from a generator seeded by the scenario seed, so an episode does not depend on which
+    episodes ran before it). None: the env's expert acts."""
     import gymnasium as gym
 
     import mcdpr_gym  # noqa: F401
 
+    kwargs: dict[str, Any] = {"max_episode_steps": max_steps, "difficulty": difficulty}
     if spec.kind == "planner":
-        return gym.make(env_id, max_episode_steps=max_steps, expert=spec.arg), None
+        return gym.make(env_id, expert=spec.arg, **kwargs), None
     if spec.kind == "her":
         if env_id not in GOAL_TWIN:
             raise ValueError(f"--env {env_id}: no goal-conditioned twin for her")
-        env = gym.make(GOAL_TWIN[env_id], max_episode_steps=max_steps)
+        env = gym.make(GOAL_TWIN[env_id], **kwargs)
     else:
-        env = gym.make(env_id, max_episode_steps=max_steps)
+        env = gym.make(env_id, **kwargs)
     if spec.kind == "random":
         def random_policy(seed: int) -> Callable[[Any], np.ndarray]:
             rng = np.random.default_rng(seed)
@@ -158,24 +161,30 @@ class EpisodeTask:
     seed: int
     env_id: str
     max_steps: int | None = None
+    difficulty: int = MAX_DIFFICULTY
 
     @property
     def spec(self) -> dict[str, Any]:
-        """The task's identity in the journal."""
-        return {"agent": self.agent.name, "kind": self.agent.kind, "arg": self.agent.arg,
-                "digest": self.agent.digest, "seed": self.seed, "env_id": self.env_id,
-                "max_steps": self.max_steps}
+        """The task's identity in the journal (the paper level's without a difficulty key, as
+        journals written before there were levels)."""
+        out = {"agent": self.agent.name, "kind": self.agent.kind, "arg": self.agent.arg,
+               "digest": self.agent.digest, "seed": self.seed, "env_id": self.env_id,
+               "max_steps": self.max_steps}
+        if self.difficulty != MAX_DIFFICULTY:
+            out["difficulty"] = self.difficulty
+        return out
 
 
 @functools.lru_cache(maxsize=4)
-def _agent(agent: AgentSpec, env_id: str, max_steps: int | None) -> tuple[Any, Any]:
+def _agent(agent: AgentSpec, env_id: str, max_steps: int | None, difficulty: int
+           ) -> tuple[Any, Any]:
     """The env and policy maker a worker reuses for every episode of one agent."""
-    return _make(agent, env_id, max_steps)
+    return _make(agent, env_id, max_steps, difficulty)
 
 
 def run_task(task: EpisodeTask) -> dict[str, Any]:
     """A worker's task: one episode, its row of :data:`COLUMNS`."""
-    env, policy_for = _agent(task.agent, task.env_id, task.max_steps)
+    env, policy_for = _agent(task.agent, task.env_id, task.max_steps, task.difficulty)
     policy = None if policy_for is None else policy_for(task.seed)
     return {"agent": task.agent.name, **run_episode(env, policy, task.seed)}
 
@@ -191,12 +200,15 @@ def error_row(task: EpisodeTask, message: str) -> dict[str, Any]:
 def run_benchmark(agents: Sequence[AgentSpec], seeds: Sequence[int], env_id: str,
                   progress: bool = True, max_steps: int | None = None,
                   journal: str | Path | None = None, jobs: int | None = 1,
-                  **execution: Any) -> list[dict[str, Any]]:
+                  difficulty: int = MAX_DIFFICULTY, **execution: Any) -> list[dict[str, Any]]:
     """Rows for every agent on every seed, agent-major (``max_steps`` overrides the env's time
     limit). Episodes run on the execution layer (``jobs`` and ``execution``: the arguments of
     :func:`mcdpr_gym.execution.run_tasks`); with a ``journal`` file, episodes already recorded
-    there are not run again."""
-    tasks = [EpisodeTask(a, int(s), env_id, max_steps) for a in agents for s in seeds]
+    there are not run again. ``difficulty``: the scenarios' level (0 … 3, the paper task by
+    default; :data:`mcdpr_gym.scenario.DIFFICULTIES`)."""
+    difficulty = check_difficulty(difficulty, "--difficulty")
+    tasks = [EpisodeTask(a, int(s), env_id, max_steps, difficulty) for a in agents
+             for s in seeds]
     rows = run_journaled(run_task, tasks, [t.spec for t in tasks],
                          lambda i, msg: error_row(tasks[i], msg), journal=journal,
                          desc="benchmark", unit="episode", progress=progress, jobs=jobs,

@@ -8,6 +8,7 @@ import importlib
 from typing import Any
 
 from mcdpr_gym.cli import user_input
+from mcdpr_gym.scenario import MAX_DIFFICULTY, check_difficulty
 from planners.cli import (
     add_execution_args,
     check_execution_args,
@@ -125,17 +126,19 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
         seeds = list(_check_episodes(args))
         agents = bm.parse_agents(args.agents)
         check_execution_args(args)
+        check_difficulty(args.difficulty, "--difficulty")
         if any(a.kind in bm.SB3_KINDS for a in agents):
             _need_learn_extra()
         out = check_writable_dir(args.out, "--out")
     try:
         rows = bm.run_benchmark(agents, seeds, args.env, progress=not args.quiet,
-                                max_steps=args.max_episode_steps,
+                                max_steps=args.max_episode_steps, difficulty=args.difficulty,
                                 journal=out / "episodes.jsonl", **execution_kwargs(args))
     except JournalInUse as exc:  # raised before any episode: another benchmark on this --out
         raise UserError(str(exc)) from None
     summ = bm.summary(rows)
-    footer = (f"{args.env}, paper scenarios of seeds {seeds[0]}–{seeds[-1]} "
+    level = "paper" if args.difficulty == MAX_DIFFICULTY else f"difficulty-{args.difficulty}"
+    footer = (f"{args.env}, {level} scenarios of seeds {seeds[0]}–{seeds[-1]} "
               f"({len(seeds)} per agent), {execution_label(args)}.")
     table = bm.table_markdown(summ, footer)
     write_text_atomic(Path(out) / "episodes.csv", bm.rows_csv(rows))
@@ -235,6 +238,9 @@ def add_commands(sub: Any) -> None:
                    help="override the registered time limit")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder (its "
                    "episodes.jsonl records finished episodes: the same command resumes)")
+    p.add_argument("--difficulty", type=int, default=MAX_DIFFICULTY, metavar="K",
+                   help="the scenarios' graded task, 0 (easiest) ... 3 (the paper task, the "
+                   "default): mcdpr_gym.scenario.DIFFICULTIES")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     add_execution_args(p)
     p.set_defaults(func=cmd_benchmark)

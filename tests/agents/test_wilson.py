@@ -38,3 +38,21 @@ def test_summary_and_table_show_the_interval() -> None:
     assert "| a | 10 | 50 [24, 76] |" in bm.table_markdown([s])
     assert bm.summary_csv([s]).splitlines()[0].split(",")[2:5] == [
         "success_pct", "success_lo_pct", "success_hi_pct"]
+
+
+def test_benchmark_runs_at_a_difficulty_and_refuses_a_bad_one(tmp_path, capsys) -> None:
+    from mcdpr_gym.cli import main
+
+    out = tmp_path / "bench"
+    assert main(["benchmark", "--agents", "zero", "--episodes", "2", "--max-episode-steps", "5",
+                 "--difficulty", "0", "--out", str(out), "--jobs", "1", "--quiet"]) == 0
+    table = (out / "table.md").read_text()
+    assert "| zero | 2 | 0 [0, 66] |" in table and "difficulty-0 scenarios" in table
+    assert (out / "summary.csv").read_text().startswith("agent,episodes,success_pct")
+    journal = (out / "episodes.jsonl").read_text()
+    assert '"difficulty": 0' in journal
+    capsys.readouterr()
+    assert main(["benchmark", "--agents", "zero", "--episodes", "1", "--difficulty", "5",
+                 "--out", str(tmp_path / "bad")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--difficulty" in err[0]
