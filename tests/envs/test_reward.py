@@ -131,3 +131,9 @@ def test_the_numpy_reference_penalises_a_crash_alike(monkeypatch) -> None:
     assert crash["end"] in VIOLATIONS and crash["return"] < -9.0
     np.testing.assert_allclose(crash["shaped"], 0.0, atol=1e-9)
     assert run("crash", GOAL_ID)["return"] < -3000.0
+
+
+def test_the_violation_penalty_covers_the_registered_episode_length() -> None:
+    from mcdpr_gym.envs import MAX_EPISODE_STEPS
+
+    assert core.EnvConfig().horizon == MAX_EPISODE_STEPS == gym.spec(GOAL_ID).max_episode_steps
