@@ -71,7 +71,7 @@ ROOT = Path(__file__).resolve().parents[1]
 # of the repository has neither, so nothing may send them there (docs/ holds what the code uses).
 OUTSIDE = re.compile(r"\bSPEC\b|\.\./shared|shared/reference")
 # Files of work in progress elsewhere, to be changed by their owners (issue 18, item 20):
-PENDING = {"mcdpr_gym/envs/core.py", "mcdpr_gym/envs/mcdpr_v0.py"}
+PENDING: set[str] = set()
 
 
 def _citing_outside() -> list[str]:

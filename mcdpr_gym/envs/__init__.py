@@ -2,7 +2,8 @@
 
 ``ENV_IDS`` lists every id; each has ``max_episode_steps`` set here (a ``TimeLimit``).
 The kinematic ids also have a native vector env: ``gymnasium.make_vec(ID, num_envs=N)``
-(``vectorization_mode="vector_entry_point"``) steps all N in one batched NumPy call.
+(``vectorization_mode="vector_entry_point"``) steps all N in one compiled call (the fused
+step of :mod:`mcdpr_gym.envs.step_kernels`; ``MCDPR_KERNELS=numpy``: one batched NumPy call).
 """
 
 from __future__ import annotations

@@ -16,7 +16,11 @@ from gymnasium import spaces
 
 from mcdpr_gym.config import ConstraintConfig, RobotConfig
 from mcdpr_gym.model.collision import box_cylinder_distance, segment_cylinder_distance
-from mcdpr_gym.model.constraints import base_separation_margin, cable_length_margin
+from mcdpr_gym.model.constraints import (
+    arena_margin,
+    base_separation_margin,
+    cable_length_margin,
+)
 from mcdpr_gym.model.geometry import anchor_points
 from mcdpr_gym.model.indices import CableState
 from mcdpr_gym.model.kinematics import gamma_k, jacobian
@@ -236,20 +240,11 @@ def indices(cs: CableState, robot: RobotConfig) -> np.ndarray:
                     axis=-1)
 
 
-def arena_margin(bases: np.ndarray, arena: np.ndarray, r_m: float) -> np.ndarray:
-    """Worst distance [m] of a base's safety circle inside the arena ``(4,)`` or ``(..., 4)``
-    (xmin, ymin, xmax, ymax), shape ``(...)``."""
-    a = np.asarray(arena, dtype=float)[..., None, :]
-    x, y = bases[..., 0], bases[..., 1]
-    m = np.minimum(np.minimum(x - a[..., 0], a[..., 2] - x),
-                   np.minimum(y - a[..., 1], a[..., 3] - y))
-    return m.min(axis=-1) - r_m
-
-
 def margins(bases: np.ndarray, P: np.ndarray, cs: CableState, robot: RobotConfig,
             limits: ConstraintConfig, obstacles: np.ndarray, arena: np.ndarray
             ) -> dict[str, np.ndarray]:
-    """The worst margin [m] of each per-state constraint of SPEC §2 (eq. 2, 3, 5, 6, arena),
+    """The worst margin [m] of each per-state constraint (eq. 2, 3, 5, 6, arena; docs/model.md,
+    *Constraints*),
     shape ``(...)`` each, for base poses ``(..., 4, 3)``, end-effector positions ``(..., 3)``,
     obstacles ``(Q, 4)`` and arena ``(4,)`` shared or ``(..., Q, 4)``, ``(..., 4)`` per state.
     Eq. 5 is exact within ``L_c +`` :data:`MARGIN_CUTOFF` [m], a lower bound beyond."""
@@ -257,7 +252,7 @@ def margins(bases: np.ndarray, P: np.ndarray, cs: CableState, robot: RobotConfig
     lead = bases.shape[:-2]
     out = {
         "base_separation": base_separation_margin(bases, limits.L_m).min(axis=-1),
-        "arena": arena_margin(bases, arena, robot.base_radius),
+        "arena": arena_margin(bases, arena, robot.base_radius).min(axis=-1),
         "cable_length": cable_length_margin(cs.length, limits.l_min, limits.l_max).min(axis=-1),
     }
     if obs.shape[-2] == 0:

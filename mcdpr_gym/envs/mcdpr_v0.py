@@ -98,8 +98,9 @@ class MCDPREnv(gym.Env):
 
     **Episode end.** ``terminated`` on success, a collision (eq. 2, 3, 5, arena), a cable length
     outside ``[l_min, l_max]`` (eq. 6) or tipping; ``info["termination"]`` names which (or "").
-    ``truncated`` by the registered ``max_episode_steps``. ``info`` carries the margins of SPEC
-    §2 [m], ``wrench_ok`` (eq. 7 at the state), tensions, γ_k, γ_s and the reward terms.
+    ``truncated`` by the registered ``max_episode_steps``. ``info`` carries the margins of
+    docs/model.md, *Constraints* [m], ``wrench_ok`` (eq. 7 at the state), tensions, γ_k, γ_s
+    and the reward terms.
 
     **Expert.** ``expert="adaptive-rrt"`` (any planner name, or an object with ``reset``/``act``)
     plans at every reset; :meth:`expert_action` is its action for the current state.

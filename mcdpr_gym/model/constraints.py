@@ -111,10 +111,12 @@ def cable_length_margin(length: np.ndarray, l_min: float, l_max: float) -> np.nd
 
 
 def arena_margin(bases_xy: np.ndarray, arena: np.ndarray, r_m: float) -> np.ndarray:
-    """Distance [m] from each base's disc to the arena boundary (inside ≥ 0), ``(..., 4)``."""
+    """Distance [m] from each base's disc to the arena boundary (inside ≥ 0), ``(..., 4)``, for
+    base positions ``(..., 4, ≥2)`` and the arena ``(xmin, ymin, xmax, ymax)``, ``(4,)`` shared
+    or ``(..., 4)`` per state."""
     x, y = bases_xy[..., 0], bases_xy[..., 1]
-    xmin, ymin, xmax, ymax = np.asarray(arena, dtype=float)
-    return np.minimum.reduce([x - xmin, xmax - x, y - ymin, ymax - y]) - r_m
+    a = np.asarray(arena, dtype=float)[..., None, :]
+    return np.minimum.reduce([x - a[..., 0], a[..., 2] - x, y - a[..., 1], a[..., 3] - y]) - r_m
 
 
 def state_margins(bases: np.ndarray, P: np.ndarray, robot: RobotConfig,
