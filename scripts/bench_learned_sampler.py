@@ -30,6 +30,7 @@ import io
 import statistics
 import sys
 from pathlib import Path
+from typing import NoReturn
 
 from agents.sampler_data import MAX_ITERATIONS, TIME_LIMIT, EvalTask, run_eval_task
 from mcdpr_gym.config import PRESETS
@@ -41,13 +42,19 @@ FIELDS = ("seed", "preset", "sampler", "lam", "success", "iterations", "checks",
           "pool_s", "pool_kept", "nodes", "error")
 
 
+def _usage_error(message: str) -> NoReturn:
+    """One line on stderr and exit 2: a user error, not a traceback."""
+    print(message, file=sys.stderr)
+    raise SystemExit(2)
+
+
 def _lams(text: str, flag: str) -> list[float]:
     try:
         out = [float(v) for v in text.split(",") if v.strip()]
     except ValueError:
-        raise SystemExit(f"{flag} {text!r}: expected comma-separated numbers in [0, 1]") from None
+        out = []
     if not out or any(not 0.0 <= v <= 1.0 for v in out):
-        raise SystemExit(f"{flag} {text!r}: expected comma-separated numbers in [0, 1]")
+        _usage_error(f"{flag} {text!r}: expected comma-separated numbers in [0, 1]")
     return out
 
 
@@ -103,20 +110,16 @@ def main() -> None:
     ap.add_argument("--jobs", type=int, default=None, help="workers (default: all CPUs)")
     args = ap.parse_args()
     if not args.model.is_file():
-        print(f"--model {args.model}: no such file", file=sys.stderr)
-        raise SystemExit(2)
+        _usage_error(f"--model {args.model}: no such file")
     lams = _lams(args.lambdas, "--lambdas")
     hlams = _lams(args.heuristic_lambdas, "--heuristic-lambdas") \
         if args.heuristic_lambdas.strip() else []
     try:
         seeds = parse_seeds(args.test_seeds)
     except ValueError as exc:
-        print(f"--test-seeds: {exc}", file=sys.stderr)
-        raise SystemExit(2) from None
+        _usage_error(f"--test-seeds {args.test_seeds!r}: {exc}")
     if min(seeds) < 11000 and args.preset == "paper":
-        print("--test-seeds: seeds below 11000 are training scenes of the paper preset",
-              file=sys.stderr)
-        raise SystemExit(2)
+        _usage_error("--test-seeds: seeds below 11000 are training scenes of the paper preset")
     digest = file_digest(args.model)
     common = {"pool": args.pool, "max_iterations": args.max_iterations,
               "time_limit": args.time_limit}
