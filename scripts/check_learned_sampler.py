@@ -41,9 +41,13 @@ def main() -> None:
     ap.add_argument("--pool", type=int, default=POOL, help="proposals per scenario")
     ap.add_argument("--out", type=Path, default=None, help="a PNG of the first four scenarios")
     args = ap.parse_args()
-    model = load_model(args.model)
+    try:
+        model = load_model(args.model)
+        seeds = parse_seeds(args.seeds)
+    except ValueError as exc:
+        ap.error(str(exc))
     rows, shown = [], []
-    for seed in parse_seeds(args.seeds):
+    for seed in seeds:
         checker = search_checker(seed, args.preset)
         res, _, _ = base_search(seed, args.preset)
         path = res.tree.pos[res.path] if res.success else np.zeros((0, 4, 2))
