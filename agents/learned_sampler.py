@@ -296,6 +296,15 @@ def draw(model: Any, obs: np.ndarray, ends: np.ndarray, n: int, seed: int) -> np
 
 # -- use in the planner -----------------------------------------------------------------------
 
+def coverage(path: np.ndarray, pool: np.ndarray) -> np.ndarray:
+    """Per configuration of ``path (V, 4, 2)`` [m]: the RMS distance over the four bases [m] to
+    the nearest configuration of ``pool (P, 4, 2)`` (``inf`` for an empty pool)."""
+    if not len(pool):
+        return np.full(len(path), np.inf)
+    d = np.sqrt(np.mean(np.sum((path[:, None] - pool[None]) ** 2, axis=-1), axis=-1))
+    return d.min(axis=1)
+
+
 def learned_pool(model: Any, checker: Any, n: int = POOL, seed: int = 0
                  ) -> tuple[np.ndarray, dict[str, float]]:
     """The pool of valid proposals for ``checker``'s scenario: ``n`` draws mapped to metres and

@@ -22,6 +22,7 @@ joins them into ``WORK/dataset.npz``:
 
 from __future__ import annotations
 
+import functools
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -56,14 +57,11 @@ def search_checker(seed: int, preset: str) -> Any:
     margins and clearance of :func:`planners.collaborative.plan_scenario`)."""
     from mcdpr_gym.config import get_preset
     from mcdpr_gym.scenario import scenario_from_seed
-    from planners.collaborative import PlanOptions, clearance_preset, with_margins
-    from planners.validity import Checker
+    from planners.collaborative import PlanOptions, planning_checker, with_margins
 
     options = PlanOptions()
     pre = with_margins(get_preset(preset), options)
-    scn = scenario_from_seed(seed, pre)
-    return Checker(scn, clearance_preset(scn, pre), slack=(*options.slack,),
-                   tip_margin=pre.planner.tip_margin)
+    return planning_checker(scenario_from_seed(seed, pre), pre, options)
 
 
 def base_search(seed: int, preset: str, sampler: Any = None, max_iterations: int = MAX_ITERATIONS,
@@ -188,17 +186,13 @@ class EvalTask:
                 "time_limit": self.time_limit}
 
 
+@functools.lru_cache(maxsize=2)
 def _model(path: str, digest: str) -> Any:
-    """The model a worker reuses for every run with one file (``digest`` keys the cache)."""
+    """The model a worker reuses for every run with one file (``digest`` in the key, so that a
+    model saved again at the same path is loaded again)."""
     from agents.learned_sampler import load_model
 
-    key = (path, digest)
-    if _MODELS.get("key") != key:
-        _MODELS.update(key=key, model=load_model(path))
-    return _MODELS["model"]
-
-
-_MODELS: dict[str, Any] = {}
+    return load_model(path)
 
 
 def held_out_search(seed: int, preset: str, sampler: str, lam: float, model: Any = None,

@@ -135,6 +135,13 @@ def clearance_preset(scenario: Scenario, preset: Preset) -> Preset:
     return preset
 
 
+def planning_checker(scenario: Scenario, preset: Preset, options: PlanOptions) -> Checker:
+    """The checker a plan's search uses: ``preset`` (with its margins) made fatter by the
+    clearance (:func:`clearance_preset`), the options' slack and the preset's tip margin."""
+    return Checker(scenario, clearance_preset(scenario, preset), slack=(*options.slack,),
+                   tip_margin=preset.planner.tip_margin)
+
+
 def ee_path(checker: Checker, bases: np.ndarray, options: PlanOptions,
             witness: np.ndarray | None = None, around: np.ndarray | None = None,
             deadline: Deadline | None = None) -> tuple[np.ndarray | None, str]:
@@ -288,9 +295,8 @@ def plan_scenario(scenario: Scenario, planner: str = "adaptive-rrt", seed: int =
     preset = with_margins(preset or scenario.resolve(), options)
     validate_scenario(scenario, preset)
     rng = np.random.default_rng(seed)
-    planning = clearance_preset(scenario, preset)
-    checker = Checker(scenario, planning, slack=(*options.slack,),
-                      tip_margin=preset.planner.tip_margin)
+    checker = planning_checker(scenario, preset, options)
+    planning = checker.preset
     rrt_planner = make_base_planner(planner, checker, planning, sampler)
     stats: dict[str, Any] = {"sampler": rrt_planner.sampler.name, "attempts": 0,
                              "iterations": 0, "nodes": 0}

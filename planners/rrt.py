@@ -242,7 +242,7 @@ class BaseRRT:
             tree.fails[near] += ~tree.arrived[near]
             return None
         cost = tree.cost[parent] + float(edge_cost(tree.pos[parent], M1))
-        return tree.add(M1.copy(), direction, heading, parent, cost, arrived.copy(), ee)
+        return tree.add(M1, direction, heading, parent, cost, arrived, ee)  # copied in
 
     def solve(self, rng: np.random.Generator, time_limit: float) -> RRTResult:
         """Grow the tree until all bases arrive, the time limit [s] or the iteration cap.

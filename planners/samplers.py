@@ -7,7 +7,6 @@ generator it is given (never a global one). A learned sampler plugs in the same 
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from typing import Protocol
 
@@ -117,13 +116,9 @@ class AdaptiveSampler:
 
 
 def _to_goal(M: np.ndarray, goal: np.ndarray) -> float:
-    """Eq. 15 distance [m] from configuration ``M (4, 2)`` to the goal: summed base distances,
-    added in base order (as the compiled loop adds them)."""
-    total = 0.0
-    for j in range(4):
-        dx, dy = float(goal[j, 0] - M[j, 0]), float(goal[j, 1] - M[j, 1])
-        total += math.sqrt(dx * dx + dy * dy)
-    return total
+    """Eq. 15 distance [m] from configuration ``M (4, 2)`` to the goal: summed base distances
+    (NumPy adds four terms in order, as the compiled loop does)."""
+    return float(np.sum(np.linalg.norm(goal - M, axis=-1)))
 
 
 @dataclass

@@ -3,6 +3,7 @@ the same scenarios: how far the compiled core has come against a C++ planner dri
 Python callbacks.
 
 For every seed, in one process, with the checker of :func:`planners.collaborative.plan_scenario`
+(:func:`planners.collaborative.planning_checker`)
 (paper preset, its margins and clearance):
 
 * ``ompl_cpu_s``: CPU time of OMPL's own search (``SimpleSetup.solve`` of RRTConnect in the 8-D
@@ -32,28 +33,17 @@ from pathlib import Path
 
 import numpy as np
 
-from mcdpr_gym.config import get_preset
+from agents.sampler_data import search_checker
 from mcdpr_gym.io import write_text_atomic
-from mcdpr_gym.scenario import scenario_from_seed
 from planners.baselines.ompl_bases import OMPLBasePlanner, OMPLSampler, ompl_modules
 from planners.cli import parse_seeds
-from planners.collaborative import PlanOptions, clearance_preset, with_margins
 from planners.registry import make_base_planner
-from planners.validity import Checker
-
-
-def _checker(seed: int) -> Checker:
-    options = PlanOptions()
-    pre = with_margins(get_preset("paper"), options)
-    scn = scenario_from_seed(seed, pre)
-    return Checker(scn, clearance_preset(scn, pre), slack=(*options.slack,),
-                   tip_margin=pre.planner.tip_margin)
 
 
 def ompl_search(seed: int, time_limit: float) -> tuple[bool, float]:
     """(exact solution found, CPU seconds) of OMPL RRTConnect's search alone."""
     ob, og, ou = ompl_modules()
-    chk = _checker(seed)
+    chk = search_checker(seed, "paper")
     planner = OMPLBasePlanner(chk, chk.preset, OMPLSampler())
     ou.setLogLevel(ou.LOG_NONE)
     ou.RNG.setSeed(int(np.random.default_rng(seed).integers(1, 2**31 - 1)))
@@ -68,7 +58,7 @@ def ompl_search(seed: int, time_limit: float) -> tuple[bool, float]:
 
 def our_search(seed: int, time_limit: float) -> tuple[bool, float]:
     """(success, CPU seconds) of our base search (adaptive RRT, compiled loop)."""
-    chk = _checker(seed)
+    chk = search_checker(seed, "paper")
     rrt = make_base_planner("adaptive-rrt", chk, chk.preset, None)
     t0 = time.process_time()
     res = rrt.solve(np.random.default_rng(seed), time_limit)

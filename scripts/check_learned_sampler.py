@@ -18,18 +18,15 @@ from pathlib import Path
 
 import numpy as np
 
-from agents.learned_sampler import POOL, learned_pool, load_model
+from agents.learned_sampler import POOL, coverage, learned_pool, load_model
 from agents.sampler_data import base_search, search_checker
 from planners.cli import parse_seeds
 from planners.visibility import visibility_pool
 
 
-def coverage(path: np.ndarray, pool: np.ndarray) -> float:
-    """Median over ``path (V, 4, 2)`` of the RMS distance [m] to the nearest of ``pool``."""
-    if not len(pool):
-        return float("inf")
-    d = np.sqrt(np.mean(np.sum((path[:, None] - pool[None]) ** 2, axis=-1), axis=-1))
-    return float(np.median(d.min(axis=1)))
+def median_coverage(path: np.ndarray, pool: np.ndarray) -> float:
+    """Median over ``path (V, 4, 2)`` of :func:`agents.learned_sampler.coverage` [m]."""
+    return float(np.median(coverage(path, pool)))
 
 
 def main() -> None:
@@ -53,8 +50,8 @@ def main() -> None:
         path = res.tree.pos[res.path] if res.success else np.zeros((0, 4, 2))
         learned, info = learned_pool(model, checker, args.pool, seed)
         heur = visibility_pool(checker, args.pool, seed)
-        rows.append((info["kept"] / args.pool, coverage(path, learned) if len(path) else np.nan,
-                     len(heur) / args.pool, coverage(path, heur) if len(path) else np.nan))
+        cover = [median_coverage(path, p) if len(path) else np.nan for p in (learned, heur)]
+        rows.append((info["kept"] / args.pool, cover[0], len(heur) / args.pool, cover[1]))
         print(f"seed {seed}: learned valid {rows[-1][0]:.2f}, coverage {rows[-1][1]:.2f} m; "
               f"visibility valid {rows[-1][2]:.2f}, coverage {rows[-1][3]:.2f} m")
         if len(shown) < 4:

@@ -31,23 +31,27 @@ from pathlib import Path
 
 import numpy as np
 
-from agents.learned_sampler import MODELS, draw, load_dataset, save_model, split, train_model
+from agents.learned_sampler import (
+    MODELS,
+    coverage,
+    draw,
+    load_dataset,
+    save_model,
+    split,
+    train_model,
+)
 from mcdpr_gym.io import write_json_atomic
 
 
 def validate(model, data, scenes: np.ndarray, draws: int, seed: int = 0) -> dict[str, float]:
     """``valid`` share and median ``coverage_m`` [m] of ``model`` on ``scenes``."""
-    from mcdpr_gym.config import get_preset
-    from mcdpr_gym.scenario import scenario_from_seed
-    from planners.collaborative import PlanOptions, clearance_preset, with_margins
-    from planners.validity import Checker
+    from agents.sampler_data import search_checker
     from planners.visibility import reject_invalid
 
-    pre = with_margins(get_preset("paper"), PlanOptions())
     valid, dists = [], []
     for s in scenes:
-        scn = scenario_from_seed(int(data.seeds[s]), pre)
-        chk = Checker(scn, clearance_preset(scn, pre))
+        chk = search_checker(int(data.seeds[s]), "paper")
+        scn = chk.scenario
         lo = np.asarray(scn.arena[:2], dtype=float)
         size = np.asarray(scn.arena[2:], dtype=float) - lo
         raw = draw(model, data.obs[s], data.ends[s], draws, seed + int(s))
@@ -56,8 +60,7 @@ def validate(model, data, scenes: np.ndarray, draws: int, seed: int = 0) -> dict
         valid.append(len(ok) / draws)
         path = lo + data.x[data.offsets[s]: data.offsets[s + 1]].reshape(-1, 4, 2) * size
         if len(ok):
-            d = np.sqrt(np.mean(np.sum((path[:, None] - ok[None]) ** 2, axis=-1), axis=-1))
-            dists.append(d.min(axis=1))
+            dists.append(coverage(path, ok))
     return {"valid": float(np.mean(valid)),
             "coverage_m": float(np.median(np.concatenate(dists))) if dists else float("inf")}
 
