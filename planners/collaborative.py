@@ -204,12 +204,12 @@ def dense_violations(checker: Checker, traj: Trajectory) -> tuple[np.ndarray, st
         "base_obstacle": np.any(d_obs <= preset.robot.base_radius + scn.obstacles[:, 2], (1, 2)),
         "arena": arena_margin(xy, scn.arena, preset.robot.base_radius).min(-1) < 0,
     }
-    ee = np.full(len(B), np.inf)
+    ee = np.ones(len(B), dtype=bool)
     load = inertial_tipping_moments(B, traj.base_acc, preset.robot)  # ZMP: the bases' own
     for k in range(0, len(B), 512):  # eq. 5–7, bases batched with their end-effector
-        ee[k: k + 512] = checker.ee_margins(B[k: k + 512], P[k: k + 512],
-                                            tip_load=load[k: k + 512])
-    checks["cable_obstacle / cable_length / wrench"] = ee <= 0
+        ee[k: k + 512] = checker.ee_feasible(B[k: k + 512], P[k: k + 512],
+                                             tip_load=load[k: k + 512])
+    checks["cable_obstacle / cable_length / wrench"] = ~ee
     for name, flags in checks.items():
         names[flags & ~bad] = name
         bad |= flags

@@ -111,14 +111,14 @@ def _feasible_rows(checker: Checker, bases: np.ndarray, around: np.ndarray | Non
     """Flags ``(n,)``: cell ``P[r]`` keeps the robust margins at ``bases[r] (4, 3)`` and at every
     pose ``around[r] (S, 4, 3)``. The waypoint's own pose first; only the cells that pass it are
     checked at the others (most candidates fail at the first)."""
-    ok = checker.ee_margins(bases, P, slack=checker.slack) > 0.0
+    ok = checker.ee_feasible(bases, P, slack=checker.slack)
     live = np.flatnonzero(ok)
     if around is None or live.size == 0:
         return ok
     S = around.shape[1]
     B = around[live].reshape(-1, 4, 3)
-    m = checker.ee_margins(B, np.repeat(P[live], S, axis=0), slack=checker.slack)
-    ok[live] = np.all(m.reshape(-1, S) > 0.0, axis=1)
+    m = checker.ee_feasible(B, np.repeat(P[live], S, axis=0), slack=checker.slack)
+    ok[live] = np.all(m.reshape(-1, S), axis=1)
     return ok
 
 

@@ -138,15 +138,13 @@ class BaseRRT:
             zs = np.array([0.6, 0.8, 1.0, 0.45, 1.2])
             cands = np.vstack([guess[None], np.column_stack([np.tile(c, (len(zs), 1)), zs])])
         slack = self.checker.slack if not final else (0.0, 0.0, 0.0)
-        m = self.checker.ee_margins(bases, cands, slack=slack)  # one call: overhead dominates
-        ok = np.flatnonzero(m > 0.0)
+        ok = np.flatnonzero(self.checker.ee_feasible(bases, cands, slack=slack))  # one call
         if ok.size:
             return cands[ok[0]]
         if len(cands) == 1:
             return None
         wide = _witness_grid(bases)  # a coarse grid when the obvious places fail
-        m = self.checker.ee_margins(bases, wide, slack=slack)
-        ok = np.flatnonzero(m > 0.0)
+        ok = np.flatnonzero(self.checker.ee_feasible(bases, wide, slack=slack))
         return wide[ok[0]] if ok.size else None
 
     def _steer(self, tree: Tree, near: int, M_rand: np.ndarray, goal: np.ndarray

@@ -191,3 +191,25 @@ class Checker:
             cap = wrench_capacity_margin(cs.u[ok], c0, cs.C[ok], robot)
             out[ok] = np.minimum(geo[ok], cap - slack[2])
         return out
+
+    def ee_feasible(self, bases: np.ndarray, P: np.ndarray,
+                    slack: tuple[float, float, float] = (0.0, 0.0, 0.0),
+                    tip_load: np.ndarray | None = None) -> np.ndarray:
+        """Flags ``(N,)``: ``ee_margins(bases, P, slack=slack, tip_load=tip_load) > 0``, the same
+        verdicts, decided with the kernels' early exits
+        (:func:`mcdpr_gym.model.kernels.ee_feasible_batch`), for the searches that need only a
+        yes or no. Counts ``ee_checks`` as :meth:`ee_margins` does."""
+        if not self.use_kernels:
+            return self.ee_margins(bases, P, slack=slack, tip_load=tip_load) > 0.0
+        P = np.atleast_2d(P)
+        self.ee_checks += len(P)
+        lim, robot = self.preset.constraints, self.preset.robot
+        heights, anchors, contacts, com, weight, f, t_min, t_max, half = self._robot_args
+        return kernels.ee_feasible_batch(
+            np.ascontiguousarray(bases, dtype=float).reshape(-1, 4, 3),
+            np.ascontiguousarray(P, dtype=float), heights, anchors, contacts, com, weight, f,
+            t_min, t_max, half, self._obs, float(lim.L_c), float(lim.l_min), float(lim.l_max),
+            np.asarray(slack, dtype=float), float(self.tip_margin),
+            _NO_LOAD if tip_load is None else
+            np.ascontiguousarray(np.broadcast_to(tip_load, (len(P), 4, 3)), dtype=float),
+            float(robot.column_radius), float(robot.exit_heights[1]))

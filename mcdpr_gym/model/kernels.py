@@ -418,6 +418,14 @@ def capacity_margin_eq7(u, c0, C, t_min, t_max, f):
     The facet normals of ``Z`` are the summands' ``u_0j × u_1j`` and the cross products of edges
     ``W_j e × W_m e'`` of two different summands.
     """
+    return capacity_margin_until_eq7(u, c0, C, t_min, t_max, f, -np.inf)
+
+
+@_jit
+def capacity_margin_until_eq7(u, c0, C, t_min, t_max, f, stop):
+    """:func:`capacity_margin_eq7` that returns as soon as one facet normal puts the margin at or
+    below ``stop`` [N] (then with a value ≤ ``stop``, not the margin): the exact margin whenever
+    it is above ``stop``, so ``margin > stop`` is decided exactly. ``stop = -inf``: the margin."""
     V = np.empty((4, MAX_VERTS, 2))
     k = np.empty(4, dtype=np.int64)
     for j in range(4):
@@ -439,6 +447,8 @@ def capacity_margin_eq7(u, c0, C, t_min, t_max, f):
         best, good = _normal_margin(a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
                                     a[0] * b[1] - a[1] * b[0], u, V, k, f, best)
         any_good |= good
+        if best <= stop:
+            return best
     for p in range(PAIRS.shape[0]):
         j, m = PAIRS[p, 0], PAIRS[p, 1]
         for v in range(k[j]):
@@ -448,6 +458,8 @@ def capacity_margin_eq7(u, c0, C, t_min, t_max, f):
                 best, good = _normal_margin(a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
                                             a[0] * b[1] - a[1] * b[0], u, V, k, f, best)
                 any_good |= good
+                if best <= stop:
+                    return best
     return best if any_good else -np.inf
 
 
@@ -478,7 +490,19 @@ def cable_obstacle_margin_eq5(P, a, anchors, half, obstacles, L_c, cutoff):
     """Eq. 5: least clearance − ``L_c`` [m] of the 8 cables and the cube over all obstacles
     (``inf`` without obstacles), exact where below ``cutoff`` [m]
     (:func:`mcdpr_gym.model.constraints.cable_obstacle_margin`, reduced by ``min``)."""
+    return cable_obstacle_margin_until_eq5(P, a, anchors, half, obstacles, L_c, cutoff, -np.inf)
+
+
+@_jit
+def cable_obstacle_margin_until_eq5(P, a, anchors, half, obstacles, L_c, cutoff, stop):
+    """:func:`cable_obstacle_margin_eq5` that returns as soon as the margin is at or below
+    ``stop`` [m] (then with a value ≤ ``stop``); ``stop = -inf``: the margin. The cube first: it
+    is one cheap distance per obstacle."""
     m5 = np.inf
+    for q in range(obstacles.shape[0]):
+        m5 = min(m5, box_cylinder_distance_eq5(P, half, obstacles[q]) - L_c)
+        if m5 <= stop:
+            return m5
     B = np.empty(3)
     for c in range(8):
         for x in range(3):
@@ -486,8 +510,8 @@ def cable_obstacle_margin_eq5(P, a, anchors, half, obstacles, L_c, cutoff):
         for q in range(obstacles.shape[0]):
             d = segment_cylinder_distance_eq5(B, a[c], obstacles[q], 1e-10, cutoff)
             m5 = min(m5, d - L_c)
-    for q in range(obstacles.shape[0]):
-        m5 = min(m5, box_cylinder_distance_eq5(P, half, obstacles[q]) - L_c)
+            if m5 <= stop:
+                return m5
     return m5
 
 
@@ -520,6 +544,53 @@ def ee_margins_batch(bases, P, heights, anchors, contacts, com, base_weight, f, 
             c0 += tip_load[r]
         cap = capacity_margin_eq7(u, c0, C, t_min, t_max, f)
         out[r] = min(geo, cap - slack[2])
+    return out
+
+
+@_jit
+def column_clearance_eq5(b, P, half, column_radius, column_height, L_c):
+    """Eq. 5 for the robot's own columns: least distance [m] from the cube at ``P`` to the four
+    lifting columns of the bases ``b (4, 3)``, less ``L_c``
+    (:func:`mcdpr_gym.model.constraints.column_clearance_margin`, reduced by ``min``)."""
+    cyl = np.empty(4)
+    m = np.inf
+    for j in range(4):
+        cyl[0], cyl[1], cyl[2], cyl[3] = b[j, 0], b[j, 1], column_radius, column_height
+        m = min(m, box_cylinder_distance_eq5(P, half, cyl) - L_c)
+    return m
+
+
+@_jit
+def ee_feasible_batch(bases, P, heights, anchors, contacts, com, base_weight, f, t_min, t_max,
+                      half, obstacles, L_c, l_min, l_max, slack, tip_margin, tip_load,
+                      column_radius, column_height):
+    """Flags ``(N,)``: the robot's columns keep ``L_c + slack[0]`` and ``ee_margins_batch(...,
+    wrench=True) > 0`` for the same arguments (what :meth:`planners.validity.Checker.ee_margins`
+    returns, > 0), decided with early exits: the columns, eq. 6, then eq. 5 (the cube, then the
+    cables) and eq. 7 each stop at the first term that settles the answer
+    (:func:`cable_obstacle_margin_until_eq5`, :func:`capacity_margin_until_eq7`). What the
+    end-effector search and the dense re-check need, where most candidates fail."""
+    n = P.shape[0]
+    out = np.zeros(n, dtype=np.bool_)
+    a, l, u = np.empty((8, 3)), np.empty((8, 3)), np.empty((8, 3))
+    length, c0, C = np.empty(8), np.empty((4, 3)), np.empty((4, 3, 2))
+    for r in range(n):
+        b = bases[0] if bases.shape[0] == 1 else bases[r]
+        if not column_clearance_eq5(b, P[r], half, column_radius, column_height, L_c) \
+                - slack[0] > 0.0:
+            continue
+        cable_state_eq1(b, P[r], heights, anchors, a, l, length, u)
+        if not cable_length_margin_eq6(length, l_min, l_max) - slack[1] + 1e-12 > 0.0:
+            continue
+        m5 = cable_obstacle_margin_until_eq5(P[r], a, anchors, half, obstacles, L_c,
+                                             L_c + slack[0], slack[0])
+        if not m5 - slack[0] > 0.0:
+            continue
+        tipping_coefficients_eq12_13(b, a, u, contacts, com, base_weight, c0, C)
+        c0 += tip_margin
+        if tip_load.shape[0] > 0:
+            c0 += tip_load[r]
+        out[r] = capacity_margin_until_eq7(u, c0, C, t_min, t_max, f, slack[2]) - slack[2] > 0.0
     return out
 
 
@@ -619,6 +690,9 @@ def warm_up() -> float:
     performance_batch(f3, np.zeros((1, 3)), *robot, 0.0, 1.0)
     ee_margins_batch(f3, np.zeros((1, 3)), *robot, np.zeros(3), 0.0, 1.0, np.zeros(3),
                      np.zeros((0, 4)), 0.0, 0.0, 1.0, np.zeros(3), 0.0, np.zeros((0, 4, 3)), True)
+    ee_feasible_batch(f3, np.zeros((1, 3)), *robot, np.zeros(3), 0.0, 1.0, np.zeros(3),
+                      np.zeros((0, 4)), 0.0, 0.0, 1.0, np.zeros(3), 0.0, np.zeros((0, 4, 3)),
+                      0.1, 1.0)
     move_violations_eq2_3(np.zeros((4, 2)), f2, np.zeros(2), np.ones(2), np.zeros((0, 2)),
                           np.zeros(0), 0.0)
     turn_violations_eq4(np.zeros((4, 2)), np.zeros((4, 2)), f2, 0.0)

@@ -21,7 +21,7 @@ from hypothesis import strategies as st
 from mcdpr_gym.config import get_preset
 from mcdpr_gym.model import kernels as K
 from mcdpr_gym.model.collision import box_cylinder_distance, segment_cylinder_distance
-from mcdpr_gym.model.constraints import cable_length_margin
+from mcdpr_gym.model.constraints import cable_length_margin, column_clearance_margin
 from mcdpr_gym.model.indices import cable_state, performance
 from mcdpr_gym.model.kinematics import gamma_k, jacobian
 from mcdpr_gym.model.statics import wrench_capacity_margin
@@ -203,6 +203,95 @@ def test_ee_margins_agree_on_both_paths(checkers):
     np.testing.assert_allclose(fast.ee_margins(one, P[:50]), ref.ee_margins(one, P[:50]),
                                atol=TOL)
     assert fast.ee_checks == ref.ee_checks
+
+
+def _near_obstacle_states(checker, seed: int, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Random states moved next to the scenario's first obstacle, so that eq. 5 decides some."""
+    B, P = random_states(np.random.default_rng(seed), n)
+    centre = np.asarray(checker.scenario.obstacles)[0, :2]
+    B[:, :, :2] += centre - [5.0, 4.0]
+    P[:, :2] += centre - [5.0, 4.0]
+    return B, P
+
+
+def test_ee_feasible_is_the_sign_of_ee_margins(checkers):
+    """The early-exit verdicts equal ``ee_margins > 0`` on both paths: random states, the
+    planner's slack, inertial loads, one formation for many positions, and positions hugging a
+    base's column (the columns are checked inside the kernel)."""
+    fast, ref = checkers
+    B, P = _near_obstacle_states(fast, 3, 3000)
+    one = square_bases()
+    r = ROBOT.column_radius + 0.5 * ROBOT.ee_size + fast.preset.constraints.L_c
+    ang = np.random.default_rng(5).uniform(0, 2 * np.pi, 400)
+    hug = np.column_stack([one[0, 0] + r * np.cos(ang) + np.linspace(-0.05, 0.05, 400),
+                           one[0, 1] + r * np.sin(ang), np.full(400, 0.8)])
+    load = np.random.default_rng(4).normal(0.0, 5.0, (len(P), 4, 3))
+    cases = [(B, P, s, None) for s in ((0.0, 0.0, 0.0), fast.slack, (0.1, 0.2, 20.0))]
+    cases += [(B, P, fast.slack, load), (one, P[:500], fast.slack, None),
+              (one, hug, (0.0, 0.0, 0.0), None), (one, hug, fast.slack, None)]
+    seen = set()
+    for bases, pos, slack, tip in cases:
+        want = ref.ee_margins(bases, pos, slack=slack, tip_load=tip) > 0.0
+        np.testing.assert_array_equal(fast.ee_margins(bases, pos, slack=slack, tip_load=tip)
+                                      > 0.0, want)
+        np.testing.assert_array_equal(fast.ee_feasible(bases, pos, slack=slack, tip_load=tip),
+                                      want)
+        np.testing.assert_array_equal(ref.ee_feasible(bases, pos, slack=slack, tip_load=tip),
+                                      want)
+        seen.update(want.tolist())
+    assert seen == {True, False}  # both verdicts occur
+    assert fast.ee_checks == ref.ee_checks
+
+
+def test_column_clearance_eq5(states):
+    """The columns' eq. 5 kernel against the reference, on random positions and on positions a
+    hair inside and outside a column's clearance."""
+    B, P, _ = states
+    L_c, half = 0.05, np.full(3, 0.5 * ROBOT.ee_size)
+    r = ROBOT.column_radius + 0.5 * ROBOT.ee_size + L_c
+    ang = np.random.default_rng(9).uniform(0, 2 * np.pi, len(P))
+    eps = np.random.default_rng(10).choice([-1e-9, 1e-9, 0.0, 0.01], len(P))
+    hug = np.column_stack([B[:, 1, 0] + (r + eps) * np.cos(ang),
+                           B[:, 1, 1] + (r + eps) * np.sin(ang), P[:, 2]])
+    for pos in (P, hug):
+        want = column_clearance_margin(B, pos, ROBOT, L_c).min(axis=-1)
+        got = np.array([K.column_clearance_eq5(B[n], pos[n], half, ROBOT.column_radius,
+                                               float(ROBOT.exit_heights[1]), L_c)
+                        for n in range(len(pos))])
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
+        assert np.array_equal(got > 0.0, want > 0.0)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 10**6), st.floats(-1e-9, 1e-9))
+def test_ee_feasible_at_the_eq7_boundary(seed, eps):
+    """Positions within ~1e-9 N of eq. 7's boundary, with the eq. 7 slack moved across it."""
+    scn = scenario_from_seed(7)
+    fast = Checker(scn, scn.resolve(), use_kernels=True)
+    B, P = _boundary_state(seed)
+    for slack in ((0.0, 0.0, eps), (0.0, 0.0, 0.0)):
+        want = fast.ee_margins(B, P[None], slack=slack) > 0.0
+        np.testing.assert_array_equal(fast.ee_feasible(B, P[None], slack=slack), want)
+
+
+def test_early_exit_margins_are_exact_above_their_stop(states):
+    """``*_until`` kernels: the exact margin whenever it is above ``stop``, else a value ≤
+    ``stop``; so ``> stop`` is decided exactly (random states, stops around each margin)."""
+    B, P, _ = states
+    obstacles = np.array([[5.0, 4.0, 0.3, 1.5], [3.0, 6.0, 0.5, 0.8], [7.0, 2.0, 0.2, 2.0]])
+    half, L_c = np.full(3, 0.5 * ROBOT.ee_size), 0.05
+    rng = np.random.default_rng(8)
+    for n in range(500):
+        a, _, _, u, c0, C = _kernel_state(B[n], P[n])
+        exact = K.capacity_margin_eq7(u, c0, C, ROBOT.t_min, ROBOT.t_max, F)
+        m5 = K.cable_obstacle_margin_eq5(P[n], a, ROBOT.anchors, half, obstacles, L_c, 1.0)
+        for stop in (-np.inf, 0.0, *(rng.normal(0.0, 10.0, 3))):
+            got = K.capacity_margin_until_eq7(u, c0, C, ROBOT.t_min, ROBOT.t_max, F, stop)
+            assert (got == exact) if exact > stop else (got <= stop)
+        for stop in (-np.inf, 0.0, *(rng.normal(0.3, 0.5, 3))):
+            got = K.cable_obstacle_margin_until_eq5(P[n], a, ROBOT.anchors, half, obstacles,
+                                                    L_c, 1.0, stop)
+            assert (got == m5) if m5 > stop else (got <= stop)
 
 
 def test_move_and_turn_flags_agree_on_both_paths(checkers):
