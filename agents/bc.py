@@ -63,16 +63,19 @@ def make_model(algo: str, env: Any, seed: int, **kwargs: Any) -> Any:
 
 def train_bc(obs: np.ndarray, actions: np.ndarray, env: Any, algo: str = "ppo",
              epochs: int = 50, batch_size: int = 64, lr: float = 1e-3, seed: int = 0,
-             model_kwargs: dict[str, Any] | None = None) -> BCResult:
+             model_kwargs: dict[str, Any] | None = None, model: Any = None) -> BCResult:
     """Fit the policy of a new ``algo`` model on ``env`` to ``(obs, actions)``; the batches are
-    shuffled by a generator of ``seed`` (torch's, for the weights, too)."""
+    shuffled by a generator of ``seed`` (torch's, for the weights, too). ``model``: an SB3
+    model of ``algo`` to train further instead of a new one (DAgger's warm start; ``env`` and
+    ``model_kwargs`` are then unused)."""
     import torch
 
     if len(obs) != len(actions) or len(obs) == 0:
         raise ValueError(f"obs, actions: expected the same non-zero length, got {len(obs)}, "
                          f"{len(actions)}")
     torch.manual_seed(seed)
-    model = make_model(algo, env, seed, **(model_kwargs or {}))
+    if model is None:
+        model = make_model(algo, env, seed, **(model_kwargs or {}))
     policy = model.policy
     params = list(policy.actor.parameters()) if hasattr(policy, "actor") else \
         list(policy.mlp_extractor.policy_net.parameters()) + list(policy.action_net.parameters())

@@ -3,12 +3,14 @@
 Agents (``--agents``, comma-separated):
 
 * ``planner`` (or ``planner=NAME``): the planner expert (plans at reset, tracks the plan);
-* ``ppo=MODEL.zip``, ``sac=…``, ``bc=…`` (a PPO/SAC zip from ``mcdpr bc``): SB3 policies,
-  deterministic; ``her=MODEL.zip`` runs on the goal-conditioned twin of the env;
+* ``ppo=MODEL.zip``, ``sac=…``, ``bc=…`` (a PPO/SAC zip from ``mcdpr bc``), ``dagger=…`` (a
+  PPO zip from ``mcdpr dagger``): SB3 policies, deterministic; ``her=MODEL.zip`` runs on the
+  goal-conditioned twin of the env;
 * ``random``, ``zero``: references (uniform actions; standing still).
 
-Scenarios are the paper scenarios of seeds ``first_seed …`` (default 100000: demonstrations and
-training use other seeds and generator-drawn scenarios). Per episode: outcome, collision, tipping,
+Scenarios are the paper scenarios of seeds ``first_seed …`` (default
+:data:`HELD_OUT_FIRST_SEED`, 100000: demonstrations, DAgger and training use other seeds and
+generator-drawn scenarios). Per episode: outcome, collision, tipping,
 the bases' travelled path length [m], time to goal [s] (successes), average γ = γ_k + γ_s over the
 steps, and wall-clock compute [s] (planning plus every action's inference, not the simulation).
 Per agent (``table.md``, ``summary.csv``): the rates, success with its 95 % Wilson interval
@@ -39,7 +41,8 @@ from mcdpr_gym.scenario import MAX_DIFFICULTY, check_difficulty
 
 GOAL_TWIN = {"mcdpr_gym/MCDPR-v0": "mcdpr_gym/MCDPRGoal-v0",
              "mcdpr_gym/MCDPRKinematic-v0": "mcdpr_gym/MCDPRGoalKinematic-v0"}
-SB3_KINDS = ("ppo", "sac", "bc", "her")
+SB3_KINDS = ("ppo", "sac", "bc", "dagger", "her")
+HELD_OUT_FIRST_SEED = 100_000  # the benchmark's first default seed: never trained on
 COLUMNS = ("agent", "seed", "termination", "success", "collision", "tipping", "steps",
            "sim_time_s", "path_length_m", "gamma_avg", "compute_s", "error")
 
@@ -81,7 +84,7 @@ def _sb3_policy(spec: AgentSpec, env: Any) -> Callable[[Any], np.ndarray]:
 
     if spec.arg is None:
         raise ValueError(f"--agents {spec.name}: expected a model file (name=PATH)")
-    for cls in (PPO, SAC):  # a bc zip is a PPO or a SAC model
+    for cls in (PPO, SAC):  # a bc or dagger zip is a PPO or a SAC model
         try:
             model = cls.load(spec.arg, env=env, device="cpu")
             break

@@ -1,10 +1,12 @@
-"""The learning layer's ``mcdpr`` commands: ``demos``, ``bc``, ``train`` and ``benchmark``.
+"""The learning layer's ``mcdpr`` commands: ``demos``, ``bc``, ``dagger``, ``train`` and
+``benchmark``.
 Discovered by :mod:`mcdpr_gym.cli` by name."""
 
 from __future__ import annotations
 
 import argparse
 import importlib
+from pathlib import Path
 from typing import Any
 
 from mcdpr_gym.cli import user_input
@@ -45,6 +47,7 @@ def cmd_demos(args: argparse.Namespace) -> int:
             raise ValueError(f"--out {args.out!r}: expected a Minari dataset id with a "
                              "version, e.g. mcdpr/paper/expert-v0")
         check_execution_args(args)
+        check_difficulty(args.difficulty, "--difficulty")
         _need_learn_extra("minari", "h5py")
         from agents.demos import collect_demos, default_work_dir
 
@@ -52,7 +55,8 @@ def cmd_demos(args: argparse.Namespace) -> int:
         # collect_demos checks the dataset id, the env and the planner before it runs
         st = collect_demos(args.out, seeds, env_id=args.env, planner=args.planner,
                            expert_options={"time_limit": args.time_limit},
-                           progress=not args.quiet, work_dir=work, **execution_kwargs(args))
+                           progress=not args.quiet, work_dir=work, difficulty=args.difficulty,
+                           **execution_kwargs(args))
     print(f"mcdpr demos: wrote dataset {st.dataset_id}: {st.episodes} episodes, {st.steps} steps; "
           f"planner found a plan in {st.expert_successes}, goal reached in {st.goal_reached}")
     for seed, error in st.errors.items():
@@ -103,13 +107,93 @@ def cmd_bc(args: argparse.Namespace) -> int:
 
         if args.epochs < 1:
             raise ValueError(f"--epochs = {args.epochs}: expected an integer >= 1")
+        net = _net(args.net)
+        if any(n < 1 for n in net):
+            raise ValueError(f"--net {args.net!r}: expected layer widths >= 1")
         obs, actions = load_demos(args.dataset)
         env = gym.make(args.env)
-    res = train_bc(obs, actions, env, algo=args.algo, epochs=args.epochs, seed=args.seed)
+    kwargs = {"policy_kwargs": {"net_arch": list(net)}}
+    res = train_bc(obs, actions, env, algo=args.algo, epochs=args.epochs, seed=args.seed,
+                   model_kwargs=kwargs)
     path = save_bc(res, args.out)
     print(f"mcdpr bc: {len(obs)} expert steps, loss {res.losses[0]:.4f} -> {res.losses[-1]:.4f} "
           f"over {args.epochs} epochs; wrote {path}")
     print(f"  warm-start RL with: mcdpr train --algo {args.algo} --env {args.env} --init {path}")
+    return 0
+
+
+def _net(text: str) -> tuple[int, ...]:
+    """``"128,128"`` → ``(128, 128)``; ``ValueError`` naming ``--net``."""
+    try:
+        return tuple(int(t) for t in text.split(","))
+    except ValueError:
+        raise ValueError(f"--net {text!r}: expected comma-separated layer widths, e.g. "
+                         "128,128") from None
+
+
+def cmd_dagger(args: argparse.Namespace) -> int:
+    """DAgger with the planner expert; print the model and the rounds' summary."""
+    import json
+
+    with user_input():
+        _need_learn_extra()
+        from agents.dagger import DAggerConfig, run_dagger, save_dagger
+        from mcdpr_gym.io import check_output_file
+
+        fields = {"env_id": args.env, "difficulty": args.difficulty, "rounds": args.rounds,
+                  "episodes_per_round": args.episodes_per_round, "beta0": args.beta0,
+                  "beta_decay": args.beta_decay, "epochs": args.epochs,
+                  "batch_size": args.batch_size, "lr": args.lr, "net": _net(args.net),
+                  "seed": args.seed, "first_seed": args.first_seed,
+                  "eval_episodes": args.eval_episodes,
+                  "max_episode_steps": args.max_episode_steps, "planner": args.planner,
+                  "drift": args.drift, "resync": args.resync,
+                  "plan_iterations": args.plan_iterations, "time_limit": args.time_limit,
+                  "init": args.init}
+        try:
+            cfg = DAggerConfig(**fields)
+        except ValueError as exc:  # name the flag, not the field
+            msg = str(exc)
+            for name in fields:
+                if msg.startswith(f"{name} ="):
+                    flag = "--" + ("env" if name == "env_id" else name.replace("_", "-"))
+                    msg = flag + msg[len(name):]
+            raise ValueError(msg) from None
+        check_output_file(args.out, "--out")
+        work = check_writable_dir(args.work or str(Path(args.out).with_suffix("")) + "-work",
+                                  "--work")
+        import gymnasium as gym
+
+        import mcdpr_gym  # noqa: F401
+
+        try:
+            gym.spec(cfg.env_id)
+        except gym.error.Error:
+            raise ValueError(f"--env {cfg.env_id!r}: not a registered env id, e.g. "
+                             "mcdpr_gym/MCDPRKinematic-v0") from None
+
+    def report(row: dict[str, Any]) -> None:
+        if not args.quiet:
+            print(f"  round {row['round']}: beta {row['beta']:.3f}, +{row['new_rows']} rows "
+                  f"({row['rows']} in all, {100 * row['learner_share']:.0f} % learner "
+                  f"actions), rollouts {100 * row['rollout_success']:.0f} % success, learner "
+                  f"alone {100 * row['eval_success']:.0f} %, expert {row['expert_plans']} "
+                  f"plans in {row['expert_label_time_s']:.1f} s", flush=True)
+
+    res = run_dagger(cfg, progress=not args.quiet, on_round=report)
+    paths = save_dagger(res, args.out, work)
+    last = res.history[-1]
+    spent = {k: sum(h[f"expert_{k}"] for h in res.history) for k in
+             ("labels", "plans", "failed_plans", "label_time_s")}
+    print(f"mcdpr dagger: {cfg.rounds} rounds, {last['rows']} labelled states; learner alone "
+          f"{100 * last['eval_success']:.0f} % success on {cfg.eval_episodes} evaluation "
+          f"scenarios; wrote {paths['model']}")
+    print(f"  expert: {spent['labels']} labels, {spent['plans']} plans "
+          f"({spent['failed_plans']} failed), {spent['label_time_s']:.1f} s of labelling")
+    print(f"  dataset, history and learning curve in {work} "
+          f"(sha256 {json.loads(paths['history'].read_text())['dataset_sha256'][:16]})")
+    print(f"  benchmark it with: mcdpr benchmark --agents planner,dagger={paths['model']} "
+          f"--difficulty {cfg.difficulty} --episodes 100 --out DIR")
     return 0
 
 
@@ -167,6 +251,9 @@ def add_commands(sub: Any) -> None:
                    help="env id (default: the kinematic env; mcdpr_gym/MCDPR-v0 for PyBullet)")
     p.add_argument("--planner", default="adaptive-rrt", help="the expert's planner")
     p.add_argument("--time-limit", type=float, default=60.0, help="planning budget [s]")
+    p.add_argument("--difficulty", type=int, default=MAX_DIFFICULTY, metavar="K",
+                   help="the scenarios' graded task, 0 (easiest) ... 3 (the paper task, the "
+                   "default): mcdpr_gym.scenario.DIFFICULTIES")
     p.add_argument("--work", default=None, metavar="DIR",
                    help="episode files and journal, for resuming (default: "
                    "runs/demos/<DATASET_ID with / as __>)")
@@ -219,16 +306,74 @@ def add_commands(sub: Any) -> None:
     p.add_argument("--env", default="mcdpr_gym/MCDPRKinematic-v0", help="env id of the policy")
     p.add_argument("--algo", choices=("ppo", "sac"), default="ppo")
     p.add_argument("--epochs", type=int, default=50)
+    p.add_argument("--net", default="64,64",
+                   help="hidden layer widths of the policy, comma-separated (default 64,64)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", required=True, metavar="MODEL.zip", help="output model")
     p.set_defaults(func=cmd_bc)
+
+    p = sub.add_parser(
+        "dagger", help="DAgger with the planner expert into an SB3 policy",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        description="DAgger (Ross et al. 2011): each round rolls the learner out with the "
+        "beta-mixture (the expert's action with probability beta0 * beta_decay^round, the "
+        "learner's otherwise; round 0 with beta0 = 1 is the expert alone), labels every visited "
+        "state with the planner expert's action at that state, adds the rows to the dataset and "
+        "trains the policy further on all of it (behaviour cloning, agents/bc.py). The expert "
+        "at a learner's state: the tracker's action on the current plan while the tracking "
+        "error is <= --resync; re-timed onto the nearest plan sample while that is <= --drift; "
+        "else a new plan from the learner's state. Training scenarios are the level's seeds "
+        "from --first-seed (evaluation: --first-seed + 50000 on), all below the benchmark's "
+        "held-out seeds (100000 on). Writes the model (an SB3 PPO zip, as mcdpr bc's: mcdpr "
+        "benchmark --agents dagger=ZIP) and, in --work, dataset.npz, history.json and "
+        "learning_curve.png.")
+    p.add_argument("--env", default="mcdpr_gym/MCDPRKinematic-v0", help="env id")
+    p.add_argument("--difficulty", type=int, default=0, metavar="K",
+                   help="graded task 0 (easiest) ... 3 (the paper task)")
+    p.add_argument("--rounds", type=int, default=10, metavar="N", help="DAgger rounds")
+    p.add_argument("--episodes-per-round", type=int, default=20, metavar="E",
+                   help="rollouts per round")
+    p.add_argument("--beta0", type=float, default=1.0, help="round 0's expert share")
+    p.add_argument("--beta-decay", type=float, default=0.5,
+                   help="the expert share's factor per round")
+    p.add_argument("--epochs", type=int, default=10,
+                   help="BC epochs over the whole dataset after each round")
+    p.add_argument("--batch-size", type=int, default=256)
+    p.add_argument("--lr", type=float, default=1e-3, help="Adam's learning rate")
+    p.add_argument("--net", default="128,128", help="hidden layer widths of the policy")
+    p.add_argument("--seed", type=int, default=0,
+                   help="mixture draws, plan seeds, weights and batches")
+    p.add_argument("--first-seed", type=int, default=0, metavar="S",
+                   help="first training scenario seed")
+    p.add_argument("--eval-episodes", type=int, default=10, metavar="K",
+                   help="learner-only episodes after each round (0: none)")
+    p.add_argument("--max-episode-steps", type=int, default=None, metavar="T",
+                   help="override the registered time limit")
+    p.add_argument("--planner", default="adaptive-rrt", help="the expert's planner")
+    p.add_argument("--drift", type=float, default=0.15,
+                   help="distance to the plan [m] beyond which the expert re-plans")
+    p.add_argument("--resync", type=float, default=0.05,
+                   help="tracking error [m] beyond which the expert re-times onto the plan")
+    p.add_argument("--plan-iterations", type=int, default=20000,
+                   help="the planner's work budget per plan (RRT iterations)")
+    p.add_argument("--time-limit", type=float, default=10.0,
+                   help="planning time limit per plan [s] (a safety net; plans that reach it "
+                   "depend on the machine's load)")
+    p.add_argument("--init", default=None, metavar="MODEL.zip",
+                   help="a PPO zip (e.g. from mcdpr bc) as round 0's learner")
+    p.add_argument("--out", required=True, metavar="MODEL.zip", help="output model")
+    p.add_argument("--work", default=None, metavar="DIR",
+                   help="dataset, history and learning curve (default: OUT without .zip + "
+                   "'-work')")
+    p.add_argument("--quiet", action="store_true", help="no progress bar, no per-round lines")
+    p.set_defaults(func=cmd_dagger)
 
     p = sub.add_parser("benchmark", help="planner vs policies on the same held-out scenarios",
                        description="Run every agent on the paper scenarios of seeds S..S+N-1 in "
                        "the env and write DIR/table.md, DIR/episodes.csv and two plots (success "
                        "vs compute, per-scenario outcomes). Agents: planner[=NAME], random, zero, "
                        "ppo=ZIP, sac=ZIP, bc=ZIP, her=ZIP (her runs on the goal-conditioned twin "
-                       "of the env).")
+                       "of the env), dagger=ZIP.")
     p.add_argument("--agents", required=True, metavar="A,B,...", help="agents, comma-separated")
     p.add_argument("--episodes", type=int, required=True, metavar="N", help="scenarios")
     p.add_argument("--first-seed", type=int, default=100000, metavar="S",

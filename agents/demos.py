@@ -2,7 +2,8 @@
 dataset.
 
 Each episode resets the env on the paper scenario of one seed (``options={"scenario_seed": s}``,
-also the reset seed, so the dataset's episode seeds are the scenario seeds), plans with the
+also the reset seed, so the dataset's episode seeds are the scenario seeds; at a graded level,
+``difficulty``, the level's scenario of that seed), plans with the
 expert and follows ``env.unwrapped.expert_action()`` to the end. Per step the infos carry
 ``expert_success`` (did the planner find a plan), ``plan_time_s``, ``plan_nodes`` and
 ``scenario_seed`` (constant over the episode): failed expert episodes are kept and flagged, not
@@ -32,6 +33,7 @@ import numpy as np
 
 from mcdpr_gym.execution import run_journaled, spec_digest
 from mcdpr_gym.io import write_npz_atomic
+from mcdpr_gym.scenario import MAX_DIFFICULTY, check_difficulty
 
 DEFAULT_ENV = "mcdpr_gym/MCDPRKinematic-v0"
 
@@ -57,22 +59,29 @@ class DemoTask:
     env_id: str
     planner: str
     options_json: str  # the expert's options as sorted JSON (hashable, for the env cache)
+    difficulty: int = MAX_DIFFICULTY  # the scenario's graded level (3: the paper task)
 
     @property
     def spec(self) -> dict[str, Any]:
-        """The task's identity in the journal."""
-        return {"seed": self.seed, "env_id": self.env_id, "planner": self.planner,
-                "expert_options": json.loads(self.options_json)}
+        """The task's identity in the journal (the paper level's without a difficulty key, as
+        journals written before there were levels)."""
+        out = {"seed": self.seed, "env_id": self.env_id, "planner": self.planner,
+               "expert_options": json.loads(self.options_json)}
+        if self.difficulty != MAX_DIFFICULTY:
+            out["difficulty"] = self.difficulty
+        return out
 
 
 @functools.lru_cache(maxsize=4)
-def _expert_env(env_id: str, planner: str, options_json: str) -> Any:
-    """The env a worker reuses for every episode of one (env, expert)."""
+def _expert_env(env_id: str, planner: str, options_json: str,
+                difficulty: int = MAX_DIFFICULTY) -> Any:
+    """The env a worker reuses for every episode of one (env, expert, level)."""
     import gymnasium as gym
 
     import mcdpr_gym  # noqa: F401  (registers the envs)
 
-    return gym.make(env_id, expert=planner, expert_options=json.loads(options_json))
+    return gym.make(env_id, expert=planner, expert_options=json.loads(options_json),
+                    difficulty=difficulty)
 
 
 def _episode(env: Any, seed: int) -> dict[str, Any]:
@@ -115,7 +124,7 @@ def episode_path(work_dir: str | Path, task: DemoTask) -> Path:
 
 def run_demo(task: DemoTask) -> dict[str, Any]:
     """A worker's task: roll the expert on one scenario; the episode's arrays and its row."""
-    env = _expert_env(task.env_id, task.planner, task.options_json)
+    env = _expert_env(task.env_id, task.planner, task.options_json, task.difficulty)
     ep = _episode(env, task.seed)
     return {"seed": task.seed, "expert_success": ep["expert_success"], "reached": ep["reached"],
             "steps": len(ep["arrays"]["actions"]), "error": "", "arrays": ep["arrays"]}
@@ -150,13 +159,17 @@ def default_work_dir(dataset_id: str) -> Path:
 def collect_demos(dataset_id: str, seeds: Iterable[int], env_id: str = DEFAULT_ENV,
                   planner: str = "adaptive-rrt", expert_options: dict[str, Any] | None = None,
                   progress: bool = True, work_dir: str | Path | None = None,
-                  jobs: int | None = 1, **execution: Any) -> DemoStats:
+                  jobs: int | None = 1, difficulty: int = MAX_DIFFICULTY,
+                  **execution: Any) -> DemoStats:
     """Roll the ``planner`` expert on the scenarios of ``seeds`` in ``env_id`` and write the
     Minari dataset ``dataset_id`` (e.g. ``mcdpr/paper/expert-v0``; an existing id is refused).
+    ``difficulty``: the scenarios' graded level (0 … 3, :data:`mcdpr_gym.scenario.DIFFICULTIES`;
+    the paper task by default).
     Resumable through ``work_dir``; ``jobs`` and ``execution`` (``backend``, ``ray_address``,
     ``chunk_size``) are those of :func:`mcdpr_gym.execution.run_tasks`."""
     import minari
 
+    difficulty = check_difficulty(difficulty, "difficulty")
     if dataset_id in minari.list_local_datasets():
         raise ValueError(f"dataset {dataset_id!r}: already exists; delete it first "
                          f"(minari.delete_dataset({dataset_id!r}))")
@@ -165,7 +178,7 @@ def collect_demos(dataset_id: str, seeds: Iterable[int], env_id: str = DEFAULT_E
         raise ValueError("seeds: expected at least one scenario seed")
     work = Path(work_dir) if work_dir is not None else default_work_dir(dataset_id)
     options = json.dumps(expert_options or {}, sort_keys=True)
-    tasks = [DemoTask(s, env_id, planner, options) for s in seeds]
+    tasks = [DemoTask(s, env_id, planner, options, difficulty) for s in seeds]
     rows = run_journaled(
         run_demo, tasks, [t.spec for t in tasks],
         lambda i, msg: {"seed": seeds[i], "expert_success": False, "reached": False,
@@ -176,6 +189,7 @@ def collect_demos(dataset_id: str, seeds: Iterable[int], env_id: str = DEFAULT_E
     if not ok:
         raise ValueError(f"demos: every episode raised, no dataset written; first error: "
                          f"{rows[0]['error']}")
+    level = "paper" if difficulty == MAX_DIFFICULTY else f"difficulty-{difficulty}"
     buffers = [load_episode(episode_path(work, t), t.seed) for t, _ in ok]
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message=".*author_email.*")
@@ -183,7 +197,7 @@ def collect_demos(dataset_id: str, seeds: Iterable[int], env_id: str = DEFAULT_E
             dataset_id=dataset_id, buffer=buffers, env=env_id, eval_env=env_id,
             algorithm_name=f"{planner}-expert", author="mcdpr-gym (agents.demos)",
             code_permalink="agents/demos.py",
-            description=f"The {planner} planner expert in {env_id} on paper scenarios "
+            description=f"The {planner} planner expert in {env_id} on {level} scenarios "
                         f"{seeds[0]}..{seeds[-1]} ({len(ok)} episodes); infos flag episodes "
                         "without a plan (expert_success = False).",
             data_format="hdf5")
