@@ -157,6 +157,7 @@ class MotionPath:
                                         self.u1)
         self.anchors = robot.anchors  # (8, 3) b_ij
         self.heights = robot.heights  # (8,) h_i per cable
+        self._last: tuple[bytes, dict[str, np.ndarray]] | None = None  # see state()
 
     @property
     def dof(self) -> int:
@@ -168,8 +169,18 @@ class MotionPath:
 
     def state(self, u: np.ndarray) -> dict[str, np.ndarray]:
         """Positions and ``u``-derivatives at ``u (N,)``: ``p`` (N, 4, 2) and ``dp``, ``ddp``;
-        ``P``, ``dP``, ``ddP`` (N, 3); ``th``, ``dth``, ``ddth`` (N, 4)."""
+        ``P``, ``dP``, ``ddP`` (N, 3); ``th``, ``dth``, ``ddth`` (N, 4). The last answer is kept:
+        toppra asks for the first and the second derivatives at the same grid, once per
+        constraint."""
         u = np.asarray(u, dtype=float)
+        key = u.tobytes()
+        if self._last is not None and self._last[0] == key:
+            return self._last[1]
+        st = self._state(u)
+        self._last = (key, st)
+        return st
+
+    def _state(self, u: np.ndarray) -> dict[str, np.ndarray]:
         p, dp, ddp = (np.stack([s(u, k) for s in self.splines], axis=1) for k in (0, 1, 2))
         th, dth, ddth = self.headings(u, dp, ddp)
         return {"p": p, "dp": dp, "ddp": ddp, "P": self.ee_spline(u),
@@ -260,13 +271,48 @@ class _Window:
         return self.path(u, order)
 
 
+class _Columns:
+    """A path seen through some of its coordinates ``cols`` (toppra's constraints evaluate the
+    path they are given in full)."""
+
+    def __init__(self, path: _Window, cols: np.ndarray) -> None:
+        self.path, self.cols, self.dof = path, cols, len(cols)
+        self.path_interval = path.path_interval
+
+    def __call__(self, u: np.ndarray | float, order: int = 0) -> np.ndarray:
+        return self.path(u, order)[:, self.cols]
+
+
+class _VelocityOn(constraint.JointVelocityConstraint):
+    """toppra's velocity bounds on the coordinates ``cols`` of the path only."""
+
+    def __init__(self, vlim: np.ndarray, cols: np.ndarray) -> None:
+        super().__init__(vlim[cols])
+        self.cols = cols
+
+    def compute_constraint_params(self, path, gridpoints, *args, **kwargs):  # type: ignore[no-untyped-def]
+        return super().compute_constraint_params(_Columns(path, self.cols), gridpoints)
+
+
+class _AccelerationOn(constraint.JointAccelerationConstraint):
+    """toppra's acceleration bounds on the coordinates ``cols`` of the path only."""
+
+    def __init__(self, alim: np.ndarray, cols: np.ndarray) -> None:
+        super().__init__(alim[cols],
+                         discretization_scheme=constraint.DiscretizationType.Interpolation)
+        self.cols = cols
+
+    def compute_constraint_params(self, path, gridpoints, *args, **kwargs):  # type: ignore[no-untyped-def]
+        return super().compute_constraint_params(_Columns(path, self.cols), gridpoints)
+
+
 def _constraints(path: MotionPath, share: float) -> list:
     """toppra's velocity and acceleration constraints on the virtual coordinates, at ``share``
-    of every limit (built once per timing: their construction formats the limits for a log)."""
+    of every limit, each on the coordinates it bounds (the ``BIG`` ones are left out; built once
+    per timing: their construction formats the limits for a log)."""
     vlim, alim = path.limits(share)
-    return [constraint.JointVelocityConstraint(vlim),
-            constraint.JointAccelerationConstraint(
-                alim, discretization_scheme=constraint.DiscretizationType.Interpolation)]
+    return [_VelocityOn(vlim, np.flatnonzero(vlim[:, 1] < share * BIG)),
+            _AccelerationOn(alim, np.flatnonzero(alim[:, 1] < share * BIG))]
 
 
 def _toppra(path: MotionPath, grid: np.ndarray, cons: list) -> np.ndarray:
