@@ -36,6 +36,7 @@ MARGIN_NAMES = (*core.COLLISIONS, "cable_length")  # columns of Batch.margins
 END_SUCCESS = len(END_NAMES) - 1  # step_kernels.END_SUCCESS
 THREADS_ENV = "MCDPR_THREADS"
 PARALLEL_MIN_ENVS = 256  # smaller batches step serially: the thread pool's start costs more
+CHUNKS_PER_THREAD = 8  # the parallel step's chunks of envs per thread (scheduled dynamically)
 
 
 def resolve_threads(threads: int | None) -> int:
@@ -149,8 +150,14 @@ class FusedKinematic:
             import numba
 
             numba.set_num_threads(self.threads)
-            chunk = max(1, -(-self.n // (4 * self.threads)))  # a few chunks per thread
-            self._sk.step_parallel(*args, b, core.OBS_LIMIT, hold, chunk)
+            # a few chunks per thread, handed out one at a time: a thread the OS holds back
+            # (other processes on the cores) takes fewer, instead of the others waiting for it
+            chunk = max(1, -(-self.n // (CHUNKS_PER_THREAD * self.threads)))
+            before = numba.set_parallel_chunksize(1)
+            try:
+                self._sk.step_parallel(*args, b, core.OBS_LIMIT, hold, chunk)
+            finally:
+                numba.set_parallel_chunksize(before)
         else:
             self._sk.step_serial(*args, b, core.OBS_LIMIT, hold)
 
