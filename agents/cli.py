@@ -149,7 +149,7 @@ def cmd_dagger(args: argparse.Namespace) -> int:
                   "max_episode_steps": args.max_episode_steps, "planner": args.planner,
                   "drift": args.drift, "resync": args.resync,
                   "plan_iterations": args.plan_iterations, "time_limit": args.time_limit,
-                  "init": args.init}
+                  "init": args.init, "keep_best": not args.keep_last}
         try:
             cfg = DAggerConfig(**fields)
         except ValueError as exc:  # name the flag, not the field
@@ -185,9 +185,11 @@ def cmd_dagger(args: argparse.Namespace) -> int:
     last = res.history[-1]
     spent = {k: sum(h[f"expert_{k}"] for h in res.history) for k in
              ("labels", "plans", "failed_plans", "label_time_s")}
-    print(f"mcdpr dagger: {cfg.rounds} rounds, {last['rows']} labelled states; learner alone "
-          f"{100 * last['eval_success']:.0f} % success on {cfg.eval_episodes} evaluation "
-          f"scenarios; wrote {paths['model']}")
+    chosen = res.history[res.chosen_round]
+    print(f"mcdpr dagger: {cfg.rounds} rounds, {last['rows']} labelled states; wrote "
+          f"{paths['model']}, the policy of round {res.chosen_round} (learner alone "
+          f"{100 * chosen['eval_success']:.0f} % success on {cfg.eval_episodes} evaluation "
+          "scenarios)")
     print(f"  expert: {spent['labels']} labels, {spent['plans']} plans "
           f"({spent['failed_plans']} failed), {spent['label_time_s']:.1f} s of labelling")
     print(f"  dataset, history and learning curve in {work} "
@@ -361,6 +363,9 @@ def add_commands(sub: Any) -> None:
                    "depend on the machine's load)")
     p.add_argument("--init", default=None, metavar="MODEL.zip",
                    help="a PPO zip (e.g. from mcdpr bc) as round 0's learner")
+    p.add_argument("--keep-last", action="store_true",
+                   help="write the last round's policy (default: the round whose learner did "
+                   "best alone on the --eval-episodes scenarios, the later on ties)")
     p.add_argument("--out", required=True, metavar="MODEL.zip", help="output model")
     p.add_argument("--work", default=None, metavar="DIR",
                    help="dataset, history and learning curve (default: OUT without .zip + "

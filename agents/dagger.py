@@ -31,6 +31,10 @@ that reference, so the labeller
 Its compute is counted (:class:`LabelStats`: plans, failed plans, planning time, re-timings,
 labels and the wall-clock time of all labelling).
 
+With ``keep_best`` (the default, as in Ross et al.'s choice of the best policy on validation)
+the model returned is that of the round whose learner did best alone on the evaluation
+scenarios (the later round on ties), not necessarily the last.
+
 Scenario seeds: round ``i``'s episodes are the level's scenarios of seeds ``first_seed + i·E …``
 (``E`` episodes per round), the per-round evaluation of the learner alone uses seeds from
 ``first_seed + EVAL_OFFSET``; all must lie below :data:`agents.benchmark.HELD_OUT_FIRST_SEED`,
@@ -42,6 +46,7 @@ the benchmark's first default seed (its scenarios are never trained on).
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import hashlib
 import json
@@ -238,6 +243,7 @@ class DAggerConfig:
     plan_iterations: int = 20_000
     time_limit: float = 10.0
     init: str | None = None  # an SB3 PPO zip (e.g. from mcdpr bc) as the first learner
+    keep_best: bool = True  # return the round whose learner did best alone (later on ties)
 
     def __post_init__(self) -> None:
         from planners.registry import PLANNERS
@@ -271,6 +277,8 @@ class DAggerConfig:
         if self.rounds * self.episodes_per_round > EVAL_OFFSET:
             raise ValueError(f"rounds = {self.rounds}: rounds * episodes_per_round must be at "
                              f"most {EVAL_OFFSET} (the evaluation seeds follow)")
+        if not isinstance(self.keep_best, bool):
+            raise ValueError(f"keep_best = {self.keep_best!r}: expected True or False")
         if self.init is not None and not Path(self.init).is_file():
             raise ValueError(f"init = {self.init!r}: no such model file")
 
@@ -375,10 +383,11 @@ def dataset_digest(dataset: dict[str, np.ndarray]) -> str:
 # -- the loop -------------------------------------------------------------------------------------
 @dataclass
 class DAggerResult:
-    model: Any  # the SB3 PPO model of the last round
+    model: Any  # the SB3 PPO model: the last round's, or with keep_best the best round's
     dataset: dict[str, np.ndarray]
     history: list[dict[str, Any]] = field(default_factory=list)  # one row per round
     config: DAggerConfig | None = None
+    chosen_round: int = -1  # the round whose policy ``model`` has
 
 
 def _make_env(cfg: DAggerConfig) -> Any:
@@ -415,6 +424,7 @@ def run_dagger(cfg: DAggerConfig, progress: bool = True,
     model = PPO.load(cfg.init, env=env, device="cpu") if cfg.init else None
     dataset = empty_dataset(int(env.observation_space.shape[0]))
     history: list[dict[str, Any]] = []
+    best: tuple[float, int, Any] = (-1.0, -1, None)  # eval success, round, policy weights
     for i in range(cfg.rounds):
         beta = cfg.beta(i)
         policy = None if model is None else sb3_policy(model)
@@ -451,10 +461,16 @@ def run_dagger(cfg: DAggerConfig, progress: bool = True,
                "rollout_s": rollout_s, "train_s": train_s,
                **{f"expert_{k}": v for k, v in dataclasses.asdict(spent).items()}}
         history.append(row)
+        if cfg.keep_best and cfg.eval_episodes and row["eval_success"] >= best[0]:
+            best = (row["eval_success"], i, copy.deepcopy(model.policy.state_dict()))
         if on_round is not None:
             on_round(row)
     env.close()
-    return DAggerResult(model, dataset, history, cfg)
+    chosen = cfg.rounds - 1
+    if best[2] is not None and model is not None:
+        model.policy.load_state_dict(best[2])
+        chosen = best[1]
+    return DAggerResult(model, dataset, history, cfg, chosen)
 
 
 def save_dagger(result: DAggerResult, model_path: str | Path, work_dir: str | Path
@@ -471,7 +487,8 @@ def save_dagger(result: DAggerResult, model_path: str | Path, work_dir: str | Pa
     doc = {"config": None if result.config is None else
            {k: (list(v) if isinstance(v, tuple) else v)
             for k, v in dataclasses.asdict(result.config).items()},
-           "dataset_sha256": dataset_digest(result.dataset), "rounds": result.history}
+           "dataset_sha256": dataset_digest(result.dataset),
+           "chosen_round": result.chosen_round, "rounds": result.history}
     paths["history"] = write_json_atomic(work / "history.json", json.loads(json.dumps(doc)))
     paths["curve"] = plot_history(result.history, work / "learning_curve.png")
     return paths

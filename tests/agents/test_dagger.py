@@ -145,3 +145,13 @@ def test_mcdpr_dagger_refuses_bad_input_with_one_line(argv, message, tmp_path, c
     assert main(["dagger", *argv, "--out", str(tmp_path / "m.zip")]) == 2
     err = capsys.readouterr().err
     assert message in err and len(err.strip().splitlines()) == 1 and "Traceback" not in err
+
+
+def test_keep_best_returns_the_round_whose_learner_did_best_alone():
+    res = run_dagger(DAggerConfig(**{**TINY, "eval_episodes": 1, "max_episode_steps": 30}),
+                     progress=False)
+    scores = [h["eval_success"] for h in res.history]
+    assert res.chosen_round == max(range(len(scores)), key=lambda i: (scores[i], i))
+    last = run_dagger(DAggerConfig(**{**TINY, "eval_episodes": 1, "max_episode_steps": 30,
+                                      "keep_best": False}), progress=False)
+    assert last.chosen_round == TINY["rounds"] - 1
