@@ -161,6 +161,24 @@ class FusedKinematic:
         else:
             self._sk.step_serial(*args, b, core.OBS_LIMIT, hold)
 
+    def evaluate_measured(self, state: dict[str, Any], action: np.ndarray | None,
+                          restart: bool) -> None:
+        """The PyBullet env's step outputs (margins, goals, end, reward terms, reward,
+        observation into :attr:`batch`, env 0) for a ``state`` it measured (the backends' state
+        dict: poses, speeds, tensions, γ, ``wrench_ok``, ``tipped``) after ``action (11,)``;
+        ``restart``: the episode's first state (its potentials the start's). One compiled call,
+        :func:`~mcdpr_gym.envs.step_kernels.evaluate_measured`; the NumPy reference is
+        :mod:`mcdpr_gym.envs.core`'s functions (``MCDPR_KERNELS=numpy``)."""
+        b = self.batch
+        b.bases[0], b.base_speeds[0] = state["bases"], state["base_speeds"]
+        b.ee[0], b.ee_velocity[0] = state["ee"], state["ee_velocity"]
+        b.tensions[0], b.gamma[0] = state["tensions"], state["gamma"]
+        b.wrench_ok[0], b.restart[0] = bool(state["wrench_ok"]), restart
+        if action is not None:
+            b.actions[0] = action
+        self._sk.evaluate_measured(self.params, self.robot_arrays, self.pool, b, core.OBS_LIMIT,
+                                   bool(state["tipped"]))
+
     # -- what the envs read ------------------------------------------------------------------
     def state(self, i: int | slice = slice(None)) -> dict[str, np.ndarray]:
         """The backends' state dict (copies; no ``cs``) of env ``i`` or of all."""
@@ -186,12 +204,15 @@ class FusedKinematic:
         return END_NAMES[self.batch.end[i]]
 
 
-def warm_up(parallel: bool = False) -> float:
-    """Load (or compile, on a cold cache) the serial step driver, and with ``parallel`` the
-    ``prange`` one too, with tiny inputs of the types the envs pass (one specialisation serves
-    every env: the types do not depend on the settings); returns the seconds it took (0 once
-    done in this process)."""
-    wanted = {False, parallel and max_threads() > 1}
+def warm_up(parallel: bool = False, measured: bool = False) -> float:
+    """Load (or compile, on a cold cache) the serial step driver, with ``parallel`` the
+    ``prange`` one too, with ``measured`` the PyBullet env's evaluation (and not the serial step
+    driver), with tiny inputs of the types the envs pass (one specialisation serves every env:
+    the types do not depend on the settings); returns the seconds it took (0 once done in this
+    process)."""
+    wanted: set[object] = {"measured"} if measured else {False}
+    if parallel and max_threads() > 1:
+        wanted.add(True)
     if wanted <= _warm:
         return 0.0
     from mcdpr_gym.config import get_preset
@@ -205,11 +226,15 @@ def warm_up(parallel: bool = False) -> float:
                        min(2, max_threads()))
     f.set_pool(pool_of([scn], [scenario_goals(scn)]))
     f.batch.restart[:] = True
-    for mode in sorted(wanted - _warm):
-        f._call(mode)
-        f._call(mode, hold=True)
+    for mode in wanted - _warm:
+        if mode == "measured":
+            f._call(False)  # a state to measure
+            f.evaluate_measured(f.state(0), None, True)
+        else:
+            f._call(bool(mode))
+            f._call(bool(mode), hold=True)
         _warm.add(mode)
     return time.perf_counter() - t0
 
 
-_warm: set[bool] = set()
+_warm: set[object] = set()

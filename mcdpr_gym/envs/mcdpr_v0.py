@@ -144,8 +144,12 @@ class MCDPREnv(gym.Env):
         self._use_fused = backend == "kinematic" and kernels.enabled()
         self._fused: fused.FusedKinematic | None = None
         self._fused_cfg: tuple[RobotConfig, Any] | None = None
-        if self._use_fused:
-            fused.warm_up()
+        # the PyBullet backend's margins, reward, observation: compiled, the fused step's kernels
+        self._use_measured = backend == "bullet" and kernels.enabled()
+        self._measured: fused.FusedKinematic | None = None
+        self._measured_cfg: tuple[RobotConfig, Any] | None = None
+        if self._use_fused or self._use_measured:
+            fused.warm_up(measured=self._use_measured)
         self.scenario: Scenario | None = None
         self._ended = False  # terminated: step() needs a reset() first
         self._figure: Any = None
@@ -170,11 +174,14 @@ class MCDPREnv(gym.Env):
         self._place(scn, preset)
         self._t = 0.0
         self._state = self._read_state()
-        self._margins = self._margins_of(self._state)
-        self._distance = float(core.goal_distance(self._state["bases"][:, :2], self._state["ee"],
-                                                  self._goals))
-        self._phi0 = self._phi = core.potentials(self._distance, self._margins,
-                                                 self._state["gamma"], self.config)
+        if self._use_measured:
+            self._measure(scn, preset)
+        else:
+            self._margins = self._margins_of(self._state)
+            self._distance = float(core.goal_distance(self._state["bases"][:, :2],
+                                                      self._state["ee"], self._goals))
+            self._phi0 = self._phi = core.potentials(self._distance, self._margins,
+                                                     self._state["gamma"], self.config)
         if self._expert is not None:
             self._expert.reset(scn, preset, self.config, expert_seed, backend=self.backend)
         return self._observation(), self._info("", None)
@@ -194,6 +201,8 @@ class MCDPREnv(gym.Env):
             self._robot.advance(speed, turn, ee_vel)
         self._t += self.config.control_dt
         s = self._state = self._read_state()
+        if self._measured is not None:
+            return self._step_measured(a)
         m = self._margins = self._margins_of(s)
         achieved, desired = core.goal_vectors(s, self._goals)
         success = core.is_success(achieved, desired, self.config)
@@ -223,6 +232,40 @@ class MCDPREnv(gym.Env):
         b = f.batch
         end = str(fused.END_NAMES[b.end[0]])
         self._distance = float(b.distance[0])
+        self._ended = end != ""
+        info = self._info(end, {k: float(b.terms[0, n]) for n, k in enumerate(core.REWARD_TERMS)})
+        reward = float(b.reward[0])
+        if self.render_mode == "human":
+            self.render()
+        return self._observation(), reward, self._ended, False, info
+
+    def _measure(self, scn: Scenario, preset: Preset) -> None:
+        """At reset, the PyBullet backend's compiled evaluation: its arrays for the preset, the
+        scenario, the start state (potentials, observation)."""
+        key = (preset.robot, preset.constraints)
+        if self._measured is None or self._measured_cfg != key:
+            self._measured = fused.FusedKinematic(1, preset.robot, preset.constraints,
+                                                  self.config, self.goal_conditioned)
+            self._measured_cfg = key
+        self._measured.set_pool(fused.pool_of([scn], [self._goals]))
+        self._measured.evaluate_measured(self._state, None, True)
+        self._read_measured()
+
+    def _read_measured(self) -> None:
+        b = self._measured.batch if self._measured is not None else None
+        assert b is not None
+        self._margins = {k: float(b.margins[0, n]) for n, k in enumerate(fused.MARGIN_NAMES)}
+        self._distance = float(b.distance[0])
+
+    def _step_measured(self, a: np.ndarray) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        """The rest of :meth:`step` on PyBullet's state as one compiled call (margins, goals,
+        end, reward, observation: :meth:`fused.FusedKinematic.evaluate_measured`)."""
+        f = self._measured
+        assert f is not None
+        f.evaluate_measured(self._state, a, False)
+        self._read_measured()
+        b = f.batch
+        end = str(fused.END_NAMES[b.end[0]])
         self._ended = end != ""
         info = self._info(end, {k: float(b.terms[0, n]) for n, k in enumerate(core.REWARD_TERMS)})
         reward = float(b.reward[0])
@@ -365,8 +408,9 @@ class MCDPREnv(gym.Env):
         return self.scenario
 
     def _observation(self) -> Any:
-        if self._fused is not None:
-            b = self._fused.batch
+        compiled = self._fused if self._fused is not None else self._measured
+        if compiled is not None:
+            b = compiled.batch
             if not self.goal_conditioned:
                 return b.obs[0].copy()
             return {"observation": b.obs[0].copy(), "achieved_goal": b.achieved[0].copy(),
