@@ -306,13 +306,22 @@ class _AccelerationOn(constraint.JointAccelerationConstraint):
         return super().compute_constraint_params(_Columns(path, self.cols), gridpoints)
 
 
+_CONSTRAINTS: dict[bytes, list] = {}  # toppra's constraints by their limits (see _constraints)
+
+
 def _constraints(path: MotionPath, share: float) -> list:
     """toppra's velocity and acceleration constraints on the virtual coordinates, at ``share``
-    of every limit, each on the coordinates it bounds (the ``BIG`` ones are left out; built once
-    per timing: their construction formats the limits for a log)."""
+    of every limit, each on the coordinates it bounds (the ``BIG`` ones are left out). Built
+    once per set of limits and kept (they hold nothing of a path; their construction formats
+    the limits for a log, ~15 ms)."""
     vlim, alim = path.limits(share)
-    return [_VelocityOn(vlim, np.flatnonzero(vlim[:, 1] < share * BIG)),
-            _AccelerationOn(alim, np.flatnonzero(alim[:, 1] < share * BIG))]
+    key = vlim.tobytes() + alim.tobytes()
+    if key not in _CONSTRAINTS:
+        if len(_CONSTRAINTS) >= 64:
+            _CONSTRAINTS.clear()
+        _CONSTRAINTS[key] = [_VelocityOn(vlim, np.flatnonzero(vlim[:, 1] < share * BIG)),
+                             _AccelerationOn(alim, np.flatnonzero(alim[:, 1] < share * BIG))]
+    return _CONSTRAINTS[key]
 
 
 def _toppra(path: MotionPath, grid: np.ndarray, cons: list) -> np.ndarray:
