@@ -105,8 +105,9 @@ def cmd_bc(args: argparse.Namespace) -> int:
         import mcdpr_gym  # noqa: F401
         from agents.bc import load_demos, save_bc, train_bc
 
-        if args.epochs < 1:
-            raise ValueError(f"--epochs = {args.epochs}: expected an integer >= 1")
+        for flag, value in (("--epochs", args.epochs), ("--batch-size", args.batch_size)):
+            if value < 1:
+                raise ValueError(f"{flag} = {value}: expected an integer >= 1")
         net = _net(args.net)
         if any(n < 1 for n in net):
             raise ValueError(f"--net {args.net!r}: expected layer widths >= 1")
@@ -114,7 +115,7 @@ def cmd_bc(args: argparse.Namespace) -> int:
         env = gym.make(args.env)
     kwargs = {"policy_kwargs": {"net_arch": list(net)}}
     res = train_bc(obs, actions, env, algo=args.algo, epochs=args.epochs, seed=args.seed,
-                   model_kwargs=kwargs)
+                   batch_size=args.batch_size, model_kwargs=kwargs)
     path = save_bc(res, args.out)
     print(f"mcdpr bc: {len(obs)} expert steps, loss {res.losses[0]:.4f} -> {res.losses[-1]:.4f} "
           f"over {args.epochs} epochs; wrote {path}")
@@ -310,6 +311,7 @@ def add_commands(sub: Any) -> None:
     p.add_argument("--epochs", type=int, default=50)
     p.add_argument("--net", default="64,64",
                    help="hidden layer widths of the policy, comma-separated (default 64,64)")
+    p.add_argument("--batch-size", type=int, default=64, help="minibatch size (default 64)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", required=True, metavar="MODEL.zip", help="output model")
     p.set_defaults(func=cmd_bc)
