@@ -23,14 +23,14 @@ import numpy as np
 
 from mcdpr_gym.model.kernels import (
     MAX_VERTS,
+    TINY_SQUARED,
     _jit,
-    box_cylinder_distance_eq5,
+    _segment_minimise,
     cable_length_margin_eq6,
     cable_state_eq1,
     capacity_margin_eq7,
     gamma_k_eq10_11,
     gram_eigvals,
-    segment_cylinder_distance_eq5,
     tipping_coefficients_eq12_13,
 )
 from mcdpr_gym.model.statics_kernels import (
@@ -232,15 +232,61 @@ def reach_box(P, a, anchors, half, box):
 
 
 @_ijit
-def cable_obstacle_margin_eq5(P, a, anchors, half, obstacles, L_c, cutoff, box, lb, order, B,
-                              A, cyl):
+def box_cylinder_distance_eq5(px, py, pz, hx, hy, hz, cx, cy, r, h):
+    """Eq. 5 for the cube: distance [m] from the box ``P ± half`` to the cylinder ``(cx, cy, r,
+    h)`` [m], on scalars (:func:`mcdpr_gym.model.kernels.box_cylinder_distance_eq5`'s
+    arithmetic: passing arrays costs reference counts)."""
+    ex = max(abs(px - cx) - hx, 0.0)
+    ey = max(abs(py - cy) - hy, 0.0)
+    d_h = max(math.sqrt(ex * ex + ey * ey) - r, 0.0)
+    lo, hi = pz - hz, pz + hz
+    d_z = max(max(lo - h, -hi), 0.0)
+    return math.sqrt(d_h * d_h + d_z * d_z)
+
+
+@_ijit
+def segment_cylinder_distance_eq5(x0, y0, z0, x1, y1, z1, cx, cy, r, h, tol, cutoff):
+    """Eq. 5 for a cable: distance [m] from the segment ``(x0, y0, z0) → (x1, y1, z1)`` to the
+    solid cylinder ``(cx, cy, r, h)`` [m], exact to ``tol`` [m] when at most ``cutoff`` [m], else
+    a certified lower bound above ``cutoff``, on scalars
+    (:func:`mcdpr_gym.model.kernels.segment_cylinder_distance_eq5`'s arithmetic, its Newton
+    search :func:`~mcdpr_gym.model.kernels._segment_minimise` itself)."""
+    qx, qy = x0 - cx, y0 - cy
+    vx, vy, vz = x1 - x0, y1 - y0, z1 - z0
+    vv = vx * vx + vy * vy
+    flat = not vv > TINY_SQUARED
+    s_perp = 0.0 if flat else -(qx * vx + qy * vy) / vv
+    s_c = min(max(s_perp, 0.0), 1.0)
+    ax, ay = qx + s_c * vx, qy + s_c * vy
+    e_h = max(math.sqrt(ax * ax + ay * ay) - r, 0.0)
+    z_end = z0 + vz
+    d_z = max(max(min(z0, z_end) - h, -max(z0, z_end)), 0.0)
+    lower = math.sqrt(e_h * e_h + d_z * d_z)
+    if lower > cutoff:
+        return lower
+    bx, by = qx + s_perp * vx, qy + s_perp * vy
+    rho_perp = math.sqrt(bx * bx + by * by)
+    chord2 = max((r - rho_perp) * (r + rho_perp), 0.0)
+    half = 0.0 if flat else math.sqrt(chord2 / vv)
+    ha = 0.0 if flat else min(max(s_perp - half, 0.0), 1.0)
+    hb = 1.0 if flat else min(max(s_perp + half, 0.0), 1.0)
+    s_bottom = -z0 / vz if vz != 0.0 else 0.0
+    s_top = (h - z0) / vz if vz != 0.0 else 1.0
+    lo = min(hb, min(max(max(s_bottom, s_top), 0.0), 1.0))
+    hi = max(ha, min(max(min(s_bottom, s_top), 0.0), 1.0))
+    if not hi > lo:
+        return lower
+    return _segment_minimise(qx, qy, vx, vy, z0, vz, r, h, lo, hi, tol)
+
+
+@_ijit
+def cable_obstacle_margin_eq5(P, a, anchors, half, obstacles, L_c, cutoff, box, lb, order):
     """Eq. 5: least clearance − ``L_c`` [m] of the 8 cables and the cube over the obstacles, the
     value of :func:`mcdpr_gym.model.kernels.cable_obstacle_margin_eq5` (``inf`` without
     obstacles) but faster: obstacles are visited nearest first by the distance from their disk
     to :func:`reach_box`, a lower bound of every distance to them, and the rest skipped once that
-    bound reaches the least value so far (which it then cannot change). ``box (4,)``, ``lb,
-    order (≥ Q,)``, ``B, A (3,)`` and ``cyl (4,)`` are scratch (copies, not views: a view costs
-    a reference count)."""
+    bound reaches the least value so far (which it then cannot change). ``box (4,)`` and ``lb,
+    order (≥ Q,)`` are scratch."""
     q_n = obstacles.shape[0]
     reach_box(P, a, anchors, half, box)
     for q in range(q_n):
@@ -257,15 +303,14 @@ def cable_obstacle_margin_eq5(P, a, anchors, half, obstacles, L_c, cutoff, box, 
         q = order[r]
         if lb[q] - L_c >= best:
             break
-        for x in range(4):
-            cyl[x] = obstacles[q, x]
+        cx, cy, r, h = obstacles[q, 0], obstacles[q, 1], obstacles[q, 2], obstacles[q, 3]
         for c in range(8):
-            for x in range(3):
-                B[x] = P[x] + anchors[c, x]
-                A[x] = a[c, x]
-            d = segment_cylinder_distance_eq5(B, A, cyl, SEGMENT_TOL, cutoff)
+            d = segment_cylinder_distance_eq5(P[0] + anchors[c, 0], P[1] + anchors[c, 1],
+                                              P[2] + anchors[c, 2], a[c, 0], a[c, 1], a[c, 2],
+                                              cx, cy, r, h, SEGMENT_TOL, cutoff)
             best = min(best, d - L_c)
-        best = min(best, box_cylinder_distance_eq5(P, half, cyl) - L_c)
+        best = min(best, box_cylinder_distance_eq5(P[0], P[1], P[2], half[0], half[1], half[2],
+                                                   cx, cy, r, h) - L_c)
     return best
 
 
@@ -564,9 +609,6 @@ class Workspace(NamedTuple):
     box: np.ndarray  # (4,) eq. 5's reach box
     lb: np.ndarray  # (Q,) eq. 5's lower bounds
     order: np.ndarray  # (Q,) int64 eq. 5's visiting order
-    B: np.ndarray  # (3,) an anchor point
-    A: np.ndarray  # (3,) an exit point
-    cyl: np.ndarray  # (4,) an obstacle
     obstacles: np.ndarray  # (Q, 4) the env's obstacles
 
 
@@ -582,7 +624,7 @@ def workspace(n_near, q_n, obs_dim):
                      e((4, 3)), e((4, 3, 2)), e((4, MAX_VERTS, 2)), e(4, dtype=np.int64),
                      e((1, MAX_VERTS, 2)), e((4, MAX_VERTS, 2)), e(4, dtype=np.int64),
                      e((3, 3)), e(8), e((4, n_near, 3)), e(q), e(4), e(q),
-                     e(q, dtype=np.int64), e(3), e(3), e(4), e((q, 4)))
+                     e(q, dtype=np.int64), e((q, 4)))
 
 
 @_ijit
@@ -620,14 +662,14 @@ def model_eq1_7(p, heights, anchors, contacts, com, f, bases, ee, a, l, length, 
 
 
 @_ijit
-def margins_into(p, anchors, half, obstacles, arena, bases, ee, a, length, box, lb, order, B, A,
-                 cyl, margins):
+def margins_into(p, anchors, half, obstacles, arena, bases, ee, a, length, box, lb, order,
+                 margins):
     """The margins [m] of eq. 2, 3, 5, 6 and the arena into ``margins (5,)`` (columns M_*) for
     the state ``bases, ee`` with its cable state ``a, length`` (eq. 1); the rest scratch."""
     margins[M_SEPARATION] = base_separation_margin_eq2(bases, p.L_m)
     margins[M_BASE_OBSTACLE] = base_obstacle_margin_eq3(bases, obstacles, p.r_m)
     margins[M_CABLE_OBSTACLE] = cable_obstacle_margin_eq5(ee, a, anchors, half, obstacles, p.L_c,
-                                                          p.cutoff, box, lb, order, B, A, cyl)
+                                                          p.cutoff, box, lb, order)
     margins[M_ARENA] = arena_margin(bases, arena, p.r_m)
     margins[M_CABLE_LENGTH] = cable_length_margin_eq6(length, p.l_min, p.l_max)
 
@@ -727,7 +769,7 @@ def evaluate_state(p, ra, limit, restart, ok, tipped, q_n, w):
     reward)``."""
     obstacles = w.obstacles[:q_n]
     margins_into(p, ra.anchors, ra.half, obstacles, w.arena, w.bases, w.ee, w.a, w.length, w.box,
-                 w.lb, w.order, w.B, w.A, w.cyl, w.margins)
+                 w.lb, w.order, w.margins)
     nearest_obstacles_into(w.bases, obstacles, p.r_m, w.near, w.clear)
     return evaluate(p, ra.weights, limit, restart, tipped, w.bases, w.base_speeds, w.ee,
                     w.ee_velocity, w.tensions, w.gamma, w.margins, w.goal_bases, w.goal_ee,
