@@ -144,9 +144,9 @@ def check_action(action: np.ndarray, lead: tuple[int, ...] = ()) -> np.ndarray:
                          f"{type(action).__name__} ({exc})") from None
     if a.shape != lead + (ACTION_DIM,):
         raise ValueError(f"action: expected shape {lead + (ACTION_DIM,)}, got {a.shape}")
-    if not np.all(np.isfinite(a)):
-        raise ValueError("action: expected finite values, got NaN or inf")
-    if np.any(np.abs(a) > 1.0 + 1e-6):
+    if not np.abs(a).max(initial=0.0) <= 1.0 + 1e-6:  # one pass; NaN fails it too
+        if not np.all(np.isfinite(a)):
+            raise ValueError("action: expected finite values, got NaN or inf")
         raise ValueError(f"action: expected values in [-1, 1], got {a.min():.3g} … {a.max():.3g}")
     return np.clip(a, -1.0, 1.0)
 

@@ -190,14 +190,14 @@ class FusedKinematic:
                 "tipped": ~ok, "wrench_ok": ok}
 
     def margins(self, i: int | slice = slice(None)) -> dict[str, np.ndarray]:
-        """The margins [m] of core.margins by name (copies)."""
-        m = self.batch.margins[i]
-        return {name: m[..., k].copy() for k, name in enumerate(MARGIN_NAMES)}
+        """The margins [m] of core.margins by name (the columns of a copy)."""
+        m = self.batch.margins[i].copy()  # one copy; the names are its columns
+        return {name: m[..., k] for k, name in enumerate(MARGIN_NAMES)}
 
     def terms(self, i: int | slice = slice(None)) -> dict[str, np.ndarray]:
-        """The reward terms of core.reward_terms by name (copies)."""
-        t = self.batch.terms[i]
-        return {name: t[..., k].copy() for k, name in enumerate(core.REWARD_TERMS)}
+        """The reward terms of core.reward_terms by name (the columns of a copy)."""
+        t = self.batch.terms[i].copy()
+        return {name: t[..., k] for k, name in enumerate(core.REWARD_TERMS)}
 
     def endings(self, i: int | slice = slice(None)) -> np.ndarray:
         """core.ending's names (object array, or one str for an int ``i``)."""
