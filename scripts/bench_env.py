@@ -47,16 +47,20 @@ def _single(env_id: str, steps: int, rng: np.random.Generator) -> float:
     return rate
 
 
-def _vector(n: int, steps: int, rng: np.random.Generator, threads: int | None) -> float:
+def _vector(n: int, steps: int, rng: np.random.Generator, threads: int | None
+            ) -> tuple[float, float]:
+    """Env-steps per second of a vector env of ``n``, and the process's CPU time per env-step
+    [µs] (all threads; less sensitive than the rate to other processes on the cores)."""
     env = gym.make_vec(KINEMATIC, num_envs=n, vectorization_mode="vector_entry_point",
                        pool_size=16, threads=threads)
     env.reset(seed=0)
     actions = rng.uniform(-0.3, 0.3, (steps, n, 11)).astype(np.float32)
     env.step(actions[0])  # the first step of a size sets up numba's thread pool
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     for a in actions:
         env.step(a)
-    return n * steps / (time.perf_counter() - t0)
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    return n * steps / wall, 1e6 * cpu / (n * steps)
 
 
 def _ppo(n: int, rollout: int, updates: int, threads: int | None) -> tuple[float, int]:
@@ -160,10 +164,11 @@ def main() -> None:
               "[target >= 10,000]")
     if "vector" not in skip:
         for n in vector_sizes:
-            rate = np.median([_vector(n, args.vector_steps, rng, args.threads)
-                              for _ in range(args.repeats)])
+            runs = [_vector(n, args.vector_steps, rng, args.threads) for _ in range(args.repeats)]
+            rate, cpu = np.median([r for r, _ in runs]), np.median([c for _, c in runs])
             target = "   [target >= 500,000 at 4,096]" if n == 4096 else ""
-            print(f"kinematic vector env, {n:>5}   : {rate:10,.0f} env-steps/s{target}")
+            print(f"kinematic vector env, {n:>5}   : {rate:10,.0f} env-steps/s "
+                  f"({cpu:.2f} µs CPU per env-step){target}")
     if "ppo" not in skip:
         import torch
 
