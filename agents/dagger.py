@@ -22,7 +22,8 @@ that reference, so the labeller
    from there, while that nearest distance is at most ``drift``;
 3. otherwise re-plans from the learner's state (a scenario whose start is the current poses and
    end-effector position; the same planner, margins and a fixed work budget of
-   ``plan_iterations`` RRT iterations, so the plans do not depend on the machine's load) and
+   ``plan_iterations`` RRT iterations, so the plans do not depend on the machine's load unless
+   a search runs into ``time_limit``) and
    tracks the new plan from τ = 0. A re-plan that fails (no plan, or a start the planner
    rejects, e.g. inside its robust margins) keeps the old plan, re-timed, and is not retried
    for :data:`RETRY_AFTER` steps; after :data:`MAX_FAILED_PLANS` failures in an episode the
