@@ -785,9 +785,19 @@ def step_range(lo, hi, p, ra, pool, b, limit, hold, w):
     (:func:`local_robot`).
 
     The env's state is copied value by value into the thread's workspace ``w`` and the outputs
-    back, and the compiled helpers are inlined: a call increfs and decrefs every array it is
-    passed (and a view, its parent's counter), atomic operations that cost more than the
-    arithmetic did, and on counters the threads share, more still."""
+    back, the workspace's arrays are taken out of their tuple once, before the loop, and the
+    compiled helpers are inlined: a call increfs and decrefs every array it is passed (and a
+    view, its parent's counter), atomic operations that cost more than the arithmetic did, and
+    on counters the threads share, more still."""
+    heights, anchors, contacts, com, f = ra.heights, ra.anchors, ra.contacts, ra.com, ra.f
+    bases, base_speeds, ee, ee_velocity = w.bases, w.base_speeds, w.ee, w.ee_velocity
+    a, l, length, u, c0, C, V, k = w.a, w.l, w.length, w.u, w.c0, w.C, w.V, w.k
+    W, Vs, ks, Ainv, t_cert, tensions, gamma = w.W, w.Vs, w.ks, w.Ainv, w.t, w.tensions, w.gamma
+    half, weights, arena, margins = ra.half, ra.weights, w.arena, w.margins
+    box, lb, order = w.box, w.lb, w.order
+    near, clear, goal_bases, goal_ee, action = w.near, w.clear, w.goal_bases, w.goal_ee, w.action
+    phi_prev, phi_start, phi, terms = w.phi_prev, w.phi_start, w.phi, w.terms
+    achieved, desired, obs, obstacles_w = w.achieved, w.desired, w.obs, w.obstacles
     for i in range(lo, hi):
         restart = b.restart[i]
         if hold and not restart:
@@ -797,21 +807,27 @@ def step_range(lo, hi, p, ra, pool, b, limit, hold, w):
         if restart:
             for j in range(4):
                 for x in range(3):
-                    w.bases[j, x] = pool.bases_start[s, j, x]
-                w.base_speeds[j, 0] = w.base_speeds[j, 1] = 0.0
+                    bases[j, x] = pool.bases_start[s, j, x]
+                base_speeds[j, 0] = base_speeds[j, 1] = 0.0
             for x in range(3):
-                w.ee[x], w.ee_velocity[x] = pool.ee_start[s, x], 0.0
+                ee[x], ee_velocity[x] = pool.ee_start[s, x], 0.0
         else:
             for j in range(4):
                 for x in range(3):
-                    w.bases[j, x] = b.bases[i, j, x]
+                    bases[j, x] = b.bases[i, j, x]
             for x in range(3):
-                w.ee[x] = b.ee[i, x]
-            advance_commands(w.action, w.bases, w.base_speeds, w.ee, w.ee_velocity, p)
-        ok = model_eq1_7(p, ra.heights, ra.anchors, ra.contacts, ra.com, ra.f, w.bases, w.ee, w.a,
-                         w.l, w.length, w.u, w.c0, w.C, w.V, w.k, w.W, w.Vs, w.ks, w.Ainv, w.t,
-                         w.tensions, w.gamma)
-        end, success, distance, reward = evaluate_state(p, ra, limit, restart, ok, not ok, q_n, w)
+                ee[x] = b.ee[i, x]
+            advance_commands(action, bases, base_speeds, ee, ee_velocity, p)
+        ok = model_eq1_7(p, heights, anchors, contacts, com, f, bases, ee, a, l, length, u, c0, C,
+                         V, k, W, Vs, ks, Ainv, t_cert, tensions, gamma)
+        obstacles = obstacles_w[:q_n]  # evaluate_state, on the arrays taken out of w once
+        margins_into(p, anchors, half, obstacles, arena, bases, ee, a, length, box, lb, order,
+                     margins)
+        nearest_obstacles_into(bases, obstacles, p.r_m, near, clear)
+        end, success, distance, reward = evaluate(
+            p, weights, limit, restart, not ok, bases, base_speeds, ee, ee_velocity, tensions,
+            gamma, margins, goal_bases, goal_ee, near, action, phi_prev, phi_start, phi, terms,
+            achieved, desired, obs)
         store_env(i, b, w, ok, end, success, distance, reward)
 
 
