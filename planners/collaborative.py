@@ -37,6 +37,11 @@ from planners.validity import ROBUST_SLACK, Checker
 DENSE_DT = 0.1  # sample interval of the timed trajectory and its dense re-check [s] (the env's
 # control period; at the bases' 0.4 m/s a sample every 4 cm at most)
 REPAIR_ROUNDS = 4
+# Share of the eq. 5 and eq. 6 waypoint slack kept where no cell keeps all of it
+# (docs/planner.md, "Slack"): the RRT's witnesses keep the slack at the RRT's own headings, the
+# smoothed trajectory turns the bases slightly otherwise, and a waypoint without a cell would
+# cost the whole attempt. Eq. 7's slack (the margin from tipping) is always kept in full.
+FALLBACK_SLACK = 0.5  # [-]
 
 
 @dataclass
@@ -49,6 +54,7 @@ class PlanOptions:
     ee_step_weight: float = EE_STEP_WEIGHT  # the DP's cost of squared steps [1/m²]
     shortcut: bool = True  # shortcut the RRT path before smoothing (planners.shortcut)
     slack: tuple[float, float, float] = ROBUST_SLACK  # kept at waypoints: eq. 5, 6 [m], 7 [N]
+    fallback_slack: float = FALLBACK_SLACK  # share of eq. 5–6 slack where none keeps all (1: off)
     # every base kept this far from tipping, dense re-check too [N·m], and the bases this much
     # beyond eq. 2 and 3 [m]; None: the preset's PlannerConfig.tip_margin / .clearance
     tip_margin: float | None = None
@@ -57,6 +63,9 @@ class PlanOptions:
     def __post_init__(self) -> None:
         if self.ee_mode not in ("dp", "greedy"):
             raise ValueError(f"ee_mode = {self.ee_mode!r}: expected 'dp' or 'greedy'")
+        if not 0.0 <= self.fallback_slack <= 1.0:
+            raise ValueError(f"fallback_slack = {self.fallback_slack!r}: expected a share in "
+                             "[0, 1]")
 
 
 @dataclass(frozen=True)
@@ -164,21 +173,22 @@ def ee_path(checker: Checker, bases: np.ndarray, options: PlanOptions,
     for q, p in fixed.items():
         P = np.asarray(p, dtype=float)[None]
         cands[q] = Cells(P, performance(bases[q], P, checker.preset.robot)[2])
-    if free.size:
-        found = search_many(checker, bases[free], step, k=k,
-                            extra=None if witness is None else witness[free],
-                            around=None if around is None else around[free], deadline=until)
+    s5, s6, s7 = checker.slack
+    rounds = [(around, checker.slack),  # at the waypoint and the poses around it
+              (None, checker.slack)]  # where none: at the waypoint itself
+    if options.fallback_slack < 1.0:  # none still: less eq. 5–6 slack; the dense check decides
+        rounds.append((None, (options.fallback_slack * s5, options.fallback_slack * s6, s7)))
+    for i, (near, slack) in enumerate(rounds):
+        todo = np.array([q for q in free if len(cands[q].P) == 0], dtype=int)
+        if not todo.size or (i == 1 and around is None):
+            continue
+        found = search_many(checker, bases[todo], step, k=k,
+                            extra=None if witness is None else witness[todo],
+                            around=None if near is None else near[todo], deadline=until,
+                            slack=slack)
         if found is None:
             return None, "end-effector search ran out of the time limit"
-        for q, cells in zip(free, found, strict=True):
-            cands[q] = cells
-    empty = np.array([q for q in free if len(cands[q].P) == 0], dtype=int)
-    if empty.size and around is not None:  # feasible at the waypoint itself, then
-        found = search_many(checker, bases[empty], step, k=k,
-                            extra=None if witness is None else witness[empty], deadline=until)
-        if found is None:
-            return None, "end-effector search ran out of the time limit"
-        for q, cells in zip(empty, found, strict=True):
+        for q, cells in zip(todo, found, strict=True):
             cands[q] = cells
     missing = [q for q in free if len(cands[q].P) == 0]
     if missing:

@@ -64,8 +64,8 @@ def _gammas(checker: Checker, bases: np.ndarray, cells: list[np.ndarray]) -> lis
 
 
 def best_feasible_many(checker: Checker, bases: np.ndarray, cells: list[np.ndarray], k: int = 1,
-                       around: np.ndarray | None = None, deadline: float = np.inf
-                       ) -> list[Cells] | None:
+                       around: np.ndarray | None = None, deadline: float = np.inf,
+                       slack: tuple[float, float, float] | None = None) -> list[Cells] | None:
     """For every waypoint ``q``, the ``k`` feasible cells (eq. 5–7) of highest γ among
     ``cells[q] (N_q, 3)``, γ taken at ``bases[q] (4, 3)``; with ``around (Q, S, 4, 3)`` a cell must
     also be feasible for every pose ``around[q]``.
@@ -74,7 +74,8 @@ def best_feasible_many(checker: Checker, bases: np.ndarray, cells: list[np.ndarr
     cells, its next untried cells in γ order (twice as many as in the previous round), all in a
     few calls. The answer is that of checking the cells with γ > 0 one by one in γ order (cells
     with γ ≤ 0 — a degenerate Jacobian or an empty tension polygon — are never feasible). None
-    when ``deadline`` (a ``time.perf_counter()`` value) passes first.
+    when ``deadline`` (a ``time.perf_counter()`` value) passes first. ``slack``: the margins a
+    cell must keep (default: the checker's).
     """
     Q = len(cells)
     gam = _gammas(checker, bases, cells)
@@ -97,7 +98,8 @@ def best_feasible_many(checker: Checker, bases: np.ndarray, cells: list[np.ndarr
             rows_i.append(idx)
         rq, ri = np.concatenate(rows_q), np.concatenate(rows_i)
         P = np.array([cells[q][i] for q, i in zip(rq, ri, strict=True)])
-        ok = _feasible_rows(checker, bases[rq], None if around is None else around[rq], P)
+        ok = _feasible_rows(checker, bases[rq], None if around is None else around[rq], P,
+                            checker.slack if slack is None else slack)
         for q, i in zip(rq[ok], ri[ok], strict=True):
             if len(found[q]) < k:
                 found[q].append(int(i))
@@ -107,17 +109,17 @@ def best_feasible_many(checker: Checker, bases: np.ndarray, cells: list[np.ndarr
 
 
 def _feasible_rows(checker: Checker, bases: np.ndarray, around: np.ndarray | None,
-                   P: np.ndarray) -> np.ndarray:
-    """Flags ``(n,)``: cell ``P[r]`` keeps the robust margins at ``bases[r] (4, 3)`` and at every
+                   P: np.ndarray, slack: tuple[float, float, float]) -> np.ndarray:
+    """Flags ``(n,)``: cell ``P[r]`` keeps the margins ``slack`` at ``bases[r] (4, 3)`` and at every
     pose ``around[r] (S, 4, 3)``. The waypoint's own pose first; only the cells that pass it are
     checked at the others (most candidates fail at the first)."""
-    ok = checker.ee_feasible(bases, P, slack=checker.slack)
+    ok = checker.ee_feasible(bases, P, slack=slack)
     live = np.flatnonzero(ok)
     if around is None or live.size == 0:
         return ok
     S = around.shape[1]
     B = around[live].reshape(-1, 4, 3)
-    m = checker.ee_feasible(B, np.repeat(P[live], S, axis=0), slack=checker.slack)
+    m = checker.ee_feasible(B, np.repeat(P[live], S, axis=0), slack=slack)
     ok[live] = np.all(m.reshape(-1, S), axis=1)
     return ok
 
@@ -143,31 +145,35 @@ _OFFSETS = np.stack(np.meshgrid(*[[-1.0, 0.0, 1.0]] * 3, indexing="ij"), -1).res
 
 def search_many(checker: Checker, bases: np.ndarray, step: float, k: int = 1,
                 extra: np.ndarray | None = None, around: np.ndarray | None = None,
-                deadline: float = np.inf) -> list[Cells] | None:
+                deadline: float = np.inf, slack: tuple[float, float, float] | None = None
+                ) -> list[Cells] | None:
     """Algorithm 4, coarse to fine, for many waypoints ``bases (Q, 4, 3)`` at once.
 
     A grid of ``2·step`` over each waypoint's formation, then a 3×3×3 refinement at ``step``
     around its best feasible cell. ``extra (Q, 3)`` (the RRT's witnesses, known feasible) join the
     coarse candidates and, when ``k > 1``, are kept in the list when feasible. ``around``: as in
-    :func:`best_feasible_many`. None when ``deadline`` passes.
+    :func:`best_feasible_many`. None when ``deadline`` passes. ``slack``: the margins kept
+    (default: the checker's).
     """
     z_lo, z_hi = z_range(checker)
     Q = len(bases)
     cells = [grid(bases[q], 2 * step, z_lo, z_hi) for q in range(Q)]
     if extra is not None:
         cells = [np.vstack([c, extra[q][None]]) for q, c in enumerate(cells)]
-    coarse = best_feasible_many(checker, bases, cells, k=k, around=around, deadline=deadline)
+    coarse = best_feasible_many(checker, bases, cells, k=k, around=around, deadline=deadline,
+                                slack=slack)
     if coarse is None:
         return None
     local = [_in_z(c.P[0] + step * _OFFSETS, z_lo, z_hi) if len(c.P) else np.zeros((0, 3))
              for c in coarse]
-    fine = best_feasible_many(checker, bases, local, k=1, around=around, deadline=deadline)
+    fine = best_feasible_many(checker, bases, local, k=1, around=around, deadline=deadline,
+                              slack=slack)
     if fine is None:
         return None
     keep = [EMPTY] * Q
     if extra is not None and k > 1:
         kept = best_feasible_many(checker, bases, [e[None] for e in extra], k=1, around=around,
-                                  deadline=deadline)
+                                  deadline=deadline, slack=slack)
         if kept is None:
             return None
         keep = kept
