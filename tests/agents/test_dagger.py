@@ -155,3 +155,17 @@ def test_keep_best_returns_the_round_whose_learner_did_best_alone():
     last = run_dagger(DAggerConfig(**{**TINY, "eval_episodes": 1, "max_episode_steps": 30,
                                       "keep_best": False}), progress=False)
     assert last.chosen_round == TINY["rounds"] - 1
+
+
+def test_committed_bc_and_dagger_checkpoints_run_in_the_benchmark(tmp_path):
+    from pathlib import Path
+
+    ckpt = Path(__file__).resolve().parents[2] / "checkpoints"
+    for level in (0, 1, 2):
+        out = tmp_path / f"bench{level}"
+        agents = f"bc={ckpt}/bc_level{level}.zip,dagger={ckpt}/dagger_level{level}.zip"
+        assert main(["benchmark", "--agents", agents, "--episodes", "1", "--difficulty",
+                     str(level), "--max-episode-steps", "20", "--out", str(out), "--jobs", "1",
+                     "--quiet"]) == 0
+        table = (out / "table.md").read_text()
+        assert "| bc | 1 |" in table and "| dagger | 1 |" in table
