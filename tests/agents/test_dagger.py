@@ -100,13 +100,16 @@ def test_nearest_sample_takes_the_latest_of_ties():
     assert nearest_sample(np.array([0.3, 0.1, 0.2])) == 1
 
 
-def test_same_seed_same_dataset_byte_for_byte(tiny_run):
-    again = run_dagger(DAggerConfig(**TINY), progress=False)
-    assert dataset_digest(again.dataset) == dataset_digest(tiny_run.dataset)
-    for k, v in tiny_run.dataset.items():
+def test_same_seed_same_dataset_byte_for_byte():
+    mixed = {**TINY, "beta_decay": 0.5}  # round 1 at β = 0.5: the mixture's draws matter
+    first = run_dagger(DAggerConfig(**mixed), progress=False)
+    again = run_dagger(DAggerConfig(**mixed), progress=False)
+    assert 0 < first.dataset["learner"][first.dataset["round"] == 1].mean() < 1
+    assert dataset_digest(again.dataset) == dataset_digest(first.dataset)
+    for k, v in first.dataset.items():
         assert again.dataset[k].tobytes() == v.tobytes(), k
-    other = run_dagger(DAggerConfig(**{**TINY, "seed": 1}), progress=False)
-    assert dataset_digest(other.dataset) != dataset_digest(tiny_run.dataset)
+    other = run_dagger(DAggerConfig(**{**mixed, "seed": 1}), progress=False)
+    assert dataset_digest(other.dataset) != dataset_digest(first.dataset)
 
 
 @pytest.mark.parametrize("field,value", [
