@@ -23,14 +23,14 @@ import numpy as np
 
 from mcdpr_gym.model.kernels import (
     MAX_VERTS,
-    TINY_SQUARED,
     _jit,
-    _segment_minimise,
+    box_cylinder_distance_xyz_eq5,
     cable_length_margin_eq6,
     cable_state_eq1,
     capacity_margin_eq7,
     gamma_k_eq10_11,
     gram_eigvals,
+    segment_cylinder_distance_xyz_eq5,
     tipping_coefficients_eq12_13,
 )
 from mcdpr_gym.model.statics_kernels import (
@@ -232,54 +232,6 @@ def reach_box(P, a, anchors, half, box):
 
 
 @_ijit
-def box_cylinder_distance_eq5(px, py, pz, hx, hy, hz, cx, cy, r, h):
-    """Eq. 5 for the cube: distance [m] from the box ``P ± half`` to the cylinder ``(cx, cy, r,
-    h)`` [m], on scalars (:func:`mcdpr_gym.model.kernels.box_cylinder_distance_eq5`'s
-    arithmetic: passing arrays costs reference counts)."""
-    ex = max(abs(px - cx) - hx, 0.0)
-    ey = max(abs(py - cy) - hy, 0.0)
-    d_h = max(math.sqrt(ex * ex + ey * ey) - r, 0.0)
-    lo, hi = pz - hz, pz + hz
-    d_z = max(max(lo - h, -hi), 0.0)
-    return math.sqrt(d_h * d_h + d_z * d_z)
-
-
-@_ijit
-def segment_cylinder_distance_eq5(x0, y0, z0, x1, y1, z1, cx, cy, r, h, tol, cutoff):
-    """Eq. 5 for a cable: distance [m] from the segment ``(x0, y0, z0) → (x1, y1, z1)`` to the
-    solid cylinder ``(cx, cy, r, h)`` [m], exact to ``tol`` [m] when at most ``cutoff`` [m], else
-    a certified lower bound above ``cutoff``, on scalars
-    (:func:`mcdpr_gym.model.kernels.segment_cylinder_distance_eq5`'s arithmetic, its Newton
-    search :func:`~mcdpr_gym.model.kernels._segment_minimise` itself)."""
-    qx, qy = x0 - cx, y0 - cy
-    vx, vy, vz = x1 - x0, y1 - y0, z1 - z0
-    vv = vx * vx + vy * vy
-    flat = not vv > TINY_SQUARED
-    s_perp = 0.0 if flat else -(qx * vx + qy * vy) / vv
-    s_c = min(max(s_perp, 0.0), 1.0)
-    ax, ay = qx + s_c * vx, qy + s_c * vy
-    e_h = max(math.sqrt(ax * ax + ay * ay) - r, 0.0)
-    z_end = z0 + vz
-    d_z = max(max(min(z0, z_end) - h, -max(z0, z_end)), 0.0)
-    lower = math.sqrt(e_h * e_h + d_z * d_z)
-    if lower > cutoff:
-        return lower
-    bx, by = qx + s_perp * vx, qy + s_perp * vy
-    rho_perp = math.sqrt(bx * bx + by * by)
-    chord2 = max((r - rho_perp) * (r + rho_perp), 0.0)
-    half = 0.0 if flat else math.sqrt(chord2 / vv)
-    ha = 0.0 if flat else min(max(s_perp - half, 0.0), 1.0)
-    hb = 1.0 if flat else min(max(s_perp + half, 0.0), 1.0)
-    s_bottom = -z0 / vz if vz != 0.0 else 0.0
-    s_top = (h - z0) / vz if vz != 0.0 else 1.0
-    lo = min(hb, min(max(max(s_bottom, s_top), 0.0), 1.0))
-    hi = max(ha, min(max(min(s_bottom, s_top), 0.0), 1.0))
-    if not hi > lo:
-        return lower
-    return _segment_minimise(qx, qy, vx, vy, z0, vz, r, h, lo, hi, tol)
-
-
-@_ijit
 def cable_obstacle_margin_eq5(P, a, anchors, half, obstacles, L_c, cutoff, box, lb, order):
     """Eq. 5: least clearance − ``L_c`` [m] of the 8 cables and the cube over the obstacles, the
     value of :func:`mcdpr_gym.model.kernels.cable_obstacle_margin_eq5` (``inf`` without
@@ -305,11 +257,11 @@ def cable_obstacle_margin_eq5(P, a, anchors, half, obstacles, L_c, cutoff, box, 
             break
         cx, cy, r, h = obstacles[q, 0], obstacles[q, 1], obstacles[q, 2], obstacles[q, 3]
         for c in range(8):
-            d = segment_cylinder_distance_eq5(P[0] + anchors[c, 0], P[1] + anchors[c, 1],
+            d = segment_cylinder_distance_xyz_eq5(P[0] + anchors[c, 0], P[1] + anchors[c, 1],
                                               P[2] + anchors[c, 2], a[c, 0], a[c, 1], a[c, 2],
                                               cx, cy, r, h, SEGMENT_TOL, cutoff)
             best = min(best, d - L_c)
-        best = min(best, box_cylinder_distance_eq5(P[0], P[1], P[2], half[0], half[1], half[2],
+        best = min(best, box_cylinder_distance_xyz_eq5(P[0], P[1], P[2], half[0], half[1], half[2],
                                                    cx, cy, r, h) - L_c)
     return best
 

@@ -274,10 +274,18 @@ def _clip01(x):
 def box_cylinder_distance_eq5(P, half, cyl):
     """Eq. 5 for the cube: distance [m] from the box ``P ± half`` to the cylinder
     ``cyl = [x, y, r, h]`` (:func:`mcdpr_gym.model.collision.box_cylinder_distance`)."""
-    ex = max(abs(P[0] - cyl[0]) - half[0], 0.0)
-    ey = max(abs(P[1] - cyl[1]) - half[1], 0.0)
-    d_h = max(math.sqrt(ex * ex + ey * ey) - cyl[2], 0.0)
-    d_z = _gap(P[2] - half[2], P[2] + half[2], cyl[3])
+    return box_cylinder_distance_xyz_eq5(P[0], P[1], P[2], half[0], half[1], half[2], cyl[0],
+                                         cyl[1], cyl[2], cyl[3])
+
+
+@_jit
+def box_cylinder_distance_xyz_eq5(px, py, pz, hx, hy, hz, cx, cy, r, h):
+    """:func:`box_cylinder_distance_eq5` on scalars [m] (no arrays passed, so no reference
+    counts: the form the env's fused step calls)."""
+    ex = max(abs(px - cx) - hx, 0.0)
+    ey = max(abs(py - cy) - hy, 0.0)
+    d_h = max(math.sqrt(ex * ex + ey * ey) - r, 0.0)
+    d_z = _gap(pz - hz, pz + hz, h)
     return math.sqrt(d_h * d_h + d_z * d_z)
 
 
@@ -338,17 +346,24 @@ def segment_cylinder_distance_eq5(p0, p1, cyl, tol, cutoff):
     """Eq. 5 for a cable: distance [m] from the segment ``p0 → p1`` to the solid cylinder
     ``cyl = [x, y, r, h]``, exact to ``tol`` [m] when at most ``cutoff`` [m], else a certified
     lower bound above ``cutoff`` (:func:`mcdpr_gym.model.collision.segment_cylinder_distance`)."""
-    qx, qy = p0[0] - cyl[0], p0[1] - cyl[1]
-    vx, vy, vz = p1[0] - p0[0], p1[1] - p0[1], p1[2] - p0[2]
-    z0, r, h = p0[2], cyl[2], cyl[3]
+    return segment_cylinder_distance_xyz_eq5(p0[0], p0[1], p0[2], p1[0], p1[1], p1[2], cyl[0],
+                                             cyl[1], cyl[2], cyl[3], tol, cutoff)
+
+
+@_jit
+def segment_cylinder_distance_xyz_eq5(x0, y0, z0, x1, y1, z1, cx, cy, r, h, tol, cutoff):
+    """:func:`segment_cylinder_distance_eq5` on scalars [m] (no arrays passed, so no reference
+    counts: the form the env's fused step calls)."""
+    qx, qy = x0 - cx, y0 - cy
+    vx, vy, vz = x1 - x0, y1 - y0, z1 - z0
     vv = vx * vx + vy * vy
     flat = not vv > TINY_SQUARED
     s_perp = 0.0 if flat else -(qx * vx + qy * vy) / vv
     s_c = _clip01(s_perp)
     ax, ay = qx + s_c * vx, qy + s_c * vy
     e_h = max(math.sqrt(ax * ax + ay * ay) - r, 0.0)
-    z1 = z0 + vz
-    d_z = _gap(min(z0, z1), max(z0, z1), h)
+    z_end = z0 + vz
+    d_z = _gap(min(z0, z_end), max(z0, z_end), h)
     lower = math.sqrt(e_h * e_h + d_z * d_z)
     if lower > cutoff:
         return lower
