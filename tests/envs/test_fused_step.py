@@ -249,7 +249,8 @@ def test_states_on_a_constraint_boundary_equal_the_reference(seed, which, eps):
 
 
 # -- the fused path under abuse -------------------------------------------------------------
-def test_ten_thousand_extreme_actions_in_one_fused_env_stay_finite():
+def test_ten_thousand_extreme_actions_in_one_fused_env_stay_finite(monkeypatch):
+    monkeypatch.setenv("MCDPR_KERNELS", "numba")  # the fused path, whatever the suite runs
     env = gym.make(KINEMATIC)
     env.reset(seed=0)
     assert env.unwrapped._fused is not None
@@ -265,7 +266,8 @@ def test_ten_thousand_extreme_actions_in_one_fused_env_stay_finite():
     assert ends > 0
 
 
-def test_ten_thousand_extreme_actions_in_a_fused_vector_env_stay_finite():
+def test_ten_thousand_extreme_actions_in_a_fused_vector_env_stay_finite(monkeypatch):
+    monkeypatch.setenv("MCDPR_KERNELS", "numba")
     env = MCDPRVectorEnv(num_envs=fused.PARALLEL_MIN_ENVS, pool_size=8, threads=2)
     env.reset(seed=1)
     rng = np.random.default_rng(4)
