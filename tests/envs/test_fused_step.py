@@ -279,6 +279,7 @@ def test_ten_thousand_extreme_actions_in_a_fused_vector_env_stay_finite(monkeypa
 
 # -- switches ---------------------------------------------------------------------------------
 def test_threads_come_from_the_argument_or_the_environment(monkeypatch):
+    monkeypatch.setenv("MCDPR_KERNELS", "numba")  # the fused path's threads (numpy: one)
     monkeypatch.setenv("MCDPR_THREADS", "1")
     assert MCDPRVectorEnv(num_envs=2).threads == 1
     assert MCDPRVectorEnv(num_envs=2, threads=2).threads == min(2, fused.max_threads())
