@@ -29,6 +29,18 @@ TINY = {"difficulty": 0, "rounds": 2, "episodes_per_round": 2, "beta0": 1.0, "be
         "epochs": 2, "eval_episodes": 0, "max_episode_steps": 40, "net": (16, 16)}
 
 
+@pytest.fixture(scope="module", autouse=True)
+def one_torch_thread():
+    """Training on one thread: a multi-threaded BLAS may split its sums differently under load
+    (the models of two runs then differ in the last bits, and so do the learners' states)."""
+    import torch
+
+    old = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(old)
+
+
 @pytest.fixture(scope="module")
 def tiny_run():
     return run_dagger(DAggerConfig(**TINY), progress=False)
