@@ -7,7 +7,9 @@ In one run, alternating, ``--repeats`` times (medians reported):
 * **bare**: the same bodies (an ``MCDPRSim`` of the env's first scenario: four bases, the cube,
   the obstacles) driven by the same actions, the wheel motors set once per env step (no ramp),
   then ``substeps`` calls of ``stepSimulation``: no cables, no Python between physics steps.
-  (Driving matters: a world at rest steps 2–3× faster.)
+  (Driving matters: a world at rest steps 2–3× faster.) The cube is held where it starts
+  (static): with no cables it would fall onto the ground, and its contacts made the bare world
+  dearer to step than the env's own physics (0.34 ms more per env step), a flattering ratio.
   Its rate is given in env steps per second (``substeps`` physics steps each), so that
   ``env / bare`` is the share of the time that the physics gets.
 
@@ -125,6 +127,7 @@ def measure(cfg: EnvConfig, steps: int = 300, repeats: int = 3, seed: int = 0,
     bare = MCDPRSim(u.scenario, u.active_preset.robot, timestep=1.0 / cfg.physics_hz)
     try:
         rng = np.random.default_rng(seed)
+        bare.world.hold("ee")
         bare.step(np.asarray(u.scenario.ee_start, dtype=float), cfg.substeps)
         env_rate(env, _actions(rng, 20))  # load the kernels from the cache
         envs, bares = [], []

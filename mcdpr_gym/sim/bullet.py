@@ -169,6 +169,11 @@ class BulletWorld:
         self.bodies[name] = body
         return body
 
+    def hold(self, name: str) -> None:
+        """Make body ``name`` static where it is (mass 0: gravity and contacts no longer move
+        it)."""
+        self._p.changeDynamics(self.bodies[name], -1, mass=0.0)
+
     def add_base(self, name: str, pose: np.ndarray, robot: RobotConfig) -> int:
         """A differential-drive base at ``pose = (x, y, θ)`` [m, rad] on its three contacts.
 

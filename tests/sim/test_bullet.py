@@ -70,3 +70,13 @@ def test_tipping_verdicts_do_not_depend_on_the_physics_rate_down_to_60_hz():
         case = random_case(rng, ROBOT)
         at_240 = simulate_tip(case, ROBOT, timestep=1 / 240) > TIP_ANGLE
         assert (simulate_tip(case, ROBOT, timestep=1 / 60) > TIP_ANGLE) == at_240
+
+
+def test_a_held_body_stays_where_it_is_and_a_free_one_falls():
+    with BulletWorld(timestep=1.0 / 80.0) as world:
+        world.add_box("held", np.array([0.0, 0.0, 1.0]), 0.1, 1.0)
+        world.add_box("free", np.array([1.0, 0.0, 1.0]), 0.1, 1.0)
+        world.hold("held")
+        world.step(40)
+        assert world.frame("held")[0][2] == pytest.approx(1.0, abs=1e-9)
+        assert world.frame("free")[0][2] < 0.5
