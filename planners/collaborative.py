@@ -158,8 +158,10 @@ def ee_path(checker: Checker, bases: np.ndarray, options: PlanOptions,
 
     ``witness (Q, 3)``: the RRT's feasible end-effector per vertex, added to each search.
     ``around (Q, S, 4, 3)``: base poses of the smoothed trajectory around each waypoint; a cell
-    must be feasible for all of them (the end-effector passes through while the bases turn).
-    ``deadline``: after it the search gives up (None: never).
+    must be feasible for all of them (the end-effector passes through while the bases turn);
+    where no cell is, one feasible at the waypoint itself, and where none is either, one keeping
+    ``options.fallback_slack`` of the eq. 5–6 slack. ``deadline``: after it the search gives up
+    (None: never).
     """
     scn, step = checker.scenario, checker.preset.planner.grid_step
     until = np.inf if deadline is None else deadline.at

@@ -229,9 +229,13 @@ class MCDPREnv(gym.Env):
         self._t += self.config.control_dt
         self._state = f.state(0)
         self._margins = self._margins_of(self._state)
-        b = f.batch
+        self._distance = float(f.batch.distance[0])
+        return self._finish_fused_step(f.batch)
+
+    def _finish_fused_step(self, b: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        """The step's answer from the one-env fused batch ``b`` (its end, reward terms and
+        reward), after the state, margins and distance are read."""
         end = str(fused.END_NAMES[b.end[0]])
-        self._distance = float(b.distance[0])
         self._ended = end != ""
         info = self._info(end, {k: float(b.terms[0, n]) for n, k in enumerate(core.REWARD_TERMS)})
         reward = float(b.reward[0])
@@ -264,14 +268,7 @@ class MCDPREnv(gym.Env):
         assert f is not None
         f.evaluate_measured(self._state, a, False)
         self._read_measured()
-        b = f.batch
-        end = str(fused.END_NAMES[b.end[0]])
-        self._ended = end != ""
-        info = self._info(end, {k: float(b.terms[0, n]) for n, k in enumerate(core.REWARD_TERMS)})
-        reward = float(b.reward[0])
-        if self.render_mode == "human":
-            self.render()
-        return self._observation(), reward, self._ended, False, info
+        return self._finish_fused_step(f.batch)
 
     def render(self) -> np.ndarray | None:
         if self.render_mode is None or self.scenario is None:
