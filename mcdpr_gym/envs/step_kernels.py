@@ -34,15 +34,11 @@ from mcdpr_gym.model.kernels import (
     tipping_coefficients_eq12_13,
 )
 from mcdpr_gym.model.statics_kernels import (
-    POCS_ITERS,
     POCS_SHRINK,
     RANK_TOL,
-    centres_of_polygons,
     closed_form_upright_of_polygons,
     gram_inverse,
-    project_equilibrium,
-    project_polygon,
-    strictly_feasible_eq7,
+    pocs_rounds_eq7,
 )
 
 # isort: split
@@ -504,14 +500,7 @@ def feasible_tensions_pocs_eq7(u, c0, C, f, t_min, t_max, V, k, W, Ainv, t):
             return False
     if gram_inverse(u, Ainv) == 0.0:
         return False
-    centres_of_polygons(V, k, t_min, t_max, t)
-    for _ in range(POCS_ITERS):
-        project_equilibrium(u, Ainv, f, t)
-        if strictly_feasible_eq7(c0, C, t_min, t_max, t):
-            return True
-        for j in range(4):
-            t[2 * j], t[2 * j + 1] = project_polygon(t[2 * j], t[2 * j + 1], V[j], k[j])
-    return False
+    return pocs_rounds_eq7(u, Ainv, c0, C, f, t_min, t_max, V, k, t)
 
 
 # ---------------------------------------------------------------------------------------------

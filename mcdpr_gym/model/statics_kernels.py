@@ -317,6 +317,15 @@ def feasible_tensions_pocs(u, c0, C, f, t_min, t_max, t):
     if not shrunk_polygons_eq14(c0, C, t_min, t_max, POCS_SHRINK, V, k) or \
             gram_inverse(u, Ainv) == 0.0:
         return False
+    return pocs_rounds_eq7(u, Ainv, c0, C, f, t_min, t_max, V, k, t)
+
+
+@_jit
+def pocs_rounds_eq7(u, Ainv, c0, C, f, t_min, t_max, V, k, t):
+    """The rounds of :func:`feasible_tensions_pocs` once the shrunk polygons ``V, k`` and
+    ``Ainv = (W Wᵀ)⁻¹`` are built: from the polygons' centres, at most :data:`POCS_ITERS`
+    projections onto the equilibrium and back onto the polygons; True as soon as the tensions
+    ``t (8,)`` [N] keep every bound and tipping moment :data:`STRICT` inside."""
     centres_of_polygons(V, k, t_min, t_max, t)
     for _ in range(POCS_ITERS):
         project_equilibrium(u, Ainv, f, t)
