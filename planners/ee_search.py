@@ -46,21 +46,27 @@ def grid(bases: np.ndarray, step: float, z_lo: float, z_hi: float) -> np.ndarray
     return np.stack(mesh, axis=-1).reshape(-1, 3)
 
 
-def _gammas(checker: Checker, bases: np.ndarray, cells: list[np.ndarray]) -> list[np.ndarray]:
-    """γ of every candidate of every waypoint, in one batched call."""
-    sizes = [len(P) for P in cells]
-    if sum(sizes) == 0:
-        return [np.zeros(0) for _ in cells]
-    B = np.repeat(bases, sizes, axis=0)
-    if checker.use_kernels:
-        heights, anchors, contacts, com, weight, _, t_min, t_max, _ = checker._robot_args
-        gk, gs = kernels.performance_batch(np.ascontiguousarray(B, dtype=float),
-                                           np.ascontiguousarray(np.concatenate(cells)), heights,
-                                           anchors, contacts, com, weight, t_min, t_max)
-        g = gk + gs
-    else:
-        g = performance(B, np.concatenate(cells), checker.preset.robot)[2]
-    return np.split(g, np.cumsum(sizes)[:-1])
+def _gammas(checker: Checker, bases: np.ndarray, cells: list[np.ndarray],
+            slack: tuple[float, float, float]) -> list[np.ndarray]:
+    """γ of every candidate of every waypoint, ``-inf`` for the cells that fail the columns'
+    clearance or eq. 6 at the waypoint (with ``slack``): never feasible, they need neither γ
+    nor a check (:func:`mcdpr_gym.model.kernels.candidate_gamma_batch`; the NumPy reference:
+    :meth:`planners.validity.Checker.fails_cheap_tests`)."""
+    if not checker.use_kernels:
+        sizes = [len(P) for P in cells]
+        if sum(sizes) == 0:
+            return [np.zeros(0) for _ in cells]
+        B, P = np.repeat(bases, sizes, axis=0), np.concatenate(cells)
+        g = performance(B, P, checker.preset.robot)[2]
+        g[checker.fails_cheap_tests(B, P, slack)] = -np.inf
+        return np.split(g, np.cumsum(sizes)[:-1])
+    heights, anchors, contacts, com, weight, _, t_min, t_max, half = checker._robot_args
+    lim, robot = checker.preset.constraints, checker.preset.robot
+    s = kernels.arg(slack)
+    return [kernels.candidate_gamma_batch(
+        kernels.arg(bases[q][None]), kernels.arg(P), heights, anchors, contacts, com, weight,
+        t_min, t_max, half, float(lim.L_c), float(lim.l_min), float(lim.l_max), s,
+        float(robot.column_radius), float(robot.exit_heights[1])) for q, P in enumerate(cells)]
 
 
 def best_feasible_many(checker: Checker, bases: np.ndarray, cells: list[np.ndarray], k: int = 1,
@@ -73,12 +79,16 @@ def best_feasible_many(checker: Checker, bases: np.ndarray, cells: list[np.ndarr
     Lazy and batched over waypoints: every round checks, for each waypoint still short of ``k``
     cells, its next untried cells in γ order (twice as many as in the previous round), all in a
     few calls. The answer is that of checking the cells with γ > 0 one by one in γ order (cells
-    with γ ≤ 0 — a degenerate Jacobian or an empty tension polygon — are never feasible). None
+    with γ ≤ 0 — a degenerate Jacobian, an empty tension polygon, or failing the cheap tests of
+    :func:`_gammas` — are never feasible). None
     when ``deadline`` (a ``time.perf_counter()`` value) passes first. ``slack``: the margins a
     cell must keep (default: the checker's).
     """
     Q = len(cells)
-    gam = _gammas(checker, bases, cells)
+    slack = checker.slack if slack is None else slack
+    gam = _gammas(checker, bases, cells, slack)
+    flat = np.concatenate(cells) if Q else np.zeros((0, 3))
+    first = np.concatenate([[0], np.cumsum([len(P) for P in cells])[:-1]]).astype(int)
     order = [np.argsort(-g, kind="stable") for g in gam]
     order = [o[g[o] > 0.0] for o, g in zip(order, gam, strict=True)]
     found: list[list[int]] = [[] for _ in range(Q)]
@@ -97,9 +107,8 @@ def best_feasible_many(checker: Checker, bases: np.ndarray, cells: list[np.ndarr
             rows_q.append(np.full(len(idx), q))
             rows_i.append(idx)
         rq, ri = np.concatenate(rows_q), np.concatenate(rows_i)
-        P = np.array([cells[q][i] for q, i in zip(rq, ri, strict=True)])
-        ok = _feasible_rows(checker, bases[rq], None if around is None else around[rq], P,
-                            checker.slack if slack is None else slack)
+        ok = _feasible_rows(checker, bases[rq], None if around is None else around[rq],
+                            flat[first[rq] + ri], slack)
         for q, i in zip(rq[ok], ri[ok], strict=True):
             if len(found[q]) < k:
                 found[q].append(int(i))

@@ -81,18 +81,17 @@ class Checker:
     _obs: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
-        self._obs = np.ascontiguousarray(np.asarray(self.scenario.obstacles, dtype=float)
-                                         .reshape(-1, 4))
+        self._obs = kernels.arg(np.asarray(self.scenario.obstacles, dtype=float).reshape(-1, 4))
         r_m = self.preset.robot.base_radius
         self._clear = r_m + self._obs[:, 2]  # (Q,) base–obstacle limit [m]
         self.lower = self.scenario.arena[:2] + r_m  # base workspace W_m [m]
         self.upper = self.scenario.arena[2:] - r_m
         robot = self.preset.robot
-        self._robot_args = (robot.heights, np.ascontiguousarray(robot.anchors), robot.contacts,
-                            np.asarray(robot.com_offset, dtype=float), float(robot.base_weight),
-                            -np.asarray(robot.ee_weight, dtype=float), float(robot.t_min),
-                            float(robot.t_max), np.full(3, 0.5 * robot.ee_size))
-        self._obs_xy = np.ascontiguousarray(self._obs[:, :2])
+        self._robot_args = (kernels.arg(robot.heights), kernels.arg(robot.anchors),
+                            kernels.arg(robot.contacts), kernels.arg(robot.com_offset),
+                            float(robot.base_weight), kernels.arg(-np.asarray(robot.ee_weight)),
+                            float(robot.t_min), float(robot.t_max), np.full(3, 0.5 * robot.ee_size))
+        self._obs_xy = kernels.arg(self._obs[:, :2])
 
     # -- bases (eq. 2, 3, arena) --------------------------------------------------------------
     def state_violations(self, M: np.ndarray) -> np.ndarray:
@@ -115,9 +114,9 @@ class Checker:
         """
         self.collision_checks += 2 * int(np.prod(M1.shape[:-2]))
         if self.use_kernels:
-            flat = np.ascontiguousarray(M1, dtype=float).reshape(-1, 4, 2)
+            flat = kernels.arg(np.reshape(M1, (-1, 4, 2)))
             return kernels.move_violations_eq2_3(
-                np.ascontiguousarray(M0, dtype=float), flat, self.lower, self.upper,
+                kernels.arg(M0), flat, self.lower, self.upper,
                 self._obs_xy, self._clear, float(self.preset.constraints.L_m)
             ).reshape(M1.shape[:-1])
         bad = np.any((M1 < self.lower) | (M1 > self.upper), axis=-1)
@@ -132,9 +131,9 @@ class Checker:
         """Eq. 4 per base: the turn from the last direction of travel ``d_prev (4, 2)`` (unit, or
         zero before the first motion) to the move ``M0 → M1`` is at least ``β_max``."""
         if self.use_kernels:
-            flat = np.ascontiguousarray(M1, dtype=float).reshape(-1, 4, 2)
+            flat = kernels.arg(np.reshape(M1, (-1, 4, 2)))
             return kernels.turn_violations_eq4(
-                np.ascontiguousarray(d_prev, dtype=float), np.ascontiguousarray(M0, dtype=float),
+                kernels.arg(d_prev), kernels.arg(M0),
                 flat, float(np.cos(self.preset.constraints.beta_max))).reshape(M1.shape[:-1])
         d = M1 - M0
         n = np.linalg.norm(d, axis=-1)
@@ -163,14 +162,14 @@ class Checker:
         lim, robot = self.preset.constraints, self.preset.robot
         col = column_clearance_margin(bases, P, robot, lim.L_c).min(axis=-1) - slack[0]
         if self.use_kernels:
-            B = np.ascontiguousarray(bases, dtype=float).reshape(-1, 4, 3)
+            B = kernels.arg(np.reshape(bases, (-1, 4, 3)))
             heights, anchors, contacts, com, weight, f, t_min, t_max, half = self._robot_args
             out = np.minimum(col, kernels.ee_margins_batch(
-                B, np.ascontiguousarray(P, dtype=float), heights, anchors, contacts, com, weight,
+                B, kernels.arg(P), heights, anchors, contacts, com, weight,
                 f, t_min, t_max, half, self._obs, float(lim.L_c), float(lim.l_min),
                 float(lim.l_max), np.asarray(slack, dtype=float), float(self.tip_margin),
                 _NO_LOAD if tip_load is None else
-                np.ascontiguousarray(np.broadcast_to(tip_load, (len(P), 4, 3)), dtype=float),
+                kernels.arg(np.broadcast_to(tip_load, (len(P), 4, 3))),
                 bool(wrench)))
             if wrench:  # eq. 7 is not evaluated where the geometry fails, as on the NumPy path
                 out[col <= 0.0] = -np.inf
@@ -192,6 +191,18 @@ class Checker:
             out[ok] = np.minimum(geo[ok], cap - slack[2])
         return out
 
+    def fails_cheap_tests(self, bases: np.ndarray, P: np.ndarray,
+                          slack: tuple[float, float, float]) -> np.ndarray:
+        """Flags ``(N,)``: ``P (N, 3)`` at base poses ``bases (N, 4, 3)`` fails the columns'
+        clearance (eq. 5) or eq. 6 less ``slack``, the first two tests of :meth:`ee_feasible`, so
+        it is never feasible. NumPy; not counted as checks (the end-effector search's reference
+        path, mirroring :func:`mcdpr_gym.model.kernels.candidate_gamma_batch`)."""
+        lim, robot = self.preset.constraints, self.preset.robot
+        col = column_clearance_margin(bases, P, robot, lim.L_c).min(axis=-1) - slack[0]
+        m6 = cable_length_margin(cable_state(bases, P, robot).length, lim.l_min,
+                                 lim.l_max).min(axis=-1) - slack[1] + 1e-12
+        return ~((col > 0.0) & (m6 > 0.0))
+
     def ee_feasible(self, bases: np.ndarray, P: np.ndarray,
                     slack: tuple[float, float, float] = (0.0, 0.0, 0.0),
                     tip_load: np.ndarray | None = None) -> np.ndarray:
@@ -206,10 +217,10 @@ class Checker:
         lim, robot = self.preset.constraints, self.preset.robot
         heights, anchors, contacts, com, weight, f, t_min, t_max, half = self._robot_args
         return kernels.ee_feasible_batch(
-            np.ascontiguousarray(bases, dtype=float).reshape(-1, 4, 3),
-            np.ascontiguousarray(P, dtype=float), heights, anchors, contacts, com, weight, f,
+            kernels.arg(np.reshape(bases, (-1, 4, 3))),
+            kernels.arg(P), heights, anchors, contacts, com, weight, f,
             t_min, t_max, half, self._obs, float(lim.L_c), float(lim.l_min), float(lim.l_max),
             np.asarray(slack, dtype=float), float(self.tip_margin),
             _NO_LOAD if tip_load is None else
-            np.ascontiguousarray(np.broadcast_to(tip_load, (len(P), 4, 3)), dtype=float),
+            kernels.arg(np.broadcast_to(tip_load, (len(P), 4, 3))),
             float(robot.column_radius), float(robot.exit_heights[1]))

@@ -106,6 +106,14 @@ def enabled() -> bool:
     return os.environ.get("MCDPR_KERNELS", "numba").strip().lower() != "numpy"
 
 
+def arg(a: object) -> np.ndarray:
+    """``a`` as a writable, C-contiguous float64 array (copied only when it is not one): the
+    one array type the kernels are compiled and cached for. A read-only array (a scenario's
+    obstacles, a broadcast view) would make numba load or compile a second specialisation at the
+    first call, inside a plan's time."""
+    return np.require(a, dtype=float, requirements=("C", "W"))
+
+
 # ---------------------------------------------------------------------------------------------
 # Cable state (eq. 1) and the kinematic index (eq. 8–11)
 # ---------------------------------------------------------------------------------------------
@@ -573,6 +581,31 @@ def column_clearance_eq5(b, P, half, column_radius, column_height, L_c):
         cyl[0], cyl[1], cyl[2], cyl[3] = b[j, 0], b[j, 1], column_radius, column_height
         m = min(m, box_cylinder_distance_eq5(P, half, cyl) - L_c)
     return m
+
+
+@_jit
+def candidate_gamma_batch(bases, P, heights, anchors, contacts, com, base_weight, t_min, t_max,
+                          half, L_c, l_min, l_max, slack, column_radius, column_height):
+    """γ = γ_k + γ_s per candidate cell ``P (N, 3)`` [m] for base poses ``bases (B, 4, 3)`` (B = 1
+    or N), as :func:`performance_batch`, but ``-inf`` where the cell fails the two cheap tests
+    that :func:`ee_feasible_batch` makes first at the same pose and ``slack``: the columns'
+    clearance (eq. 5) and eq. 6. Those cells are never feasible, so Algorithm 4, which orders
+    the cells by γ and keeps the first feasible, needs no γ for them."""
+    n = P.shape[0]
+    g = np.full(n, -np.inf)
+    a, l, u = np.empty((8, 3)), np.empty((8, 3)), np.empty((8, 3))
+    length, c0, C = np.empty(8), np.empty((4, 3)), np.empty((4, 3, 2))
+    for r in range(n):
+        b = bases[0] if bases.shape[0] == 1 else bases[r]
+        if not column_clearance_eq5(b, P[r], half, column_radius, column_height, L_c) \
+                - slack[0] > 0.0:
+            continue
+        cable_state_eq1(b, P[r], heights, anchors, a, l, length, u)
+        if not cable_length_margin_eq6(length, l_min, l_max) - slack[1] + 1e-12 > 0.0:
+            continue
+        tipping_coefficients_eq12_13(b, a, u, contacts, com, base_weight, c0, C)
+        g[r] = gamma_k_eq10_11(u) + gamma_s_eq14(c0, C, t_min, t_max)
+    return g
 
 
 @_jit

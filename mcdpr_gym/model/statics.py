@@ -23,6 +23,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy import sparse
 from scipy.optimize import linprog
 
 from mcdpr_gym.config import RobotConfig
@@ -42,6 +43,29 @@ class LPResult:
     tensions: np.ndarray  # maximum-margin tensions (8,) [N]; NaN when margin is -inf
 
 
+def _lp_block(u: np.ndarray, c0: np.ndarray, C: np.ndarray, robot: RobotConfig
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The feasibility LP of one state in the variables ``x = [t_0 … t_7, s]``: ``A_ub (28, 9)``,
+    ``b_ub (28,)`` (tension bounds less ``s``, tipping moments below ``−s · LEVER_REF``) and
+    ``A_eq (3, 9)`` (equilibrium ``W t = f``)."""
+    W = np.asarray(u, dtype=float).T  # (3, 8)
+    eye = np.eye(8)
+    tip = np.zeros((12, 9))
+    for j in range(4):
+        tip[3 * j: 3 * j + 3, 2 * j: 2 * j + 2] = C[j]
+    tip[:, 8] = LEVER_REF
+    A_ub = np.vstack([np.hstack([-eye, np.ones((8, 1))]), np.hstack([eye, np.ones((8, 1))]), tip])
+    b_ub = np.concatenate([np.full(8, -robot.t_min), np.full(8, robot.t_max),
+                           -np.asarray(c0, dtype=float).reshape(12)])
+    return A_ub, b_ub, np.hstack([W, np.zeros((3, 1))])
+
+
+def _margin_bounds(robot: RobotConfig) -> list[tuple[float | None, float | None]]:
+    """Variable bounds of one state's LP: free tensions, ``MARGIN_FLOOR ≤ s ≤ (t_max − t_min)/2``
+    [N]."""
+    return [(None, None)] * 8 + [(MARGIN_FLOOR, 0.5 * (robot.t_max - robot.t_min))]
+
+
 def wrench_feasibility(u: np.ndarray, c0: np.ndarray, C: np.ndarray,
                        robot: RobotConfig) -> LPResult:
     """Solve the coupled static-and-tipping LP for one state.
@@ -49,29 +73,40 @@ def wrench_feasibility(u: np.ndarray, c0: np.ndarray, C: np.ndarray,
     Args:
         u: unit cable vectors (8, 3); c0: (4, 3) [N·m]; C: (4, 3, 2) [m] (tipping coefficients).
     """
-    W = np.asarray(u, dtype=float).T  # (3, 8)
-    f = -robot.ee_weight
-    # variables x = [t_0 … t_7, s]; maximise s
+    A_ub, b_ub, A_eq = _lp_block(u, c0, C, robot)
     cost = np.zeros(9)
-    cost[8] = -1.0
-    eye = np.eye(8)
-    rows = [np.hstack([-eye, np.ones((8, 1))]), np.hstack([eye, np.ones((8, 1))])]
-    rhs = [np.full(8, -robot.t_min), np.full(8, robot.t_max)]
-    tip = np.zeros((12, 9))
-    for j in range(4):
-        tip[3 * j: 3 * j + 3, 2 * j: 2 * j + 2] = C[j]
-    tip[:, 8] = LEVER_REF
-    rows.append(tip)
-    rhs.append(-np.asarray(c0, dtype=float).reshape(12))
-    A_eq = np.hstack([W, np.zeros((3, 1))])
-    half = 0.5 * (robot.t_max - robot.t_min)
-    bounds = [(None, None)] * 8 + [(MARGIN_FLOOR, half)]
-    res = linprog(cost, A_ub=np.vstack(rows), b_ub=np.concatenate(rhs), A_eq=A_eq, b_eq=f,
-                  bounds=bounds, method="highs")
+    cost[8] = -1.0  # maximise s
+    res = linprog(cost, A_ub=A_ub, b_ub=b_ub, A_eq=A_eq, b_eq=-robot.ee_weight,
+                  bounds=_margin_bounds(robot), method="highs")
     if res.status != 0:
         return LPResult(False, -np.inf, np.full(8, np.nan))
     margin = float(res.x[8])
     return LPResult(margin > 0.0, margin, np.asarray(res.x[:8]))
+
+
+def wrench_feasibility_many(u: np.ndarray, c0: np.ndarray, C: np.ndarray,
+                            robot: RobotConfig) -> list[LPResult]:
+    """:func:`wrench_feasibility` for ``S`` states ``u (S, 8, 3)``, ``c0 (S, 4, 3)``,
+    ``C (S, 4, 3, 2)`` in one HiGHS call: the states' LPs share no variable, so maximising the sum
+    of their margins maximises each (one sparse block-diagonal LP instead of ``S`` calls, whose
+    cost is mostly scipy's per-call set-up). Where that LP has no solution (a state without any
+    equilibrium, whose own LP is infeasible), every state is solved alone. Margins agree with
+    the one-state LP to HiGHS's tolerances; where a state's optimum is not unique, its tensions
+    may be another optimal vertex."""
+    S = len(u)
+    if S <= 1:
+        return [wrench_feasibility(u[k], c0[k], C[k], robot) for k in range(S)]
+    blocks = [_lp_block(u[k], c0[k], C[k], robot) for k in range(S)]
+    cost = np.tile(np.r_[np.zeros(8), -1.0], S)
+    res = linprog(cost, A_ub=sparse.block_diag([b[0] for b in blocks], format="csr"),
+                  b_ub=np.concatenate([b[1] for b in blocks]),
+                  A_eq=sparse.block_diag([b[2] for b in blocks], format="csr"),
+                  b_eq=np.tile(-robot.ee_weight, S), bounds=_margin_bounds(robot) * S,
+                  method="highs")
+    if res.status != 0:
+        return [wrench_feasibility(u[k], c0[k], C[k], robot) for k in range(S)]
+    x = np.asarray(res.x).reshape(S, 9)
+    return [LPResult(bool(x[k, 8] > 0.0), float(x[k, 8]), x[k, :8].copy()) for k in range(S)]
 
 
 def upright_tensions(u: np.ndarray, c0: np.ndarray, C: np.ndarray, robot: RobotConfig,
@@ -112,13 +147,13 @@ def upright_tensions(u: np.ndarray, c0: np.ndarray, C: np.ndarray, robot: RobotC
 
 def wrench_margin(u: np.ndarray, c0: np.ndarray, C: np.ndarray, robot: RobotConfig
                   ) -> np.ndarray:
-    """LP margins ``s*`` [N] for a batch: ``u (..., 8, 3)`` → ``(...)`` (one LP per state)."""
+    """LP margins ``s*`` [N] for a batch: ``u (..., 8, 3)`` → ``(...)``
+    (:func:`wrench_feasibility_many`)."""
     lead = u.shape[:-2]
     u2 = u.reshape((-1, 8, 3))
     c02 = np.broadcast_to(c0, lead + (4, 3)).reshape((-1, 4, 3))
     C2 = np.broadcast_to(C, lead + (4, 3, 2)).reshape((-1, 4, 3, 2))
-    out = np.array([wrench_feasibility(u2[k], c02[k], C2[k], robot).margin
-                    for k in range(len(u2))])
+    out = np.array([r.margin for r in wrench_feasibility_many(u2, c02, C2, robot)])
     return out.reshape(lead)
 
 
@@ -235,8 +270,9 @@ def tension_distribution(u: np.ndarray, c0: np.ndarray, C: np.ndarray,
     t, ok = closed_form_upright(u2, c02, C2, robot, min_margin)
     method = np.where(ok, "closed-form", "lp").astype(object)
     feasible = ok.copy()
-    for k in np.flatnonzero(~ok):
-        res = wrench_feasibility(u2[k], c02[k], C2[k], robot)
+    fail = np.flatnonzero(~ok)
+    for k, res in zip(fail, wrench_feasibility_many(u2[fail], c02[fail], C2[fail], robot),
+                      strict=True):
         if np.all(np.isfinite(res.tensions)):
             t[k] = np.clip(res.tensions, robot.t_min, robot.t_max)
         feasible[k] = res.feasible

@@ -243,6 +243,37 @@ def test_ee_feasible_is_the_sign_of_ee_margins(checkers):
     assert fast.ee_checks == ref.ee_checks
 
 
+def test_candidate_gamma_is_gamma_where_the_cheap_tests_pass(checkers):
+    """The end-effector search's γ: the reference's γ where a cell passes the columns' clearance
+    and eq. 6, ``-inf`` where it fails them (the NumPy path's
+    :meth:`~planners.validity.Checker.fails_cheap_tests`); and no cell it rejects is feasible,
+    so the search's answer is that of checking every cell."""
+    fast, ref = checkers
+    B, P = _near_obstacle_states(fast, 6, 3000)
+    one = square_bases()
+    r = ROBOT.column_radius + 0.5 * ROBOT.ee_size + fast.preset.constraints.L_c
+    ang = np.random.default_rng(7).uniform(0, 2 * np.pi, 400)
+    hug = np.column_stack([one[0, 0] + r * np.cos(ang) + np.linspace(-0.05, 0.05, 400),
+                           one[0, 1] + r * np.sin(ang), np.full(400, 0.8)])
+    heights, anchors, contacts, com, weight, _, t_min, t_max, half = fast._robot_args
+    lim = fast.preset.constraints
+    counts = np.zeros(2, dtype=int)  # cells rejected, cells kept
+    for bases, pos in ((B, P), (one[None], P[:500]), (one[None], hug)):
+        for slack in ((0.0, 0.0, 0.0), fast.slack, (0.1, 0.2, 20.0)):
+            got = K.candidate_gamma_batch(
+                K.arg(bases), K.arg(pos), heights, anchors, contacts, com, weight, t_min, t_max,
+                half, float(lim.L_c), float(lim.l_min), float(lim.l_max), K.arg(slack),
+                float(ROBOT.column_radius), float(ROBOT.exit_heights[1]))
+            full = np.broadcast_to(bases, (len(pos), 4, 3))
+            bad = ref.fails_cheap_tests(full, pos, slack)
+            np.testing.assert_array_equal(got == -np.inf, bad)
+            np.testing.assert_allclose(got[~bad], performance(full, pos, ROBOT)[2][~bad],
+                                       rtol=0, atol=TOL)
+            assert not ref.ee_feasible(full[bad], pos[bad], slack=slack).any()
+            counts += [bad.sum(), (~bad).sum()]
+    assert counts.min() > 1000  # both outcomes, many times
+
+
 def test_column_clearance_eq5(states):
     """The columns' eq. 5 kernel against the reference, on random positions and on positions a
     hair inside and outside a column's clearance."""

@@ -14,6 +14,7 @@ from mcdpr_gym.model.statics import (
     closed_form_tensions,
     tension_distribution,
     wrench_feasibility,
+    wrench_feasibility_many,
 )
 from mcdpr_gym.model.tipping import ftp_polygon, tipping_moments
 
@@ -83,6 +84,33 @@ def test_rank_deficient_jacobian_is_infeasible(robot):
     u = np.tile([1.0, 0.0, 0.0], (8, 1))
     res = wrench_feasibility(u, -np.ones((4, 3)), np.zeros((4, 3, 2)), robot)
     assert not res.feasible and res.margin == -np.inf
+
+
+def test_batched_lp_gives_each_state_its_own_optimum(robot):
+    """One block-diagonal LP for many states: each margin is that state's own LP's (so a broken
+    coupling, e.g. one shared margin, fails), its tensions are in equilibrium, within the margin's
+    bounds and keep every base upright; a state without equilibrium sends all to the fallback."""
+    rng = np.random.default_rng(21)
+    bases, P = random_states(rng, 40)
+    P[::2, 2] = rng.uniform(0.2, 1.7, 20)
+    cs = cable_state(bases, P, robot)
+    many = wrench_feasibility_many(cs.u, cs.c0, cs.C, robot)
+    one = [wrench_feasibility(cs.u[k], cs.c0[k], cs.C[k], robot) for k in range(len(P))]
+    margins = np.array([r.margin for r in one])
+    assert np.ptp(margins) > 1.0 and (margins > 0).any() and (margins < 0).any()
+    for k, (m, o) in enumerate(zip(many, one, strict=True)):
+        assert m.margin == pytest.approx(o.margin, abs=1e-6), k
+        assert m.feasible == o.feasible or abs(o.margin) < 1e-6
+        t = m.tensions
+        assert np.allclose(cs.u[k].T @ t, -robot.ee_weight, atol=1e-6)
+        assert np.all(t >= robot.t_min + m.margin - 1e-6)
+        assert np.all(t <= robot.t_max - m.margin + 1e-6)
+        assert np.all(tipping_moments(cs.c0[k], cs.C[k], t) <= -m.margin + 1e-6)
+    u = cs.u[:3].copy()
+    u[1] = np.tile([1.0, 0.0, 0.0], (8, 1))  # rank 1: no equilibrium for this state
+    res = wrench_feasibility_many(u, cs.c0[:3], cs.C[:3], robot)
+    assert res[1].margin == -np.inf and not res[1].feasible
+    assert res[0].margin == pytest.approx(one[0].margin, abs=1e-6)
 
 
 def test_closed_form_satisfies_equilibrium_and_bounds_when_ok(robot):
