@@ -736,6 +736,8 @@ def warm_up() -> float:
     f3, f2 = np.zeros((1, 4, 3)), np.zeros((1, 4, 2))
     robot = (np.zeros(8), np.zeros((8, 3)), np.ones((3, 2)), np.zeros(3), 1.0)
     performance_batch(f3, np.zeros((1, 3)), *robot, 0.0, 1.0)
+    candidate_gamma_batch(f3, np.zeros((1, 3)), *robot, 0.0, 1.0, np.zeros(3), 0.0, 0.0, 1.0,
+                          np.zeros(3), 0.1, 1.0)
     ee_margins_batch(f3, np.zeros((1, 3)), *robot, np.zeros(3), 0.0, 1.0, np.zeros(3),
                      np.zeros((0, 4)), 0.0, 0.0, 1.0, np.zeros(3), 0.0, np.zeros((0, 4, 3)), True)
     ee_feasible_batch(f3, np.zeros((1, 3)), *robot, np.zeros(3), 0.0, 1.0, np.zeros(3),
