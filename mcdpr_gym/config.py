@@ -227,6 +227,9 @@ class PlannerConfig:
     # robust margins (our choice, measured in PyBullet: docs/planner.md "Robust margins")
     tip_margin: float = 17.0  # every base kept this far from tipping, eq. 7 [N·m]
     clearance: float = 0.03  # bases kept this far beyond eq. 2 and eq. 3 [m]
+    # the RRT's base checks keep this much more from the obstacles than the dense re-check, room
+    # for the smoothed spline between the straight edges [m] (docs/planner.md "Edge room")
+    edge_room: float = 0.005
 
     def __post_init__(self) -> None:
         owner = "PlannerConfig"
@@ -235,6 +238,7 @@ class PlannerConfig:
         _check_range(owner, "goal_bias", self.goal_bias, 0.0, 1.0)
         _check_range(owner, "tip_margin", self.tip_margin, 0.0, 100.0)
         _check_range(owner, "clearance", self.clearance, 0.0, 0.5)
+        _check_range(owner, "edge_room", self.edge_room, 0.0, 0.5)
 
 
 @dataclass(frozen=True)
@@ -293,6 +297,7 @@ PARAM_FIELDS: dict[str, tuple[str, str]] = {
     "grid_step": ("planner", "grid_step"),
     "tip_margin": ("planner", "tip_margin"),
     "clearance": ("planner", "clearance"),
+    "edge_room": ("planner", "edge_room"),
     "wheel_radius": ("robot", "wheel_radius"),
     "column_radius": ("robot", "column_radius"),
     **{name: ("robot", name) for name in MOTION_LIMIT_BOUNDS},
@@ -364,9 +369,9 @@ def _inside_triangle(p: np.ndarray, tri: np.ndarray) -> bool:
 
 PRESETS: dict[str, Preset] = {
     "paper": Preset(name="paper"),
-    # the paper's strict feasibility: no tipping margin, no clearance (its Table 2)
+    # the paper's strict feasibility: no tipping margin, no clearance, no room (its Table 2)
     "paper-exact": Preset(name="paper-exact",
-                          planner=PlannerConfig(tip_margin=0.0, clearance=0.0)),
+                          planner=PlannerConfig(tip_margin=0.0, clearance=0.0, edge_room=0.0)),
     # harder scene families of the paper's robot and planner (docs/learning.md, the learned
     # sampler's held-out families): more obstacles; more obstacles with narrow gaps between them
     "paper-dense": Preset(name="paper-dense", scene=SceneConfig(n_obstacles=16)),

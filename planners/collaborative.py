@@ -146,9 +146,28 @@ def clearance_preset(scenario: Scenario, preset: Preset) -> Preset:
 
 def planning_checker(scenario: Scenario, preset: Preset, options: PlanOptions) -> Checker:
     """The checker a plan's search uses: ``preset`` (with its margins) made fatter by the
-    clearance (:func:`clearance_preset`), the options' slack and the preset's tip margin."""
-    return Checker(scenario, clearance_preset(scenario, preset), slack=(*options.slack,),
-                   tip_margin=preset.planner.tip_margin)
+    clearance (:func:`clearance_preset`), the options' slack, the preset's tip margin and the
+    edge room (:func:`edge_room`)."""
+    fat = clearance_preset(scenario, preset)
+    return Checker(scenario, fat, slack=(*options.slack,), tip_margin=preset.planner.tip_margin,
+                   edge_room=edge_room(scenario, fat))
+
+
+def edge_room(scenario: Scenario, preset: Preset) -> float:
+    """``PlannerConfig.edge_room`` [m], or half the least distance beyond eq. 3 (for
+    ``preset``'s ``r_m``) of the scenario's start and goal bases to the obstacles where that is
+    less: the start and the goal must pass the base checks that keep it. The smoothed spline
+    strays from the straight edges by millimetres; an edge grazing an obstacle at the limit
+    left the repair, which pulls the spline towards the edges, short of it in every round."""
+    room = preset.planner.edge_room
+    obs = np.asarray(scenario.obstacles, dtype=float).reshape(-1, 4)
+    if not len(obs):
+        return room
+    ends = np.concatenate([np.asarray(scenario.bases_start)[:, :2],
+                           np.asarray(scenario.bases_goal)[:, :2]])
+    gap = (np.linalg.norm(ends[:, None, :] - obs[None, :, :2], axis=-1)
+           - preset.robot.base_radius - obs[:, 2])
+    return float(max(0.0, min(room, 0.5 * gap.min())))
 
 
 def ee_path(checker: Checker, bases: np.ndarray, options: PlanOptions,
@@ -334,6 +353,8 @@ def plan_scenario(scenario: Scenario, planner: str = "adaptive-rrt", seed: int =
             stats.update(last.stats, path_length=shown.path_length, gamma_avg=shown.gamma_avg,
                          duration_s=shown.duration)
         stats["stage"] = last.stage
+        if not last.success:  # why each attempt failed, in order ("stage: message")
+            stats.setdefault("failed_attempts", []).append(f"{last.stage}: {last.message}")
         if last.success or last.final:
             break
     stats["collision_checks"] = checker.collision_checks + checker.ee_checks

@@ -69,12 +69,16 @@ class Checker:
     [m], eq. 7 [N]), so that the smoothed trajectory between them stays feasible; the dense
     re-check itself uses no slack. ``tip_margin`` [N·m] tightens eq. 7 everywhere, dense
     re-check included: no base may come closer than that to tipping (the paper: 0).
+    ``edge_room`` [m]: what the base checks (eq. 3 of states and moves) keep from the obstacles
+    beyond ``r_m`` — room for the smoothed spline, which strays from the straight edges that
+    were checked; the dense re-check tests eq. 3 itself.
     """
 
     scenario: Scenario
     preset: Preset
     slack: tuple[float, float, float] = ROBUST_SLACK
     tip_margin: float = 0.0  # eq. 7 with every tipping moment below −tip_margin [N·m]
+    edge_room: float = 0.0  # [m] kept beyond eq. 3 by the base checks (not the dense re-check)
     collision_checks: int = 0
     ee_checks: int = 0
     use_kernels: bool = field(default_factory=kernels.enabled)  # False: the NumPy reference
@@ -83,7 +87,9 @@ class Checker:
     def __post_init__(self) -> None:
         self._obs = kernels.arg(np.asarray(self.scenario.obstacles, dtype=float).reshape(-1, 4))
         r_m = self.preset.robot.base_radius
-        self._clear = r_m + self._obs[:, 2]  # (Q,) base–obstacle limit [m]
+        if not (np.isfinite(self.edge_room) and self.edge_room >= 0.0):
+            raise ValueError(f"edge_room = {self.edge_room!r}: expected a finite number >= 0")
+        self._clear = r_m + self._obs[:, 2] + self.edge_room  # (Q,) base–obstacle limit [m]
         self.lower = self.scenario.arena[:2] + r_m  # base workspace W_m [m]
         self.upper = self.scenario.arena[2:] - r_m
         robot = self.preset.robot

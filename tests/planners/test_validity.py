@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from mcdpr_gym.config import get_preset
 from mcdpr_gym.model.constraints import BASE_PAIRS
 from mcdpr_gym.scenario import Scenario, scenario_from_seed
 from planners.validity import Checker
@@ -95,6 +96,59 @@ def test_a_move_past_an_obstacle_is_caught_though_both_ends_are_clear(use_kernel
         M1 = np.vstack([[6.0, 4.0 + offset], others])
         assert not chk.state_violations(M0).any() and not chk.state_violations(M1).any()
         assert chk.move_violations(M0, M1).tolist() == [broken, False, False, False], offset
+
+
+@pytest.mark.parametrize("use_kernels", [True, False], ids=["kernels", "numpy"])
+def test_edge_room_keeps_moves_and_states_that_far_beyond_eq3(use_kernels):
+    """With ``edge_room`` the base checks flag a base passing an obstacle beyond eq. 3 but
+    within the room, as a move and as a state; without it they do not."""
+    block = scenario_from_seed(8).block()
+    block["obstacles"], block["target_obstacle"] = [[5.0, 4.0, 0.25, 0.4]], 0
+    scn = Scenario.from_dict(block)
+    room = 0.02
+    plain = Checker(scn, scn.resolve(), use_kernels=use_kernels)
+    roomy = Checker(scn, scn.resolve(), use_kernels=use_kernels, edge_room=room)
+    clear = plain.preset.robot.base_radius + 0.25
+    others = np.array([[2.0, 7.0], [3.0, 7.0], [2.0, 6.0]])
+    for offset, broken in ((clear + 0.5 * room, True), (clear + 1.5 * room, False)):
+        M0 = np.vstack([[4.0, 4.0 + offset], others])
+        M1 = np.vstack([[6.0, 4.0 + offset], others])
+        assert not plain.move_violations(M0, M1).any()
+        assert roomy.move_violations(M0, M1).tolist() == [broken, False, False, False], offset
+        at = np.vstack([[5.0, 4.0 + offset], others])
+        assert not plain.state_violations(at).any()
+        assert roomy.state_violations(at).tolist() == [broken, False, False, False], offset
+
+
+@pytest.mark.parametrize("room", [-0.01, float("nan"), float("inf")])
+def test_edge_room_must_be_finite_and_not_negative(room):
+    scn = scenario_from_seed(8)
+    with pytest.raises(ValueError, match="edge_room"):
+        Checker(scn, scn.resolve(), edge_room=room)
+
+
+def test_planning_checker_room_leaves_the_start_and_goal_valid():
+    """The planner's room is PlannerConfig.edge_room, or half the start's or goal's own gap
+    beyond eq. 3 where that is less, so the start and goal bases pass the checks that keep it."""
+    from planners.collaborative import PlanOptions, planning_checker
+
+    scn = scenario_from_seed(8)
+    chk = planning_checker(scn, scn.resolve(), PlanOptions())
+    assert chk.edge_room == scn.resolve().planner.edge_room == 0.005
+    exact = planning_checker(scn, get_preset("paper-exact"), PlanOptions())
+    assert exact.edge_room == 0.0  # the paper's strict feasibility: no room
+    block = scn.block()
+    obs = np.asarray(block["obstacles"], dtype=float)
+    start = np.asarray(block["bases_start"], dtype=float)
+    r_m = chk.preset.robot.base_radius  # with the clearance that this scenario allows
+    gap = 0.004  # base 0 of the start 4 mm beyond eq. 3 from the first obstacle
+    away = (start[0, :2] - obs[0, :2]) / np.linalg.norm(start[0, :2] - obs[0, :2])
+    obs[0, :2] = start[0, :2] - away * (r_m + obs[0, 2] + gap)
+    block["obstacles"] = obs.tolist()
+    near = Scenario.from_dict(block)
+    chk = planning_checker(near, near.resolve(), PlanOptions())
+    assert 0.0 < chk.edge_room <= 0.5 * gap + 1e-12
+    assert not chk.state_violations(np.asarray(near.bases_start)[:, :2]).any()
 
 
 @pytest.mark.parametrize("beta_deg", [45.0, 90.0, 135.0])
