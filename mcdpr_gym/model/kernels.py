@@ -584,6 +584,19 @@ def column_clearance_eq5(b, P, half, column_radius, column_height, L_c):
 
 
 @_jit
+def columns_and_eq6_hold(b, P, heights, anchors, half, column_radius, column_height, L_c,
+                         l_min, l_max, slack, a, l, length, u):
+    """The cheap first tests of an end-effector cell ``P`` [m] at base poses ``b (4, 3)``: the
+    columns keep ``L_c + slack[0]`` (:func:`column_clearance_eq5`) and every cable length keeps
+    ``slack[1]`` inside eq. 6. Fills the cable state ``a, l, length, u`` (eq. 1) when the columns
+    pass."""
+    if not column_clearance_eq5(b, P, half, column_radius, column_height, L_c) - slack[0] > 0.0:
+        return False
+    cable_state_eq1(b, P, heights, anchors, a, l, length, u)
+    return cable_length_margin_eq6(length, l_min, l_max) - slack[1] + 1e-12 > 0.0
+
+
+@_jit
 def candidate_gamma_batch(bases, P, heights, anchors, contacts, com, base_weight, t_min, t_max,
                           half, L_c, l_min, l_max, slack, column_radius, column_height):
     """γ = γ_k + γ_s per candidate cell ``P (N, 3)`` [m] for base poses ``bases (B, 4, 3)`` (B = 1
@@ -597,11 +610,8 @@ def candidate_gamma_batch(bases, P, heights, anchors, contacts, com, base_weight
     length, c0, C = np.empty(8), np.empty((4, 3)), np.empty((4, 3, 2))
     for r in range(n):
         b = bases[0] if bases.shape[0] == 1 else bases[r]
-        if not column_clearance_eq5(b, P[r], half, column_radius, column_height, L_c) \
-                - slack[0] > 0.0:
-            continue
-        cable_state_eq1(b, P[r], heights, anchors, a, l, length, u)
-        if not cable_length_margin_eq6(length, l_min, l_max) - slack[1] + 1e-12 > 0.0:
+        if not columns_and_eq6_hold(b, P[r], heights, anchors, half, column_radius,
+                                    column_height, L_c, l_min, l_max, slack, a, l, length, u):
             continue
         tipping_coefficients_eq12_13(b, a, u, contacts, com, base_weight, c0, C)
         g[r] = gamma_k_eq10_11(u) + gamma_s_eq14(c0, C, t_min, t_max)
@@ -624,11 +634,8 @@ def ee_feasible_batch(bases, P, heights, anchors, contacts, com, base_weight, f,
     length, c0, C = np.empty(8), np.empty((4, 3)), np.empty((4, 3, 2))
     for r in range(n):
         b = bases[0] if bases.shape[0] == 1 else bases[r]
-        if not column_clearance_eq5(b, P[r], half, column_radius, column_height, L_c) \
-                - slack[0] > 0.0:
-            continue
-        cable_state_eq1(b, P[r], heights, anchors, a, l, length, u)
-        if not cable_length_margin_eq6(length, l_min, l_max) - slack[1] + 1e-12 > 0.0:
+        if not columns_and_eq6_hold(b, P[r], heights, anchors, half, column_radius,
+                                    column_height, L_c, l_min, l_max, slack, a, l, length, u):
             continue
         m5 = cable_obstacle_margin_until_eq5(P[r], a, anchors, half, obstacles, L_c,
                                              L_c + slack[0], slack[0])
