@@ -51,6 +51,17 @@ def _deterministic_action(policy: Any, obs: Any) -> Any:
     return policy.get_distribution(obs).distribution.mean
 
 
+def standardizer_kwargs(obs: np.ndarray, floor: float = 1e-3) -> dict[str, Any]:
+    """``policy_kwargs`` entries for a policy that standardises its input with the mean and std
+    of ``obs (N, D)`` (the std at least ``floor``): :class:`agents.features.Standardize`."""
+    from agents.features import Standardize
+
+    obs = np.asarray(obs, dtype=np.float64)
+    return {"features_extractor_class": Standardize,
+            "features_extractor_kwargs": {"mean": obs.mean(0).tolist(),
+                                          "std": np.maximum(obs.std(0), floor).tolist()}}
+
+
 def make_model(algo: str, env: Any, seed: int, **kwargs: Any) -> Any:
     """A fresh SB3 model of ``algo`` on ``env`` (``kwargs`` go to its constructor)."""
     from stable_baselines3 import PPO, SAC

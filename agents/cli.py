@@ -150,7 +150,10 @@ def cmd_dagger(args: argparse.Namespace) -> int:
                   "max_episode_steps": args.max_episode_steps, "planner": args.planner,
                   "drift": args.drift, "resync": args.resync,
                   "plan_iterations": args.plan_iterations, "time_limit": args.time_limit,
-                  "init": args.init, "keep_best": not args.keep_last}
+                  "init": args.init, "keep_best": not args.keep_last,
+                  "lookahead": args.lookahead, "candidates": args.candidates,
+                  "clearance": args.clearance, "cable_slack": args.cable_slack,
+                  "noise": args.noise, "standardize": args.standardize}
         try:
             cfg = DAggerConfig(**fields)
         except ValueError as exc:  # name the flag, not the field
@@ -368,6 +371,22 @@ def add_commands(sub: Any) -> None:
     p.add_argument("--keep-last", action="store_true",
                    help="write the last round's policy (default: the round whose learner did "
                    "best alone on the --eval-episodes scenarios, the later on ties)")
+    p.add_argument("--lookahead", type=float, default=0.0, metavar="S",
+                   help="the expert tracks its plan this far [s] ahead of the plan's clock "
+                   "(with a small --resync: a path follower, a function of the state)")
+    p.add_argument("--candidates", type=int, default=1, metavar="K",
+                   help="plans per expert search; it keeps the shortest (fewer route modes)")
+    p.add_argument("--clearance", type=float, default=None, metavar="M",
+                   help="the expert's plans keep the bases this far beyond eq. 2, 3 [m] "
+                   "(default: the preset's)")
+    p.add_argument("--cable-slack", type=float, default=None, metavar="M",
+                   help="the expert's plans keep this much of eq. 5, 6 at waypoints [m] "
+                   "(default: the planner's 0.03)")
+    p.add_argument("--noise", type=float, default=0.0, metavar="SIGMA",
+                   help="DART: Gaussian noise of this std on the expert's executed actions "
+                   "(labels stay clean)")
+    p.add_argument("--standardize", action="store_true",
+                   help="the policy standardises its input (round 0's mean and std)")
     p.add_argument("--out", required=True, metavar="MODEL.zip", help="output model")
     p.add_argument("--work", default=None, metavar="DIR",
                    help="dataset, history and learning curve (default: OUT without .zip + "

@@ -29,6 +29,14 @@ that reference, so the labeller
    for :data:`RETRY_AFTER` steps; after :data:`MAX_FAILED_PLANS` failures in an episode the
    expert only re-times (a failing search can take its whole ``time_limit``).
 
+Options for a teacher a policy can imitate (all off by default; docs/learning.md, "DAgger at
+level 2: why it fails"): ``lookahead`` tracks the plan that far ahead of τ (with a small
+``resync`` the label is then a path pursuit, a function of the state given the plan, and says
+"go" at the start, where the plan is at rest); ``candidates`` keeps the shortest of that many
+plans per search (fewer route modes); ``clearance`` / ``cable_slack`` plan with wider margins
+than the planner's own, leaving room for a learner's errors; the config's ``noise`` perturbs
+the expert's executed actions (DART, Laskey et al. 2017) while its labels stay clean.
+
 Its compute is counted (:class:`LabelStats`: plans, failed plans, planning time, re-timings,
 labels and the wall-clock time of all labelling).
 
@@ -104,6 +112,12 @@ def nearest_sample(dist: np.ndarray, tolerance: float = TIE_TOLERANCE) -> int:
     return int(np.flatnonzero(dist <= dist.min() + tolerance)[-1])
 
 
+def base_path_length(plan: Any) -> float:
+    """Summed length [m] of the four bases' paths (x, y) in ``plan``'s trajectory."""
+    xy = np.asarray(plan.trajectory["bases"], dtype=float)[..., :2]
+    return float(np.linalg.norm(np.diff(xy, axis=0), axis=-1).sum())
+
+
 def start_at(scenario: Any, state: dict[str, Any]) -> Any:
     """``scenario`` with its start replaced by ``state``'s base poses (headings wrapped to
     (−π, π]) and end-effector position."""
@@ -120,11 +134,18 @@ class PlanLabeller:
     ``resync`` [m]: the tracking error at the plan's clock beyond which it re-times;
     ``plan_iterations``: the planner's work budget per plan (``time_limit`` [s] is only a
     safety net); ``wrench_slack`` [N]: as :class:`planners.expert.PlannerExpert`'s.
+    ``clearance`` [m] (bases beyond eq. 2 and 3), ``cable_slack`` [m] (eq. 5 and 6 at the
+    waypoints) and ``tip_margin`` [N·m] (eq. 7): a more cautious teacher than the planner's
+    own margins (``None``: the preset's ``PlannerConfig`` and :data:`ROBUST_SLACK`), whose
+    plans leave a learner room for its errors (docs/learning.md, "DAgger at level 2").
     """
 
     def __init__(self, planner: str = "adaptive-rrt", drift: float = 0.15,
                  resync: float = 0.05, plan_iterations: int = 20_000,
-                 time_limit: float = 10.0, wrench_slack: float | None = None) -> None:
+                 time_limit: float = 10.0, wrench_slack: float | None = None,
+                 clearance: float | None = None, cable_slack: float | None = None,
+                 tip_margin: float | None = None, lookahead: float = 0.0,
+                 candidates: int = 1) -> None:
         from planners.expert import WRENCH_SLACK_PHYSICS
         from planners.registry import PLANNERS
 
@@ -134,6 +155,8 @@ class PlanLabeller:
         self.planner, self.drift, self.resync = planner, float(drift), float(resync)
         self.plan_iterations, self.time_limit = int(plan_iterations), float(time_limit)
         self.wrench_slack = WRENCH_SLACK_PHYSICS if wrench_slack is None else float(wrench_slack)
+        self.clearance, self.cable_slack, self.tip_margin = clearance, cable_slack, tip_margin
+        self.lookahead, self.candidates = float(lookahead), int(candidates)
         self.stats = LabelStats()
         self.tracker: Any = None
         self.tau = 0.0  # the plan's clock [s]
@@ -150,30 +173,42 @@ class PlanLabeller:
         self.stats.label_time_s += time.perf_counter() - t0
 
     def _plan(self, scenario: Any) -> bool:
-        """Plan ``scenario``; on success track the new plan from τ = 0."""
-        from planners.collaborative import PlanOptions, plan_scenario
+        """Plan ``scenario`` (the shortest of ``candidates`` successful plans); on success track
+        the new plan from τ = 0."""
         from planners.expert import PlanTracker
+
+        plans = [p for p in (self._search(scenario) for _ in range(self.candidates))
+                 if p is not None]
+        if not plans:
+            self.stats.failed_plans += 1
+            self._failed += 1
+            self._wait = RETRY_AFTER if self._failed < MAX_FAILED_PLANS else 2**62
+            return False
+        plan = min(plans, key=base_path_length)
+        self.tracker, self.tau = PlanTracker(plan, self.preset, self.config), 0.0
+        return True
+
+    def _search(self, scenario: Any) -> Any:
+        """One planner search (its seed from the episode's generator): the plan, or ``None``
+        without success (or with a start the planner rejects)."""
+        from planners.collaborative import PlanOptions, plan_scenario
         from planners.validity import ROBUST_SLACK
 
-        slack = (*ROBUST_SLACK[:2], max(ROBUST_SLACK[2], self.wrench_slack))
+        cable = ROBUST_SLACK[:2] if self.cable_slack is None else (self.cable_slack,) * 2
+        slack = (*cable, max(ROBUST_SLACK[2], self.wrench_slack))
         seed = int(self.rng.integers(2**31))
         t0 = time.perf_counter()
         self.stats.plans += 1
         try:
             plan = plan_scenario(scenario, self.planner, seed=seed, time_limit=self.time_limit,
-                                 preset=self.preset, options=PlanOptions(slack=slack),
+                                 preset=self.preset,
+                                 options=PlanOptions(slack=slack, clearance=self.clearance,
+                                                     tip_margin=self.tip_margin),
                                  max_iterations=self.plan_iterations)
-            ok = bool(plan.success)
         except ValueError:  # a start the planner rejects (inside its margins)
-            ok = False
+            plan = None
         self.stats.plan_time_s += time.perf_counter() - t0
-        if not ok:
-            self.stats.failed_plans += 1
-            self._failed += 1
-            self._wait = RETRY_AFTER if self._failed < MAX_FAILED_PLANS else 2**62
-            return False
-        self.tracker, self.tau = PlanTracker(plan, self.preset, self.config), 0.0
-        return True
+        return plan if plan is not None and plan.success else None
 
     def label(self, state: dict[str, Any]) -> np.ndarray:
         """The expert's action ``(11,)`` in [−1, 1] at ``state`` (the env's ``state``), then the
@@ -198,7 +233,7 @@ class PlanLabeller:
         if tr is None:
             action = np.zeros(ACTION_DIM, dtype=np.float32)
         else:
-            action = tr.act(self.tau, state)
+            action = tr.act(self.tau + self.lookahead, state)
             self.tau += self.config.control_dt
         self.stats.label_time_s += time.perf_counter() - t0
         return action
@@ -245,6 +280,13 @@ class DAggerConfig:
     time_limit: float = 10.0
     init: str | None = None  # an SB3 PPO zip (e.g. from mcdpr bc) as the first learner
     keep_best: bool = True  # return the round whose learner did best alone (later on ties)
+    # the cautious, Markov teacher of level 2 (docs/learning.md, "DAgger at level 2"):
+    lookahead: float = 0.0  # the expert tracks its plan this far ahead of τ [s]
+    candidates: int = 1  # plans per search; the expert keeps the shortest
+    clearance: float | None = None  # the expert's plans: bases beyond eq. 2, 3 [m]
+    cable_slack: float | None = None  # the expert's plans: eq. 5, 6 slack at waypoints [m]
+    noise: float = 0.0  # DART: std of Gaussian noise on the expert's executed actions
+    standardize: bool = False  # the policy standardises its input (round 0's statistics)
 
     def __post_init__(self) -> None:
         from planners.registry import PLANNERS
@@ -261,6 +303,12 @@ class DAggerConfig:
             _check_int("max_episode_steps", self.max_episode_steps, 1)
         _check_number("beta0", self.beta0, 0.0, 1.0)
         _check_number("beta_decay", self.beta_decay, 0.0, 1.0)
+        _check_int("candidates", self.candidates, 1)
+        _check_number("lookahead", self.lookahead, 0.0)
+        _check_number("noise", self.noise, 0.0, 1.0)
+        for name in ("clearance", "cable_slack"):
+            if getattr(self, name) is not None:
+                _check_number(name, getattr(self, name), 0.0, 0.5)
         for name in ("lr", "drift", "time_limit"):
             _check_number(name, getattr(self, name), 0.0, open_low=True)
         _check_number("resync", self.resync, 0.0, self.drift, open_low=True)
@@ -278,8 +326,9 @@ class DAggerConfig:
         if self.rounds * self.episodes_per_round > EVAL_OFFSET:
             raise ValueError(f"rounds = {self.rounds}: rounds * episodes_per_round must be at "
                              f"most {EVAL_OFFSET} (the evaluation seeds follow)")
-        if not isinstance(self.keep_best, bool):
-            raise ValueError(f"keep_best = {self.keep_best!r}: expected True or False")
+        for name in ("keep_best", "standardize"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"{name} = {getattr(self, name)!r}: expected True or False")
         if self.init is not None and not Path(self.init).is_file():
             raise ValueError(f"init = {self.init!r}: no such model file")
 
@@ -311,10 +360,13 @@ def expert_generator(run_seed: int, scenario_seed: int) -> np.random.Generator:
 
 def rollout(env: Any, labeller: PlanLabeller | None, policy: Policy | None, beta: float,
             rng: np.random.Generator, seed: int,
-            expert_rng: np.random.Generator | None = None) -> dict[str, Any]:
+            expert_rng: np.random.Generator | None = None, noise: float = 0.0
+            ) -> dict[str, Any]:
     """One episode on the scenario of ``seed``: at each step the expert's label (when there is
     a ``labeller``; its plan seeds from ``expert_rng``) and the action executed (the label with
-    probability ``beta``, drawn from ``rng``, else the learner's). Arrays ``obs (T, D)``,
+    probability ``beta``, drawn from ``rng``, else the learner's; an executed label gets
+    Gaussian noise of std ``noise`` from ``rng``, clipped to the action space: DART, Laskey
+    et al. 2017, the label stays clean). Arrays ``obs (T, D)``,
     ``actions (T, 11)`` (the labels), ``learner (T,)`` (the learner's action was executed) and
     the episode's ``termination``."""
     obs, _ = env.reset(seed=seed, options={"scenario_seed": seed})
@@ -330,7 +382,8 @@ def rollout(env: Any, labeller: PlanLabeller | None, policy: Policy | None, beta
         if policy is not None and use_learner:
             a = np.asarray(policy(obs), dtype=np.float32)
         elif label is not None:
-            a = label
+            a = label if noise == 0.0 else np.clip(
+                label + noise * rng.standard_normal(label.shape), -1.0, 1.0).astype(np.float32)
         else:
             raise ValueError("rollout: an expert step without a labeller")
         rows_obs.append(np.asarray(obs, dtype=np.float32))
@@ -414,14 +467,16 @@ def run_dagger(cfg: DAggerConfig, progress: bool = True,
     import torch
     from stable_baselines3 import PPO
 
-    from agents.bc import make_model, train_bc
+    from agents.bc import make_model, standardizer_kwargs, train_bc
 
     torch.manual_seed(cfg.seed)
     env = _make_env(cfg)
     rng, eval_rng = np.random.default_rng(cfg.seed).spawn(2)  # rollouts; evaluations
     labeller = PlanLabeller(cfg.planner, cfg.drift, cfg.resync, cfg.plan_iterations,
-                            cfg.time_limit)
-    model_kwargs = {"policy_kwargs": {"net_arch": list(cfg.net)}}
+                            cfg.time_limit, clearance=cfg.clearance,
+                            cable_slack=cfg.cable_slack, lookahead=cfg.lookahead,
+                            candidates=cfg.candidates)
+    policy_kwargs: dict[str, Any] = {"net_arch": list(cfg.net)}
     model = PPO.load(cfg.init, env=env, device="cpu") if cfg.init else None
     dataset = empty_dataset(int(env.observation_space.shape[0]))
     history: list[dict[str, Any]] = []
@@ -435,7 +490,7 @@ def run_dagger(cfg: DAggerConfig, progress: bool = True,
         with _bar(cfg.episodes_per_round, f"dagger round {i} (β={beta:.3f})", progress) as bar:
             for seed in cfg.train_seeds(i):
                 ep = rollout(env, labeller, policy, 1.0 if policy is None else beta, rng, seed,
-                             expert_generator(cfg.seed, seed))
+                             expert_generator(cfg.seed, seed), cfg.noise)
                 rows.append(episode_rows(ep, i, seed))
                 ends.append(ep["termination"])
                 bar.update()
@@ -443,7 +498,9 @@ def run_dagger(cfg: DAggerConfig, progress: bool = True,
         dataset = aggregate(dataset, rows)
         t1 = time.perf_counter()
         if model is None:
-            model = make_model("ppo", env, cfg.seed, **model_kwargs)
+            if cfg.standardize:
+                policy_kwargs.update(standardizer_kwargs(dataset["obs"]))
+            model = make_model("ppo", env, cfg.seed, policy_kwargs=policy_kwargs)
         fit = train_bc(dataset["obs"], dataset["actions"], env, algo="ppo", epochs=cfg.epochs,
                        batch_size=cfg.batch_size, lr=cfg.lr, seed=cfg.seed + i, model=model)
         train_s = time.perf_counter() - t1

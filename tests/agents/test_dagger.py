@@ -107,6 +107,70 @@ def test_the_expert_replans_when_the_learner_drifts_from_its_plan():
     assert labeller.stats.plans == 2 and labeller.stats.retimes == 1
 
 
+def test_the_path_following_expert_labels_a_state_the_same_whatever_its_clock():
+    """With ``resync`` ~0 the expert re-times onto the nearest plan sample at every label, and
+    with ``lookahead`` it pulls towards the plan ahead: its label is a function of the state
+    (given the plan), not of the steps taken, and it says "go" at the start, where the plan
+    itself is still at rest (a clock that has run on: re-timed onto the start)."""
+    env = gym.make(KINEMATIC, difficulty=0)
+    env.reset(seed=3, options={"scenario_seed": 3})
+    u = env.unwrapped
+    labels = []
+    for steps_before in (5, 12):
+        labeller = PlanLabeller(resync=1e-4, lookahead=0.5)
+        labeller.reset(u.scenario, u.active_preset, u.config, np.random.default_rng(0))
+        for _ in range(steps_before):
+            labeller.label(u.state)  # the clock runs, the state stays
+        labels.append(labeller.label(u.state))
+    np.testing.assert_array_equal(labels[0], labels[1])
+    assert np.abs(labels[0][:8:2]).max() > 0.05  # the bases are told to move
+
+
+def test_the_expert_keeps_the_shortest_of_its_candidate_plans():
+    env = gym.make(KINEMATIC, difficulty=0)
+    env.reset(seed=3, options={"scenario_seed": 3})
+    u = env.unwrapped
+    lengths = []
+    for k in range(3):  # the three plans a 3-candidate search draws, one by one
+        one = PlanLabeller()
+        rng = np.random.default_rng(0)
+        for _ in range(k):
+            rng.integers(2**31)
+        one.reset(u.scenario, u.active_preset, u.config, rng)
+        lengths.append(float(np.linalg.norm(np.diff(one.tracker.bases[..., :2], axis=0),
+                                            axis=-1).sum()))
+    three = PlanLabeller(candidates=3)
+    three.reset(u.scenario, u.active_preset, u.config, np.random.default_rng(0))
+    assert three.stats.plans == 3
+    got = float(np.linalg.norm(np.diff(three.tracker.bases[..., :2], axis=0), axis=-1).sum())
+    assert got == pytest.approx(min(lengths))
+
+
+def test_dart_noise_moves_the_states_not_the_labels_and_standardize_is_saved(tmp_path):
+    cfg = DAggerConfig(**{**TINY, "rounds": 1, "noise": 0.3, "standardize": True,
+                          "resync": 1e-4, "lookahead": 0.5})
+    res = run_dagger(cfg, progress=False)
+    clean = run_dagger(DAggerConfig(**{**TINY, "rounds": 1, "resync": 1e-4,
+                                       "lookahead": 0.5}), progress=False)
+    noisy_ds, clean_ds = res.dataset, clean.dataset
+    n = min(len(noisy_ds["obs"]), len(clean_ds["obs"]))
+    assert np.abs(noisy_ds["obs"][1:n] - clean_ds["obs"][1:n]).max() > 1e-3
+    assert np.abs(noisy_ds["actions"]).max() <= 1.0 and not noisy_ds["learner"].any()
+    from stable_baselines3 import PPO
+
+    from agents.features import Standardize
+
+    path = tmp_path / "m.zip"
+    res.model.save(path)
+    back = PPO.load(path, device="cpu")
+    assert isinstance(back.policy.features_extractor, Standardize)
+    np.testing.assert_allclose(back.policy.features_extractor.mean.numpy(),
+                               noisy_ds["obs"].mean(0), rtol=1e-4, atol=1e-4)
+    obs = noisy_ds["obs"][:5]
+    np.testing.assert_array_equal(back.predict(obs, deterministic=True)[0],
+                                  res.model.predict(obs, deterministic=True)[0])
+
+
 def test_nearest_sample_takes_the_latest_of_ties():
     assert nearest_sample(np.array([0.3, 0.1, 0.1, 0.105, 0.5])) == 3
     assert nearest_sample(np.array([0.3, 0.1, 0.2])) == 1
@@ -129,7 +193,8 @@ def test_same_seed_same_dataset_byte_for_byte():
     ("epochs", 0), ("batch_size", 0), ("lr", 0.0), ("drift", float("nan")), ("resync", 0.5),
     ("plan_iterations", 0), ("seed", -1), ("difficulty", 4), ("max_episode_steps", 0),
     ("net", ()), ("planner", "nope"), ("first_seed", 99_998), ("rounds", True),
-    ("init", "no/such/model.zip")])
+    ("init", "no/such/model.zip"), ("candidates", 0), ("lookahead", -1.0), ("noise", 2.0),
+    ("clearance", -0.1), ("cable_slack", 0.6), ("standardize", 1)])
 def test_bad_arguments_are_a_value_error_naming_the_field(field, value):
     with pytest.raises(ValueError, match=rf"^{field} = "):
         DAggerConfig(**{**TINY, field: value})
