@@ -76,9 +76,18 @@ def check_seed(value: int, flag: str = "--seed") -> int:
 
 
 def parse_seeds(text: str) -> list[int]:
-    """Scenario seeds of a script's flag: ``"0-9"`` (inclusive) or ``"1,4,7"``."""
-    lo, dash, hi = text.partition("-")
-    return list(range(int(lo), int(hi) + 1)) if dash else [int(s) for s in text.split(",")]
+    """Scenario seeds of a script's flag: ``"0-9"`` (inclusive) or ``"1,4,7"``; ``ValueError``
+    saying what was expected for anything else, an empty range (``"9-3"``) included."""
+    expected = "expected A-B with 0 <= A <= B (e.g. 0-9) or a list like 1,4,7"
+    lo, dash, hi = text.strip().partition("-")
+    try:
+        seeds = (list(range(int(lo), int(hi) + 1)) if dash
+                 else [int(s) for s in text.split(",")])
+    except ValueError:
+        raise ValueError(f"{text!r}: {expected}") from None
+    if not seeds or min(seeds) < 0:
+        raise ValueError(f"{text!r}: {expected}")
+    return seeds
 
 
 def known_planners() -> dict[str, Any]:
