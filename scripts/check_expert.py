@@ -63,8 +63,12 @@ def main() -> None:
     args = ap.parse_args()
     margins = {k: v for k, v in (("tip_margin", args.tip_margin),
                                  ("wrench_slack", args.wrench_slack)) if v is not None}
+    try:
+        seeds = parse_seeds(args.seeds)
+    except ValueError as exc:
+        ap.exit(2, f"check_expert: error: --seeds {args.seeds}: {exc}\n")
     rows = [run(IDS[args.backend], s, args.planner, margins)
-            for s in tqdm(parse_seeds(args.seeds), desc="episodes")]
+            for s in tqdm(seeds, desc="episodes")]
     print(f"{'seed':>4} {'end':<16} {'sim s':>6} {'wall s':>6} {'base max':>8} {'mean':>6} "
           f"{'ee max':>7} {'mean':>6}   [cm]")
     for r in rows:

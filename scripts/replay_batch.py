@@ -118,9 +118,12 @@ def main() -> None:
                     help="planning clearance of the bases [m] (default: the preset's)")
     ap.add_argument("--jobs", type=int, default=1, help="worker processes")
     args = ap.parse_args()
+    try:
+        seeds = parse_seeds(args.seeds)
+    except ValueError as exc:
+        ap.exit(2, f"replay_batch: error: --seeds {args.seeds}: {exc}\n")
     work = Path(args.work)
     (work / "plans").mkdir(parents=True, exist_ok=True)
-    seeds = parse_seeds(args.seeds)
     tasks = [Task(s, args.planner, args.time_limit, args.preset, os.fspath(work),
                   args.tip_margin, args.clearance) for s in seeds]
     specs = [{"seed": t.seed, "planner": t.planner, "time_limit": t.time_limit,
