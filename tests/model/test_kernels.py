@@ -214,17 +214,24 @@ def _near_obstacle_states(checker, seed: int, n: int) -> tuple[np.ndarray, np.nd
     return B, P
 
 
+def _hugging_a_column(checker, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """A square formation and 400 positions around base 0's column, from 5 cm inside to 5 cm
+    outside the distance where the cube keeps ``L_c`` from it."""
+    one = square_bases()
+    r = ROBOT.column_radius + 0.5 * ROBOT.ee_size + checker.preset.constraints.L_c
+    ang = np.random.default_rng(seed).uniform(0, 2 * np.pi, 400)
+    hug = np.column_stack([one[0, 0] + r * np.cos(ang) + np.linspace(-0.05, 0.05, 400),
+                           one[0, 1] + r * np.sin(ang), np.full(400, 0.8)])
+    return one, hug
+
+
 def test_ee_feasible_is_the_sign_of_ee_margins(checkers):
     """The early-exit verdicts equal ``ee_margins > 0`` on both paths: random states, the
     planner's slack, inertial loads, one formation for many positions, and positions hugging a
     base's column (the columns are checked inside the kernel)."""
     fast, ref = checkers
     B, P = _near_obstacle_states(fast, 3, 3000)
-    one = square_bases()
-    r = ROBOT.column_radius + 0.5 * ROBOT.ee_size + fast.preset.constraints.L_c
-    ang = np.random.default_rng(5).uniform(0, 2 * np.pi, 400)
-    hug = np.column_stack([one[0, 0] + r * np.cos(ang) + np.linspace(-0.05, 0.05, 400),
-                           one[0, 1] + r * np.sin(ang), np.full(400, 0.8)])
+    one, hug = _hugging_a_column(fast, 5)
     load = np.random.default_rng(4).normal(0.0, 5.0, (len(P), 4, 3))
     cases = [(B, P, s, None) for s in ((0.0, 0.0, 0.0), fast.slack, (0.1, 0.2, 20.0))]
     cases += [(B, P, fast.slack, load), (one, P[:500], fast.slack, None),
@@ -250,11 +257,7 @@ def test_candidate_gamma_is_gamma_where_the_cheap_tests_pass(checkers):
     so the search's answer is that of checking every cell."""
     fast, ref = checkers
     B, P = _near_obstacle_states(fast, 6, 3000)
-    one = square_bases()
-    r = ROBOT.column_radius + 0.5 * ROBOT.ee_size + fast.preset.constraints.L_c
-    ang = np.random.default_rng(7).uniform(0, 2 * np.pi, 400)
-    hug = np.column_stack([one[0, 0] + r * np.cos(ang) + np.linspace(-0.05, 0.05, 400),
-                           one[0, 1] + r * np.sin(ang), np.full(400, 0.8)])
+    one, hug = _hugging_a_column(fast, 7)
     heights, anchors, contacts, com, weight, _, t_min, t_max, half = fast._robot_args
     lim = fast.preset.constraints
     counts = np.zeros(2, dtype=int)  # cells rejected, cells kept
