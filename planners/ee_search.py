@@ -80,9 +80,8 @@ def best_feasible_many(checker: Checker, bases: np.ndarray, cells: list[np.ndarr
     cells, its next untried cells in γ order (twice as many as in the previous round), all in a
     few calls. The answer is that of checking the cells with γ > 0 one by one in γ order (cells
     with γ ≤ 0 — a degenerate Jacobian, an empty tension polygon, or failing the cheap tests of
-    :func:`_gammas` — are never feasible). None
-    when ``deadline`` (a ``time.perf_counter()`` value) passes first. ``slack``: the margins a
-    cell must keep (default: the checker's).
+    :func:`_gammas` — are never feasible). None when ``deadline`` (a ``time.perf_counter()``
+    value) passes first. ``slack``: the margins a cell must keep (default: the checker's).
     """
     Q = len(cells)
     slack = checker.slack if slack is None else slack
