@@ -90,6 +90,16 @@ def parse_seeds(text: str) -> list[int]:
     return seeds
 
 
+def seeds_of_flag(text: str, prog: str, flag: str = "--seeds") -> list[int] | None:
+    """:func:`parse_seeds` for a script's ``flag``: the seeds, or None after one line on stderr,
+    ``"<prog>: error: <flag> <text>: <what was expected>"`` (the script then exits with 2)."""
+    try:
+        return parse_seeds(text)
+    except ValueError as exc:
+        print(f"{prog}: error: {flag} {text}: {exc}", file=sys.stderr)
+        return None
+
+
 def known_planners() -> dict[str, Any]:
     """The planner registry of :mod:`planners.registry` (name → spec)."""
     from planners.registry import PLANNERS

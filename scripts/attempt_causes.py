@@ -20,7 +20,7 @@ from collections import Counter
 from tqdm import tqdm
 
 from mcdpr_gym.scenario import scenario_from_seed
-from planners.cli import parse_seeds
+from planners.cli import seeds_of_flag
 from planners.collaborative import plan_scenario
 
 BUDGET = 100_000  # RRT iterations per plan (time limit 60 s): the same plan on any machine
@@ -38,10 +38,8 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", required=True, help="scenario seeds, e.g. 60000-60079 or 1,4,7")
     args = ap.parse_args(argv)
-    try:
-        seeds = parse_seeds(args.seeds)
-    except ValueError as exc:
-        print(f"attempt_causes: error: --seeds {args.seeds}: {exc}", file=sys.stderr)
+    seeds = seeds_of_flag(args.seeds, "attempt_causes")
+    if seeds is None:
         return 2
     causes: Counter[str] = Counter()
     attempts: Counter[int] = Counter()

@@ -36,7 +36,7 @@ import numpy as np
 from agents.sampler_data import search_checker
 from mcdpr_gym.io import write_text_atomic
 from planners.baselines.ompl_bases import OMPLBasePlanner, OMPLSampler, ompl_modules
-from planners.cli import parse_seeds
+from planners.cli import seeds_of_flag
 from planners.registry import make_base_planner
 
 
@@ -81,8 +81,11 @@ def main() -> None:
                     plan_cpu[int(row["seed"])] = float(row["planning_time_s"])
     from tqdm import tqdm
 
+    seeds = seeds_of_flag(args.seeds, "bench_ompl_bases")
+    if seeds is None:
+        ap.exit(2)
     rows = []
-    for seed in tqdm(parse_seeds(args.seeds), desc="seeds", unit="seed"):
+    for seed in tqdm(seeds, desc="seeds", unit="seed"):
         ok_o, cpu_o = ompl_search(seed, args.time_limit)
         ok_r, cpu_r = our_search(seed, args.time_limit)
         rows.append({"seed": seed, "ompl_solved": ok_o, "ompl_cpu_s": cpu_o,

@@ -19,7 +19,7 @@ import numpy as np
 from tqdm import tqdm
 
 import mcdpr_gym  # noqa: F401  (registers the envs)
-from planners.cli import parse_seeds
+from planners.cli import seeds_of_flag
 
 IDS = {"bullet": "mcdpr_gym/MCDPR-v0", "kinematic": "mcdpr_gym/MCDPRKinematic-v0"}
 
@@ -63,10 +63,9 @@ def main() -> None:
     args = ap.parse_args()
     margins = {k: v for k, v in (("tip_margin", args.tip_margin),
                                  ("wrench_slack", args.wrench_slack)) if v is not None}
-    try:
-        seeds = parse_seeds(args.seeds)
-    except ValueError as exc:
-        ap.exit(2, f"check_expert: error: --seeds {args.seeds}: {exc}\n")
+    seeds = seeds_of_flag(args.seeds, "check_expert")
+    if seeds is None:
+        ap.exit(2)
     rows = [run(IDS[args.backend], s, args.planner, margins)
             for s in tqdm(seeds, desc="episodes")]
     print(f"{'seed':>4} {'end':<16} {'sim s':>6} {'wall s':>6} {'base max':>8} {'mean':>6} "

@@ -19,7 +19,7 @@ import sys
 from tqdm import tqdm
 
 from mcdpr_gym.scenario import scenario_from_seed
-from planners.cli import parse_seeds
+from planners.cli import seeds_of_flag
 from planners.collaborative import PlanOptions, plan_scenario
 from planners.replay import replay_plan
 
@@ -37,10 +37,8 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", required=True, help="scenario seeds, e.g. 21000-21099 or 1,4,7")
     args = ap.parse_args(argv)
-    try:
-        seeds = parse_seeds(args.seeds)
-    except ValueError as exc:
-        print(f"check_fallback_slack: error: --seeds {args.seeds}: {exc}", file=sys.stderr)
+    seeds = seeds_of_flag(args.seeds, "check_fallback_slack")
+    if seeds is None:
         return 2
     counts = {"same": 0, "changed": 0}
     ends: dict[str, dict[str, int]] = {"with": {}, "without": {}}

@@ -18,7 +18,7 @@ from multiprocessing import Pool
 import numpy as np
 from tqdm import tqdm
 
-from planners.cli import parse_seeds
+from planners.cli import seeds_of_flag
 
 
 def run(task: tuple[int, float, float]) -> dict:
@@ -45,7 +45,10 @@ def main() -> None:
     ap.add_argument("--jobs", type=int, default=1)
     args = ap.parse_args()
     weights = [float(w) for w in args.weights.split(",")]
-    tasks = [(s, w, args.time_limit) for s in parse_seeds(args.seeds) for w in weights]
+    seeds = seeds_of_flag(args.seeds, "ee_smoothness")
+    if seeds is None:
+        ap.exit(2)
+    tasks = [(s, w, args.time_limit) for s in seeds for w in weights]
     with Pool(args.jobs) as pool:
         rows = list(tqdm(pool.imap(run, tasks), total=len(tasks), desc="plans"))
     solved = {w: {r["seed"] for r in rows if r["weight"] == w and r["success"]} for w in weights}

@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from mcdpr_gym.plan import Plan, read_plan
-from planners.cli import parse_seeds
+from planners.cli import seeds_of_flag
 
 COLUMNS = ("seed", "physics_hz", "end", "sim_s", "wall_s", "base_max_cm", "base_mean_cm",
            "ee_max_cm", "ee_mean_cm")
@@ -97,8 +97,11 @@ def main() -> None:
     args = ap.parse_args()
     rates = [float(r) for r in args.rates.split(",")]
     work = Path(args.work)
+    seeds = seeds_of_flag(args.seeds, "physics_rate")
+    if seeds is None:
+        ap.exit(2)
     rows = []
-    for seed in parse_seeds(args.seeds):
+    for seed in seeds:
         plan = plan_for(seed, work, args.time_limit)
         if not plan.success:
             print(f"{seed}: no plan ({plan.message})")

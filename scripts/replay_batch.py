@@ -28,7 +28,7 @@ import numpy as np
 
 from mcdpr_gym.execution import run_journaled
 from mcdpr_gym.io import write_text_atomic
-from planners.cli import parse_seeds
+from planners.cli import seeds_of_flag
 
 PAPER_BASE_CM, PAPER_EE_CM = 2.8, 4.1  # CoppeliaSim tracking errors of the paper [cm]
 COLUMNS = ("seed", "planned", "message", "plan_cpu_s", "duration_s", "gamma_avg",
@@ -118,10 +118,9 @@ def main() -> None:
                     help="planning clearance of the bases [m] (default: the preset's)")
     ap.add_argument("--jobs", type=int, default=1, help="worker processes")
     args = ap.parse_args()
-    try:
-        seeds = parse_seeds(args.seeds)
-    except ValueError as exc:
-        ap.exit(2, f"replay_batch: error: --seeds {args.seeds}: {exc}\n")
+    seeds = seeds_of_flag(args.seeds, "replay_batch")
+    if seeds is None:
+        ap.exit(2)
     work = Path(args.work)
     (work / "plans").mkdir(parents=True, exist_ok=True)
     tasks = [Task(s, args.planner, args.time_limit, args.preset, os.fspath(work),
