@@ -5,7 +5,9 @@ Agents (``--agents``, comma-separated):
 * ``planner`` (or ``planner=NAME``): the planner expert (plans at reset, tracks the plan);
 * ``ppo=MODEL.zip``, ``sac=…``, ``bc=…`` (a PPO/SAC zip from ``mcdpr bc``), ``dagger=…`` (a
   PPO zip from ``mcdpr dagger``): SB3 policies, deterministic; ``her=MODEL.zip`` runs on the
-  goal-conditioned twin of the env;
+  goal-conditioned twin of the env; ``scene=MODEL.zip``: a PPO zip trained on
+  :class:`agents.scene.SceneObservation` (the env's observation plus every obstacle), whose
+  policy encodes the scene itself at each step (counted in its compute);
 * ``random``, ``zero``: references (uniform actions; standing still).
 
 Scenarios are the paper scenarios of seeds ``first_seed …`` (default
@@ -41,7 +43,7 @@ from mcdpr_gym.scenario import MAX_DIFFICULTY, check_difficulty
 
 GOAL_TWIN = {"mcdpr_gym/MCDPR-v0": "mcdpr_gym/MCDPRGoal-v0",
              "mcdpr_gym/MCDPRKinematic-v0": "mcdpr_gym/MCDPRGoalKinematic-v0"}
-SB3_KINDS = ("ppo", "sac", "bc", "dagger", "her")
+SB3_KINDS = ("ppo", "sac", "bc", "dagger", "her", "scene")
 HELD_OUT_FIRST_SEED = 100_000  # the benchmark's first default seed: never trained on
 COLUMNS = ("agent", "seed", "termination", "success", "collision", "tipping", "steps",
            "sim_time_s", "path_length_m", "gamma_avg", "compute_s", "error")
@@ -82,6 +84,8 @@ def parse_agents(text: str) -> list[AgentSpec]:
 def _sb3_policy(spec: AgentSpec, env: Any) -> Callable[[Any], np.ndarray]:
     from stable_baselines3 import PPO, SAC
 
+    if spec.kind == "scene":
+        return _scene_policy(spec, env)
     if spec.arg is None:
         raise ValueError(f"--agents {spec.name}: expected a model file (name=PATH)")
     for cls in (PPO, SAC):  # a bc or dagger zip is a PPO or a SAC model
@@ -93,6 +97,31 @@ def _sb3_policy(spec: AgentSpec, env: Any) -> Callable[[Any], np.ndarray]:
     else:
         raise ValueError(f"--agents {spec.name}={spec.arg}: not a PPO or SAC model file")
     return lambda obs: model.predict(obs, deterministic=True)[0]
+
+
+def _scene_policy(spec: AgentSpec, env: Any) -> Callable[[Any], np.ndarray]:
+    """The deterministic action of a PPO zip on :class:`agents.scene.SceneObservation`: the
+    scene block of the env's observation and current scenario, then the model's action."""
+    from stable_baselines3 import PPO
+
+    from agents.scene import SceneObservation, scene_block
+
+    if spec.arg is None:
+        raise ValueError(f"--agents {spec.name}: expected a model file (name=PATH)")
+    wrapped = SceneObservation(env)
+    try:
+        model = PPO.load(spec.arg, env=wrapped, device="cpu")
+    except (ValueError, KeyError, TypeError, AttributeError) as exc:
+        raise ValueError(f"--agents {spec.name}={spec.arg}: not a PPO model of the scene "
+                         f"observation ({exc})") from None
+
+    def policy(obs: Any) -> np.ndarray:
+        scn = env.unwrapped.scenario
+        x = np.concatenate([np.asarray(obs, np.float32),
+                            scene_block(obs, scn.obstacles, scn.target_obstacle,
+                                        wrapped.slots)])
+        return model.predict(x, deterministic=True)[0]
+    return policy
 
 
 def _make(spec: AgentSpec, env_id: str, max_steps: int | None = None,

@@ -153,7 +153,8 @@ def cmd_dagger(args: argparse.Namespace) -> int:
                   "init": args.init, "keep_best": not args.keep_last,
                   "lookahead": args.lookahead, "candidates": args.candidates,
                   "clearance": args.clearance, "cable_slack": args.cable_slack,
-                  "noise": args.noise, "standardize": args.standardize}
+                  "noise": args.noise, "standardize": args.standardize,
+                  "scene_obs": args.scene_obs}
         try:
             cfg = DAggerConfig(**fields)
         except ValueError as exc:  # name the flag, not the field
@@ -198,7 +199,8 @@ def cmd_dagger(args: argparse.Namespace) -> int:
           f"({spent['failed_plans']} failed), {spent['label_time_s']:.1f} s of labelling")
     print(f"  dataset, history and learning curve in {work} "
           f"(sha256 {json.loads(paths['history'].read_text())['dataset_sha256'][:16]})")
-    print(f"  benchmark it with: mcdpr benchmark --agents planner,dagger={paths['model']} "
+    kind = "scene" if cfg.scene_obs else "dagger"
+    print(f"  benchmark it with: mcdpr benchmark --agents planner,{kind}={paths['model']} "
           f"--difficulty {cfg.difficulty} --episodes 100 --out DIR")
     return 0
 
@@ -387,6 +389,9 @@ def add_commands(sub: Any) -> None:
                    "(labels stay clean)")
     p.add_argument("--standardize", action="store_true",
                    help="the policy standardises its input (round 0's mean and std)")
+    p.add_argument("--scene-obs", action="store_true",
+                   help="the policy sees every obstacle: the env's observation plus the scene "
+                   "block of agents.scene (benchmark it as scene=MODEL.zip)")
     p.add_argument("--out", required=True, metavar="MODEL.zip", help="output model")
     p.add_argument("--work", default=None, metavar="DIR",
                    help="dataset, history and learning curve (default: OUT without .zip + "

@@ -35,7 +35,8 @@ level 2: why it fails"): ``lookahead`` tracks the plan that far ahead of τ (wit
 "go" at the start, where the plan is at rest); ``candidates`` keeps the shortest of that many
 plans per search (fewer route modes); ``clearance`` / ``cable_slack`` plan with wider margins
 than the planner's own, leaving room for a learner's errors; the config's ``noise`` perturbs
-the expert's executed actions (DART, Laskey et al. 2017) while its labels stay clean.
+the expert's executed actions (DART, Laskey et al. 2017) while its labels stay clean; the
+config's ``scene_obs`` gives the learner every obstacle (:class:`agents.scene.SceneObservation`).
 
 Its compute is counted (:class:`LabelStats`: plans, failed plans, planning time, re-timings,
 labels and the wall-clock time of all labelling).
@@ -287,6 +288,7 @@ class DAggerConfig:
     cable_slack: float | None = None  # the expert's plans: eq. 5, 6 slack at waypoints [m]
     noise: float = 0.0  # DART: std of Gaussian noise on the expert's executed actions
     standardize: bool = False  # the policy standardises its input (round 0's statistics)
+    scene_obs: bool = False  # the policy sees agents.scene.SceneObservation (every obstacle)
 
     def __post_init__(self) -> None:
         from planners.registry import PLANNERS
@@ -326,7 +328,7 @@ class DAggerConfig:
         if self.rounds * self.episodes_per_round > EVAL_OFFSET:
             raise ValueError(f"rounds = {self.rounds}: rounds * episodes_per_round must be at "
                              f"most {EVAL_OFFSET} (the evaluation seeds follow)")
-        for name in ("keep_best", "standardize"):
+        for name in ("keep_best", "standardize", "scene_obs"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{name} = {getattr(self, name)!r}: expected True or False")
         if self.init is not None and not Path(self.init).is_file():
@@ -452,7 +454,12 @@ def _make_env(cfg: DAggerConfig) -> Any:
     kwargs: dict[str, Any] = {"difficulty": cfg.difficulty}
     if cfg.max_episode_steps is not None:
         kwargs["max_episode_steps"] = cfg.max_episode_steps
-    return gym.make(cfg.env_id, **kwargs)
+    env = gym.make(cfg.env_id, **kwargs)
+    if cfg.scene_obs:
+        from agents.scene import SceneObservation
+
+        env = SceneObservation(env)
+    return env
 
 
 def _bar(total: int, desc: str, progress: bool) -> Any:
