@@ -141,10 +141,9 @@ def _no_constant(name: str) -> Any:
     raise ValueError(f"{name} is not a JSON number")
 
 
-def read_json(path: str | os.PathLike[str], max_bytes: int = MAX_JSON_BYTES) -> Any:
-    """Read a strict JSON file of at most ``max_bytes`` (UTF-8; no NaN or Infinity);
-    ``ValueError`` naming the file when it is missing, too large, not UTF-8, not JSON or nested
-    too deeply."""
+def read_text(path: str | os.PathLike[str], max_bytes: int = MAX_JSON_BYTES) -> str:
+    """The UTF-8 text of a file of at most ``max_bytes``; ``ValueError`` naming the file when it
+    is missing, a folder, too large (``/dev/zero`` is refused, not read) or not UTF-8."""
     path = Path(path)
     try:
         with open(path, "rb") as fh:  # bounded: also /dev/zero or a huge file
@@ -154,9 +153,17 @@ def read_json(path: str | os.PathLike[str], max_bytes: int = MAX_JSON_BYTES) -> 
     if len(data) > max_bytes:
         raise ValueError(f"{path}: larger than the limit of {max_bytes // 2**20} MiB")
     try:
-        text = data.decode("utf-8")
+        return data.decode("utf-8")
     except UnicodeDecodeError as exc:
         raise ValueError(f"{path}: not UTF-8 text (byte {exc.start})") from None
+
+
+def read_json(path: str | os.PathLike[str], max_bytes: int = MAX_JSON_BYTES) -> Any:
+    """Read a strict JSON file of at most ``max_bytes`` (UTF-8; no NaN or Infinity);
+    ``ValueError`` naming the file when it is missing, too large, not UTF-8, not JSON or nested
+    too deeply."""
+    path = Path(path)
+    text = read_text(path, max_bytes)
     try:
         return json.loads(text, parse_constant=_no_constant)
     except json.JSONDecodeError as exc:

@@ -185,9 +185,16 @@ def parse_row(raw: dict[str, str]) -> dict[str, Any]:
 
 
 def read_runs_csv(path: str | os.PathLike[str]) -> list[dict[str, Any]]:
-    """The typed rows of a ``runs.csv`` file."""
-    with open(path, newline="", encoding="utf-8") as fh:
-        return [parse_row(raw) for raw in csv.DictReader(fh)]
+    """The typed rows of a ``runs.csv`` file (at most :data:`mcdpr_gym.io.MAX_JSON_BYTES`);
+    ``ValueError`` naming the file when it cannot be read or a cell is not of its column's
+    type (a number, an integer)."""
+    from mcdpr_gym.io import read_text
+
+    text = read_text(path)
+    try:
+        return [parse_row(raw) for raw in csv.DictReader(io.StringIO(text, newline=""))]
+    except (ValueError, OverflowError, csv.Error) as exc:
+        raise ValueError(f"{path}: not a runs.csv of mcdpr batch ({exc})") from None
 
 
 # -- aggregation (pure) -------------------------------------------------------------------

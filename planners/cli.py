@@ -439,12 +439,7 @@ def cmd_arena(args: argparse.Namespace) -> int:
     check_time_limit(args.time_limit)
     with user_input():
         check_output_file(args.out, "--out")
-    try:
         rows = batch.read_runs_csv(args.runs_csv)
-    except OSError as exc:
-        raise UserError(f"{args.runs_csv}: cannot read ({exc.strerror})") from None
-    except (ValueError, UnicodeDecodeError) as exc:
-        raise UserError(f"{args.runs_csv}: not a runs.csv of mcdpr batch ({exc})") from None
     if not rows or "planner" not in rows[0]:
         raise UserError(f"{args.runs_csv}: expected the runs.csv of mcdpr batch "
                          "(a header with planner, seed, success, ...) and at least one run")

@@ -68,3 +68,22 @@ def test_arena_command_converts_runs_csv_and_rejects_bad_files(tmp_path):
         assert r.returncode == 2 and str(path) in r.stderr
         assert len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr
     assert not (tmp_path / "x.db").exists()
+
+
+def test_arena_command_refuses_a_huge_or_malformed_runs_csv(tmp_path, capsys):
+    """A cell of an integer column beyond the integers, a field past csv's limit and a file
+    past the size limit (as /dev/zero would be) are bad input: one line, exit 2."""
+    from mcdpr_gym.cli import main
+    from mcdpr_gym.io import MAX_JSON_BYTES
+
+    good = rows_to_csv(ROWS)
+    files = {"inf.csv": good.replace(",50,", ",inf,", 1),
+             "long.csv": good + '"' + "x" * 200_000 + "\n",
+             "huge.csv": good + "x" * MAX_JSON_BYTES}
+    for name, text in files.items():
+        (tmp_path / name).write_text(text, encoding="utf-8")
+        rc = main(["arena", str(tmp_path / name), "--out", str(tmp_path / "a.db")])
+        err = capsys.readouterr().err
+        assert rc == 2 and len(err.strip().splitlines()) == 1, (name, err)
+        assert name in err and "Traceback" not in err
+    assert not (tmp_path / "a.db").exists()
