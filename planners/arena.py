@@ -20,7 +20,9 @@ import math
 import os
 import platform
 import re
+import shutil
 import sqlite3
+import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -82,12 +84,29 @@ def run_status(row: dict[str, Any]) -> int:
 
 def write_arena_db(rows: Sequence[dict[str, Any]], path: str | os.PathLike[str], *,
                    experiment: str, time_limit: float, version: str = "mcdpr-gym") -> Path:
-    """Write batch ``rows`` (the dicts of :mod:`planners.batch`) as a Planner Arena database."""
+    """Write batch ``rows`` (the dicts of :mod:`planners.batch`) as a Planner Arena database.
+    A device or a pipe (``/dev/null``), which SQLite cannot open as a database, gets the bytes
+    of one built in a temporary folder."""
     path = Path(path)
+    with atomic_target(path) as target:
+        if target.is_file():
+            _fill_db(target, rows, experiment, time_limit, version)
+        else:
+            with tempfile.TemporaryDirectory() as folder:
+                db = Path(folder) / "arena.db"
+                _fill_db(db, rows, experiment, time_limit, version)
+                with open(db, "rb") as src, open(target, "wb") as dst:
+                    shutil.copyfileobj(src, dst)
+    return path
+
+
+def _fill_db(path: Path, rows: Sequence[dict[str, Any]], experiment: str, time_limit: float,
+             version: str) -> None:
+    """Create the OMPL benchmark schema in the new database file ``path`` and insert ``rows``."""
     planners = list(dict.fromkeys(r["planner"] for r in rows))
     n_runs = max((sum(r["planner"] == p for r in rows) for p in planners), default=0)
     total = sum(_value(r.get("wall_time_s")) or 0.0 for r in rows)
-    with atomic_target(path) as tmp, contextlib.closing(sqlite3.connect(tmp)) as conn:
+    with contextlib.closing(sqlite3.connect(path)) as conn:
         for statement in SCHEMA:
             conn.execute(statement)
         conn.executemany("INSERT INTO enums VALUES (?, ?, ?)",
@@ -109,4 +128,3 @@ def write_arena_db(rows: Sequence[dict[str, Any]], path: str | os.PathLike[str],
             (1, ids[r["planner"]], int(bool(r["success"])), run_status(r))
             + tuple(_value(r.get(key)) for _, _, key in RUN_COLUMNS) for r in rows])
         conn.commit()
-    return path

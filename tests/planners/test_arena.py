@@ -87,3 +87,22 @@ def test_arena_command_refuses_a_huge_or_malformed_runs_csv(tmp_path, capsys):
         assert rc == 2 and len(err.strip().splitlines()) == 1, (name, err)
         assert name in err and "Traceback" not in err
     assert not (tmp_path / "a.db").exists()
+
+
+def test_database_to_a_device_or_a_pipe(tmp_path):
+    """``--out /dev/null`` or a pipe (documented as accepted): the database's bytes are written
+    there, not SQLite's disk I/O error."""
+    import os
+    import threading
+
+    write_arena_db(ROWS, os.devnull, experiment="test", time_limit=10.0)
+    fifo = tmp_path / "pipe.db"
+    os.mkfifo(fifo)
+    got: list[bytes] = []
+    reader = threading.Thread(target=lambda: got.append(fifo.read_bytes()), daemon=True)
+    reader.start()
+    write_arena_db(ROWS, fifo, experiment="test", time_limit=10.0)
+    reader.join(timeout=30)
+    (tmp_path / "copy.db").write_bytes(got[0])
+    conn = sqlite3.connect(tmp_path / "copy.db")
+    assert conn.execute("SELECT COUNT(*) FROM runs").fetchone() == (4,)
