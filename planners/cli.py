@@ -24,6 +24,7 @@ from mcdpr_gym.io import check_output_file, check_writable_dir, write_text_atomi
 
 DEFAULT_PLANNER = "adaptive-rrt"
 DEFAULT_TIME_LIMIT = 10.0  # planner budget per plan [s]
+MAX_RUNS = 100_000  # scenarios per planner of one batch (its runs are listed before any starts)
 MAX_ITERATIONS_HELP = ("work budget: RRT iterations per plan, besides the time limit (default: "
                        "none); with a generous --time-limit the plan does not depend on the "
                        "machine's load")
@@ -300,8 +301,8 @@ def _check_batch_args(args: argparse.Namespace) -> list[str]:
     locations included, so that a long batch cannot fail at the end)."""
     from mcdpr_gym.config import get_preset
 
-    if args.runs < 1:
-        raise UserError(f"--runs = {args.runs}: expected an integer ≥ 1")
+    if not 1 <= args.runs <= MAX_RUNS:
+        raise UserError(f"--runs = {args.runs}: expected an integer in [1, {MAX_RUNS}]")
     check_execution_args(args)
     check_seed(args.first_seed, "--first-seed")
     check_time_limit(args.time_limit)
@@ -413,7 +414,8 @@ def _add_batch(sub: Any) -> None:
                        "DIR/runs.csv and DIR/table.md. Each finished run is recorded in "
                        "DIR/runs.jsonl at once; the same command run again skips the runs "
                        "recorded there, so an interrupted batch resumes.")
-    p.add_argument("--runs", type=int, required=True, metavar="N", help="scenarios per planner")
+    p.add_argument("--runs", type=int, required=True, metavar="N",
+                   help=f"scenarios per planner (at most {MAX_RUNS})")
     p.add_argument("--planners", required=True, metavar="A,B,...",
                    help="comma-separated planner names")
     p.add_argument("--time-limit", type=float, default=DEFAULT_TIME_LIMIT, metavar="S",

@@ -195,6 +195,7 @@ def test_batch_writes_runs_in_order_and_the_table(tmp_path):
 
 @pytest.mark.parametrize("args,needle", [
     (("--runs", "0", "--planners", "adaptive-rrt"), "--runs"),
+    (("--runs", "10000000000", "--planners", "adaptive-rrt"), "--runs"),  # not 10¹⁰ specs
     (("--runs", "1", "--planners", "adaptive-rrt,nope"), "'nope'"),
     (("--runs", "1", "--planners", "adaptive-rrt,adaptive-rrt"), "more than once"),
     (("--runs", "1", "--planners", "adaptive-rrt", "--jobs", "0"), "--jobs"),
