@@ -27,8 +27,6 @@ import os
 from collections.abc import Iterator
 
 import numpy as np
-import pybullet
-from pybullet_utils import bullet_client
 
 from mcdpr_gym.config import RobotConfig
 
@@ -41,20 +39,31 @@ CASTER_FRICTION = 0.1  # friction of the caster ball, which slides where a real 
 
 
 @contextlib.contextmanager
-def _quiet_stdout() -> Iterator[None]:
-    """Silence the C-level stdout while PyBullet connects (it prints ``argv[0]=``)."""
+def _quiet_fd(target: int) -> Iterator[None]:
+    """Silence a C-level stream (1: stdout, 2: stderr) for the block; Python's own exceptions
+    still show, after it."""
     try:
-        fd = os.dup(1)
-    except OSError:  # no stdout to protect
+        fd = os.dup(target)
+    except OSError:  # no such stream to protect
         yield
         return
     with open(os.devnull, "w") as null:
-        os.dup2(null.fileno(), 1)
+        os.dup2(null.fileno(), target)
         try:
             yield
         finally:
-            os.dup2(fd, 1)
+            os.dup2(fd, target)
             os.close(fd)
+
+
+def _quiet_stdout() -> contextlib.AbstractContextManager[None]:
+    """Silence the C-level stdout while PyBullet connects (it prints ``argv[0]=``)."""
+    return _quiet_fd(1)
+
+
+with _quiet_fd(2):  # its import prints "pybullet build time: ..." on stderr, a second line
+    import pybullet  # after a command's one-line error
+    from pybullet_utils import bullet_client
 
 
 def quat_from_yaw(theta: float) -> list[float]:

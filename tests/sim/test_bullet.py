@@ -80,3 +80,14 @@ def test_a_held_body_stays_where_it_is_and_a_free_one_falls():
         world.step(40)
         assert world.frame("held")[0][2] == pytest.approx(1.0, abs=1e-9)
         assert world.frame("free")[0][2] < 0.5
+
+
+def test_importing_pybullet_prints_nothing_on_stderr():
+    """PyBullet's import banner ("pybullet build time: ...") would be a second line on stderr
+    after a command's one-line error (``mcdpr replay --every 0``)."""
+    import subprocess
+    import sys
+
+    r = subprocess.run([sys.executable, "-c", "import mcdpr_gym.sim.bullet"],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0 and r.stderr == "", r.stderr
