@@ -469,7 +469,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
     """Replay a plan in the env, print the tracking errors (exit 1 if the goal is not reached).
     The plan is checked against the constraints first (``--no-verify``: not)."""
     from mcdpr_gym.plan import read_plan
-    from planners.replay import VIDEO_SUFFIXES, replay_plan
+    from planners.replay import VIDEO_SUFFIXES, check_frame_size, replay_plan
 
     with user_input():
         plan = read_plan(args.plan, verify=not args.no_verify)
@@ -483,6 +483,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
                                 f"{' or '.join(VIDEO_SUFFIXES)} file")
         if args.every < 1:
             raise UserError(f"--every = {args.every}: expected an integer ≥ 1")
+        check_frame_size(args.width, args.height, prefix="--")
     res = replay_plan(plan, backend=args.backend, video=args.video, every=args.every,
                       width=args.width, height=args.height, progress=not args.quiet)
     s = res.summary()
@@ -510,8 +511,8 @@ def _add_replay(sub: Any) -> None:
                    help="PyBullet physics (default) or the kinematic model")
     p.add_argument("--every", type=int, default=3, metavar="K",
                    help="film every K-th env step (default 3: 0.3 s)")
-    p.add_argument("--width", type=int, default=320, help="video width [px]")
-    p.add_argument("--height", type=int, default=240, help="video height [px]")
+    p.add_argument("--width", type=int, default=320, help="video width [px] (16 to 1920)")
+    p.add_argument("--height", type=int, default=240, help="video height [px] (16 to 1080)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--no-verify", action="store_true",
                    help="do not check the plan against the constraints (the file's types and "

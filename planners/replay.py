@@ -22,6 +22,19 @@ from mcdpr_gym.sim.mcdpr import FB_LIMIT
 from planners.expert import PlanTracker
 
 VIDEO_SUFFIXES = (".gif", ".mp4")
+FRAME_LIMITS = {"width": (16, 1920), "height": (16, 1080)}  # video frame size [px]; frames are
+# kept in memory until the video is written (~6 MB each at the largest)
+
+
+def check_frame_size(width: int, height: int, prefix: str = "") -> None:
+    """``ValueError`` naming ``prefix + "width"`` or ``"height"`` unless each is an integer
+    within :data:`FRAME_LIMITS` [px]."""
+    for name, value in (("width", width), ("height", height)):
+        lo, hi = FRAME_LIMITS[name]
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) \
+                or not lo <= value <= hi:
+            raise ValueError(f"{prefix}{name} = {value!r}: expected an integer in [{lo}, {hi}] "
+                             "pixels")
 SETTLE_S = 10.0  # time allowed after the reference ends to settle into the goal tolerance [s]
 
 
@@ -54,6 +67,7 @@ def replay_plan(plan: Plan, backend: str = "bullet", video: str | Path | None = 
         raise ValueError(f"--video {video}: expected a {' or '.join(VIDEO_SUFFIXES)} file")
     if not (isinstance(every, int) and every >= 1):
         raise ValueError(f"every = {every!r}: expected an integer >= 1")
+    check_frame_size(width, height)
     env = MCDPREnv(backend=backend, render_mode="rgb_array" if video else None,
                    width=width, height=height)
     try:

@@ -39,6 +39,21 @@ def test_replay_cli_prints_errors_and_refuses_bad_input(plan_file, tmp_path, cap
     assert ".gif or .mp4" in err[1] and not list(tmp_path.glob("*.avi*"))
 
 
+@pytest.mark.parametrize("flags", [("--width", "-5"), ("--width", "0"), ("--height", "100000")])
+def test_replay_cli_refuses_a_bad_frame_size(plan_file, tmp_path, capsys, flags):
+    """A negative, zero or huge video size is bad input (it was a traceback from the renderer
+    or from allocating a 28 GiB frame), refused before any replay."""
+    video = tmp_path / "v.gif"
+    assert main(["replay", str(plan_file), "--backend", "kinematic", "--quiet", "--video",
+                 str(video), *flags]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(f"mcdpr replay: error: {flags[0]} = {flags[1]}")
+    assert not video.exists()
+    with pytest.raises(ValueError, match=flags[0].lstrip("-")):
+        replay_plan(read_plan(plan_file), backend="kinematic",
+                    **{flags[0].lstrip("-"): int(flags[1])})
+
+
 def test_a_failed_plan_is_refused(tmp_path):
     plan = plan_scenario(scenario_from_seed(0), seed=0, time_limit=1e-3)
     assert not plan.success
