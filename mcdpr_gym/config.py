@@ -214,6 +214,11 @@ class ConstraintConfig:
         return math.radians(self.beta_max_deg)
 
 
+MIN_GRID_STEP = 0.05  # finest end-effector grid [m]: finer, a waypoint's grid of some 10⁶ cells
+# outruns the time limit, and at 1e-9 m one axis alone does not fit in memory
+MAX_DT = 2.0  # longest time per path segment ΔT [s]: the timing grid grows with the duration
+
+
 @dataclass(frozen=True)
 class PlannerConfig:
     """Parameters of the collaborative planner (Table 1 and the paper's text)."""
@@ -233,8 +238,10 @@ class PlannerConfig:
 
     def __post_init__(self) -> None:
         owner = "PlannerConfig"
-        for name in ("eta", "r_c", "r_gc", "dt", "grid_step"):
+        for name in ("eta", "r_c", "r_gc"):
             _check_range(owner, name, getattr(self, name), 0.0, lo_open=True)
+        _check_range(owner, "dt", self.dt, 0.0, MAX_DT, lo_open=True)
+        _check_range(owner, "grid_step", self.grid_step, MIN_GRID_STEP)
         _check_range(owner, "goal_bias", self.goal_bias, 0.0, 1.0)
         _check_range(owner, "tip_margin", self.tip_margin, 0.0, 100.0)
         _check_range(owner, "clearance", self.clearance, 0.0, 0.5)

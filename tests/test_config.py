@@ -64,6 +64,8 @@ def test_unknown_preset_lists_known_ones():
     (ConstraintConfig, {"beta_max_deg": 200.0}, r"beta_max_deg = 200\.0: expected .*180"),
     (ConstraintConfig, {"L_c": -0.01}, r"L_c = -0\.01"),
     (PlannerConfig, {"eta": 0.0}, r"PlannerConfig\.eta = 0\.0"),
+    (PlannerConfig, {"grid_step": 1e-9}, r"grid_step = 1e-09: expected a value in \[0\.05, inf\]"),
+    (PlannerConfig, {"dt": 1000.0}, r"dt = 1000\.0: expected a value in \(0\.0, 2\.0\]"),
     (PlannerConfig, {"goal_bias": 1.5}, r"goal_bias = 1\.5: expected a value in \[0\.0, 1\.0\]"),
     (SceneConfig, {"arena": (0, 0, -1, 8)}, r"arena = .* xmin < xmax"),
     (SceneConfig, {"n_obstacles": 0}, r"n_obstacles = 0: expected an integer"),
