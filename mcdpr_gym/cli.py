@@ -15,8 +15,9 @@ from __future__ import annotations
 import argparse
 import contextlib
 import importlib
+import math
 import sys
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from typing import Any, NoReturn
 
 import numpy as np
@@ -56,6 +57,47 @@ def user_input() -> Iterator[None]:
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> NoReturn:  # one line, exit 2 (argparse prints usage too)
         self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def script_parser(description: str) -> argparse.ArgumentParser:
+    """The argument parser of a script under ``scripts/``: a bad flag is one line on stderr,
+    ``"<script>: error: argument --flag: ..."``, and exit code 2 (argparse's usage is left out,
+    as in ``mcdpr``)."""
+    return _Parser(description=description)
+
+
+def int_at_least(lo: int) -> Callable[[str], int]:
+    """An argparse ``type``: an integer ≥ ``lo`` (a count, a seed); anything else is the flag's
+    one-line error."""
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            value = lo - 1
+        if value < lo:
+            raise argparse.ArgumentTypeError(f"{text!r}: expected an integer ≥ {lo}")
+        return value
+
+    return parse
+
+
+def float_in(lo: float, hi: float = math.inf, lo_open: bool = False) -> Callable[[str], float]:
+    """An argparse ``type``: a finite number in ``[lo, hi]`` (``(lo, hi]`` with ``lo_open``), in
+    the flag's unit; anything else is the flag's one-line error."""
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            value = math.nan
+        if not (math.isfinite(value) and (value > lo if lo_open else value >= lo) and value <= hi):
+            if math.isfinite(hi):
+                where = f"in {'(' if lo_open else '['}{lo:g}, {hi:g}]"
+            else:
+                where = f"> {lo:g}" if lo_open else f"≥ {lo:g}"
+            raise argparse.ArgumentTypeError(f"{text!r}: expected a number {where}")
+        return value
+
+    return parse
 
 
 def _fmt(value: Any) -> str:

@@ -26,6 +26,7 @@ import gymnasium as gym
 import numpy as np
 
 import mcdpr_gym  # noqa: F401  (registers the envs)
+from mcdpr_gym.cli import int_at_least, script_parser
 from mcdpr_gym.envs.core import EnvConfig
 
 KINEMATIC = "mcdpr_gym/MCDPRKinematic-v0"
@@ -95,32 +96,36 @@ def _cold_compile() -> str:
     return out.stdout.strip()
 
 
-def _sizes(text: str, flag: str) -> list[int]:
+def _sizes(text: str) -> list[int]:
+    """An argparse ``type``: env counts ``"64,1024"``, each ≥ 1."""
     try:
         sizes = [int(s) for s in text.split(",") if s.strip()]
     except ValueError:
-        raise SystemExit(f"{flag} {text!r}: expected integers separated by commas") from None
-    if any(s < 1 for s in sizes):
-        raise SystemExit(f"{flag} {text!r}: expected sizes >= 1")
+        sizes = []
+    if not sizes or any(s < 1 for s in sizes):
+        raise argparse.ArgumentTypeError(f"{text!r}: expected integers ≥ 1 separated by commas")
     return sizes
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--bullet-steps", type=int, default=300, help="PyBullet env steps per run")
-    ap.add_argument("--kinematic-steps", type=int, default=3000, help="kinematic steps per run")
-    ap.add_argument("--vector-sizes", default="64,1024,4096",
+    ap = script_parser(__doc__.splitlines()[0])
+    count = int_at_least(1)
+    ap.add_argument("--bullet-steps", type=count, default=300, help="PyBullet env steps per run")
+    ap.add_argument("--kinematic-steps", type=count, default=3000,
+                    help="kinematic steps per run")
+    ap.add_argument("--vector-sizes", type=_sizes, default="64,1024,4096",
                     help="vector env sizes, comma-separated")
-    ap.add_argument("--vector-steps", type=int, default=20, help="batched steps per run")
-    ap.add_argument("--ppo-sizes", default="1,64,1024", help="PPO env counts, comma-separated")
-    ap.add_argument("--ppo-rollout", type=int, default=4096,
+    ap.add_argument("--vector-steps", type=count, default=20, help="batched steps per run")
+    ap.add_argument("--ppo-sizes", type=_sizes, default="1,64,1024",
+                    help="PPO env counts, comma-separated")
+    ap.add_argument("--ppo-rollout", type=count, default=4096,
                     help="env steps per PPO rollout (n_steps = this // envs)")
-    ap.add_argument("--ppo-updates", type=int, default=1, help="PPO rollouts+updates per size")
-    ap.add_argument("--threads", type=int, default=None,
+    ap.add_argument("--ppo-updates", type=count, default=1, help="PPO rollouts+updates per size")
+    ap.add_argument("--threads", type=count, default=None,
                     help="numba threads of the vector env (default: all)")
-    ap.add_argument("--torch-threads", type=int, default=1,
+    ap.add_argument("--torch-threads", type=count, default=1,
                     help="torch's threads for PPO (1: no contention with the env's threads)")
-    ap.add_argument("--repeats", type=int, default=3, help="runs per figure (median)")
+    ap.add_argument("--repeats", type=count, default=3, help="runs per figure (median)")
     ap.add_argument("--one-core", action="store_true", help="pin the process to one core")
     ap.add_argument("--cold-compile", action="store_true",
                     help="also time the fused step's compilation on an empty numba cache")
@@ -128,13 +133,8 @@ def main() -> None:
     args = ap.parse_args()
     skip = {s.strip() for s in args.skip.split(",") if s.strip()}
     if skip - set(SECTIONS):
-        raise SystemExit(f"--skip {args.skip!r}: expected some of {', '.join(SECTIONS)}")
-    for flag in ("bullet_steps", "kinematic_steps", "vector_steps", "ppo_rollout",
-                 "ppo_updates", "repeats"):
-        if getattr(args, flag) < 1:
-            raise SystemExit(f"--{flag.replace('_', '-')} = {getattr(args, flag)}: expected >= 1")
-    vector_sizes = _sizes(args.vector_sizes, "--vector-sizes")
-    ppo_sizes = _sizes(args.ppo_sizes, "--ppo-sizes")
+        ap.error(f"--skip {args.skip!r}: expected some of {', '.join(SECTIONS)}")
+    vector_sizes, ppo_sizes = args.vector_sizes, args.ppo_sizes
     if args.one_core and hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()

@@ -18,7 +18,6 @@ budget if so, and halves if not). Run it on an otherwise idle machine.
 
 from __future__ import annotations
 
-import argparse
 import csv
 import statistics
 import subprocess
@@ -26,7 +25,9 @@ import sys
 import time
 from pathlib import Path
 
+from mcdpr_gym.cli import float_in, int_at_least, script_parser
 from mcdpr_gym.execution import ray_init_kwargs, run_tasks
+from mcdpr_gym.io import check_writable_dir
 
 
 def _timed(backend: str, jobs: int, n: int) -> float:
@@ -78,14 +79,21 @@ def batch(backend: str, jobs: int, runs: int, time_limit: float, out: Path
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--runs", type=int, default=200, help="scenarios of the batch")
-    ap.add_argument("--time-limit", type=float, default=1.0, help="planning budget per run [s]")
-    ap.add_argument("--tasks", type=int, default=2000, help="no-op tasks per overhead sample")
-    ap.add_argument("--repeats", type=int, default=3, help="overhead samples (median)")
+    ap = script_parser(__doc__.splitlines()[0])
+    count = int_at_least(1)
+    ap.add_argument("--runs", type=count, default=200, help="scenarios of the batch")
+    ap.add_argument("--time-limit", type=float_in(0.0, lo_open=True), default=1.0,
+                    help="planning budget per run [s]")
+    ap.add_argument("--tasks", type=count, default=2000, help="no-op tasks per overhead sample")
+    ap.add_argument("--repeats", type=count, default=3, help="overhead samples (median)")
     ap.add_argument("--out", type=Path, required=True, help="folder for the batches' output")
     ap.add_argument("--skip-batch", action="store_true", help="overheads only")
     args = ap.parse_args()
+    if not args.skip_batch:
+        try:
+            check_writable_dir(args.out, "--out")
+        except ValueError as exc:
+            ap.error(str(exc))
     print("| Backend | Workers | Startup [s] | Per no-op task [ms] |\n|---|---:|---:|---:|")
     for backend, jobs in (("local", 2), ("ray", 2)):
         start, per = overhead(backend, jobs, args.tasks, args.repeats)

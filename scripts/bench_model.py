@@ -18,7 +18,6 @@ Medians of ``--repeats`` runs, single process. Usage: ``python scripts/bench_mod
 
 from __future__ import annotations
 
-import argparse
 import os
 import subprocess
 import sys
@@ -28,6 +27,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from mcdpr_gym.cli import int_at_least, script_parser
 from mcdpr_gym.config import get_preset
 from mcdpr_gym.model.constraints import cable_length_margin, cable_obstacle_margin
 from mcdpr_gym.model.indices import CHUNK, cable_state, performance
@@ -62,13 +62,14 @@ def _margins(bases, P, robot, limits, obstacles, cutoff):
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--cells", type=int, default=100_000, help="grid cells per evaluation")
-    ap.add_argument("--repeats", type=int, default=7, help="repetitions (median reported)")
-    ap.add_argument("--lp-calls", type=int, default=300, help="LP calls to time")
-    ap.add_argument("--states", type=int, default=4096, help="states per batch (kernels)")
+    ap = script_parser(__doc__.splitlines()[0])
+    count = int_at_least(1)
+    ap.add_argument("--cells", type=count, default=100_000, help="grid cells per evaluation")
+    ap.add_argument("--repeats", type=count, default=7, help="repetitions (median reported)")
+    ap.add_argument("--lp-calls", type=count, default=300, help="LP calls to time")
+    ap.add_argument("--states", type=count, default=4096, help="states per batch (kernels)")
     ap.add_argument("--skip-compile", action="store_true", help="no cold compile timing")
-    ap.add_argument("--rrt-seeds", type=int, default=4, help="searches in the RRT-loop timing")
+    ap.add_argument("--rrt-seeds", type=count, default=4, help="searches in the RRT-loop timing")
     args = ap.parse_args()
     preset = get_preset("paper")
     robot, limits = preset.robot, preset.constraints

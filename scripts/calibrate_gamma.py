@@ -12,10 +12,9 @@ Usage: ``python scripts/calibrate_gamma.py [--seeds 10]``.
 
 from __future__ import annotations
 
-import argparse
-
 import numpy as np
 
+from mcdpr_gym.cli import int_at_least, script_parser
 from mcdpr_gym.config import get_preset
 from mcdpr_gym.model.constraints import cable_length_margin
 from mcdpr_gym.model.indices import cable_state, performance
@@ -60,8 +59,9 @@ def mean_gamma_along_path(seed: int, preset) -> float:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--seeds", type=int, default=10)
+    ap = script_parser(__doc__.splitlines()[0])
+    ap.add_argument("--seeds", type=int_at_least(1), default=10,
+                    help="paper scenarios 0..N-1 (default 10)")
     args = ap.parse_args()
     base = get_preset("paper")
     print("base mass [kg]  t_min [N]  t_max [N]  mean γ along path (seeds)  min   max")

@@ -11,12 +11,12 @@ Usage: ``python scripts/check_ee_search.py --seeds 5 --every 6``.
 
 from __future__ import annotations
 
-import argparse
 import time
 
 import numpy as np
 from tqdm import tqdm
 
+from mcdpr_gym.cli import int_at_least, script_parser
 from mcdpr_gym.model.indices import performance
 from mcdpr_gym.scenario import scenario_from_seed
 from planners.collaborative import plan_scenario
@@ -35,9 +35,10 @@ def exhaustive_best(checker: Checker, bases: np.ndarray, step: float) -> float:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--seeds", type=int, default=5, help="paper scenarios 0..N-1")
-    ap.add_argument("--every", type=int, default=6, help="take every k-th waypoint")
+    ap = script_parser(__doc__.splitlines()[0])
+    ap.add_argument("--seeds", type=int_at_least(1), default=5, help="paper scenarios 0..N-1")
+    ap.add_argument("--every", type=int_at_least(1), default=6,
+                    help="take every k-th waypoint")
     args = ap.parse_args()
     cases = []
     for seed in range(args.seeds):

@@ -11,7 +11,6 @@ CoppeliaSim figures (max 2.8 cm bases, 4.1 cm end-effector).
 
 from __future__ import annotations
 
-import argparse
 import time
 
 import gymnasium as gym
@@ -19,7 +18,9 @@ import numpy as np
 from tqdm import tqdm
 
 import mcdpr_gym  # noqa: F401  (registers the envs)
+from mcdpr_gym.cli import float_in, script_parser
 from planners.cli import seeds_of_flag
+from planners.registry import PLANNERS
 
 IDS = {"bullet": "mcdpr_gym/MCDPR-v0", "kinematic": "mcdpr_gym/MCDPRKinematic-v0"}
 
@@ -52,13 +53,13 @@ def run(env_id: str, seed: int, planner: str, margins: dict | None = None) -> di
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = script_parser(__doc__.splitlines()[0])
     ap.add_argument("--seeds", default="0-4", help="scenario seeds, '0-9' or '1,4,7'")
     ap.add_argument("--backend", choices=sorted(IDS), default="bullet")
-    ap.add_argument("--planner", default="adaptive-rrt")
-    ap.add_argument("--tip-margin", type=float, default=None,
+    ap.add_argument("--planner", default="adaptive-rrt", choices=list(PLANNERS))
+    ap.add_argument("--tip-margin", type=float_in(0.0, 100.0), default=None,
                     help="expert's tipping margin [N·m] (default: the preset's, 17)")
-    ap.add_argument("--wrench-slack", type=float, default=None,
+    ap.add_argument("--wrench-slack", type=float_in(0.0), default=None,
                     help="expert's wrench slack [N] (default: 6)")
     args = ap.parse_args()
     margins = {k: v for k, v in (("tip_margin", args.tip_margin),

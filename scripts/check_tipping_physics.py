@@ -12,26 +12,23 @@ Usage: ``python scripts/check_tipping_physics.py --cases 500 --seed 0 [--physics
 
 from __future__ import annotations
 
-import argparse
-
 import numpy as np
 from tqdm import tqdm
 
+from mcdpr_gym.cli import float_in, int_at_least, script_parser
 from mcdpr_gym.config import get_preset
 from mcdpr_gym.sim.tipping_check import TIP_ANGLE, predicted_moments, random_case, simulate_tip
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--cases", type=int, default=500, help="random cases")
-    ap.add_argument("--seed", type=int, default=0, help="seed of the cases")
-    ap.add_argument("--duration", type=float, default=1.0,
-                    help="how long the cables pull [s] (default 1)")
-    ap.add_argument("--physics-hz", type=float, default=240.0,
-                    help="physics rate of the check [Hz] (default 240)")
+    ap = script_parser(__doc__.splitlines()[0])
+    ap.add_argument("--cases", type=int_at_least(1), default=500, help="random cases")
+    ap.add_argument("--seed", type=int_at_least(0), default=0, help="seed of the cases")
+    ap.add_argument("--duration", type=float_in(0.0, 60.0, lo_open=True), default=1.0,
+                    help="how long the cables pull [s] (default 1, at most 60)")
+    ap.add_argument("--physics-hz", type=float_in(0.0, 10_000.0, lo_open=True), default=240.0,
+                    help="physics rate of the check [Hz] (default 240, at most 10000)")
     args = ap.parse_args()
-    if not (args.physics_hz > 0 and args.duration > 0):
-        ap.error("--physics-hz and --duration: expected positive numbers")
     robot = get_preset("paper").robot
     rng = np.random.default_rng(args.seed)
     moments, tipped = [], []

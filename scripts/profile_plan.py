@@ -9,21 +9,25 @@ Usage: ``python scripts/profile_plan.py --seed 2 --planner adaptive-rrt --top 15
 
 from __future__ import annotations
 
-import argparse
 import cProfile
 import io
 import pstats
 
+from mcdpr_gym.cli import float_in, int_at_least, script_parser
 from mcdpr_gym.scenario import scenario_from_seed
 from planners.collaborative import plan_scenario
+from planners.registry import PLANNERS
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--seed", type=int, default=2, help="scenario and planner seed")
-    ap.add_argument("--planner", default="adaptive-rrt", help="planner name")
-    ap.add_argument("--time-limit", type=float, default=30.0, help="budget [s]")
-    ap.add_argument("--top", type=int, default=15, help="functions listed per ordering")
+    ap = script_parser(__doc__.splitlines()[0])
+    ap.add_argument("--seed", type=int_at_least(0), default=2, help="scenario and planner seed")
+    ap.add_argument("--planner", default="adaptive-rrt", choices=list(PLANNERS),
+                    help="planner name")
+    ap.add_argument("--time-limit", type=float_in(0.0, lo_open=True), default=30.0,
+                    help="budget [s]")
+    ap.add_argument("--top", type=int_at_least(1), default=15,
+                    help="functions listed per ordering")
     args = ap.parse_args()
     scenario = scenario_from_seed(args.seed)
     prof = cProfile.Profile()

@@ -14,7 +14,6 @@ failure causes of :func:`planners.replay.failure_cause`) is printed and written 
 
 from __future__ import annotations
 
-import argparse
 import csv
 import io
 import os
@@ -26,9 +25,12 @@ from typing import Any
 
 import numpy as np
 
+from mcdpr_gym.cli import float_in, int_at_least, script_parser
+from mcdpr_gym.config import PRESETS
 from mcdpr_gym.execution import run_journaled
-from mcdpr_gym.io import write_text_atomic
+from mcdpr_gym.io import check_writable_dir, write_text_atomic
 from planners.cli import seeds_of_flag
+from planners.registry import PLANNERS
 
 PAPER_BASE_CM, PAPER_EE_CM = 2.8, 4.1  # CoppeliaSim tracking errors of the paper [cm]
 COLUMNS = ("seed", "planned", "message", "plan_cpu_s", "duration_s", "gamma_avg",
@@ -106,23 +108,27 @@ def summarise(rows: list[dict[str, Any]]) -> str:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = script_parser(__doc__.splitlines()[0])
     ap.add_argument("--seeds", required=True, help="scenario seeds, e.g. 21000-21199 or 1,4,7")
     ap.add_argument("--work", required=True, help="output folder (plans/, runs.jsonl, ...)")
-    ap.add_argument("--planner", default="adaptive-rrt")
-    ap.add_argument("--time-limit", type=float, default=10.0, help="planning budget [s]")
-    ap.add_argument("--preset", default="paper")
-    ap.add_argument("--tip-margin", type=float, default=None, metavar="NM",
+    ap.add_argument("--planner", default="adaptive-rrt", choices=list(PLANNERS))
+    ap.add_argument("--time-limit", type=float_in(0.0, lo_open=True), default=10.0,
+                    help="planning budget [s]")
+    ap.add_argument("--preset", default="paper", choices=list(PRESETS))
+    ap.add_argument("--tip-margin", type=float_in(0.0, 100.0), default=None, metavar="NM",
                     help="planning tipping margin [N·m] (default: the preset's)")
-    ap.add_argument("--clearance", type=float, default=None, metavar="M",
+    ap.add_argument("--clearance", type=float_in(0.0, 0.5), default=None, metavar="M",
                     help="planning clearance of the bases [m] (default: the preset's)")
-    ap.add_argument("--jobs", type=int, default=1, help="worker processes")
+    ap.add_argument("--jobs", type=int_at_least(1), default=1, help="worker processes")
     args = ap.parse_args()
     seeds = seeds_of_flag(args.seeds, "replay_batch")
     if seeds is None:
         ap.exit(2)
-    work = Path(args.work)
-    (work / "plans").mkdir(parents=True, exist_ok=True)
+    try:
+        work = check_writable_dir(args.work, "--work")
+        check_writable_dir(work / "plans", "--work")
+    except ValueError as exc:
+        ap.error(str(exc))
     tasks = [Task(s, args.planner, args.time_limit, args.preset, os.fspath(work),
                   args.tip_margin, args.clearance) for s in seeds]
     specs = [{"seed": t.seed, "planner": t.planner, "time_limit": t.time_limit,

@@ -1,0 +1,53 @@
+"""The scripts under scripts/ that README lists: a bad flag is exit 2 and one line on stderr
+naming the flag, before any work (it was a traceback, a run that ignored it, or argparse's
+usage on top of the error)."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).parents[1]
+
+
+def _script(name: str, *args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, str(ROOT / "scripts" / name), *args],
+                          capture_output=True, text=True, timeout=120, cwd=ROOT)
+
+
+@pytest.mark.parametrize("name,args,flag", [
+    ("bench_model.py", ("--cells", "-1"), "--cells"),
+    ("bench_model.py", ("--lp-calls", "abc"), "--lp-calls"),
+    ("bench_model.py", ("--repeats", "0"), "--repeats"),
+    ("calibrate_gamma.py", ("--seeds", "0"), "--seeds"),
+    ("profile_plan.py", ("--seed", "-1"), "--seed"),
+    ("profile_plan.py", ("--planner", "nope"), "--planner"),
+    ("profile_plan.py", ("--time-limit", "-1"), "--time-limit"),
+    ("check_ee_search.py", ("--every", "0"), "--every"),
+    ("check_tipping_physics.py", ("--cases", "0"), "--cases"),
+    ("check_tipping_physics.py", ("--duration", "-1"), "--duration"),
+    ("replay_batch.py", ("--seeds", "0", "--work", "WORK", "--jobs", "0"), "--jobs"),
+    ("replay_batch.py", ("--seeds", "0", "--work", "WORK", "--time-limit", "-1"),
+     "--time-limit"),
+    ("replay_batch.py", ("--seeds", "0", "--work", "WORK", "--preset", "nope"), "--preset"),
+    ("replay_batch.py", ("--seeds", "0", "--work", "FILE"), "--work"),
+    ("check_expert.py", ("--seeds", "0", "--tip-margin", "-1"), "--tip-margin"),
+    ("check_expert.py", ("--seeds", "0", "--planner", "nope"), "--planner"),
+    ("bench_execution.py", ("--runs", "0", "--out", "WORK"), "--runs"),
+    ("bench_execution.py", ("--tasks", "-1", "--out", "WORK", "--skip-batch"), "--tasks"),
+    ("bench_env.py", ("--vector-sizes", "0"), "--vector-sizes"),
+    ("bench_env.py", ("--skip", "nope"), "--skip"),
+])
+def test_a_bad_flag_of_a_script_is_exit_2_with_one_line(tmp_path, name, args, flag):
+    blocker = tmp_path / "file"
+    blocker.write_text("x", encoding="utf-8")
+    places = {"WORK": str(tmp_path / "work"), "FILE": str(blocker)}
+    r = _script(name, *(places.get(a, a) for a in args))
+    lines = r.stderr.strip().splitlines()
+    assert r.returncode == 2 and len(lines) == 1, (r.returncode, r.stderr[-2000:])
+    assert lines[0].startswith(f"{name}: error: ") and flag in lines[0], lines[0]
+    assert not list(tmp_path.glob("work/*/*"))  # nothing planned or written
+
