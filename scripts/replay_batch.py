@@ -87,8 +87,9 @@ def summarise(rows: list[dict[str, Any]]) -> str:
     def share(a: list, b: list) -> str:
         return f"{len(a)}/{len(b)} = {100 * len(a) / len(b):.1f} %" if b else "–"
 
-    def med(key: str, rs: list) -> str:
-        return f"{np.median([r[key] for r in rs]):.2f}" if rs else "–"
+    def med(key: str, rs: list) -> str:  # over the rows that have it (not a crashed run's)
+        vals = [r[key] for r in rs if r.get(key) is not None]
+        return f"{np.median(vals):.2f}" if vals else "–"
 
     lines = [
         "| measure | value |", "|---|---|",

@@ -4,6 +4,7 @@ usage on top of the error)."""
 
 from __future__ import annotations
 
+import importlib.util
 import subprocess
 import sys
 from pathlib import Path
@@ -51,3 +52,17 @@ def test_a_bad_flag_of_a_script_is_exit_2_with_one_line(tmp_path, name, args, fl
     assert lines[0].startswith(f"{name}: error: ") and flag in lines[0], lines[0]
     assert not list(tmp_path.glob("work/*/*"))  # nothing planned or written
 
+
+def test_replay_batch_summary_survives_a_crashed_run(monkeypatch):
+    """A run that raised is recorded without its figures; the summary at the end of the batch
+    (after hours of work) must not fail on it with a KeyError."""
+    spec = importlib.util.spec_from_file_location("replay_batch",
+                                                  ROOT / "scripts" / "replay_batch.py")
+    assert spec is not None and spec.loader is not None
+    replay_batch = importlib.util.module_from_spec(spec)
+    monkeypatch.setitem(sys.modules, "replay_batch", replay_batch)  # for its dataclass
+    spec.loader.exec_module(replay_batch)
+    rows = [{"seed": 1, "planned": False, "message": "RuntimeError: boom"},
+            {"seed": 2, "planned": False, "message": "no plan", "plan_cpu_s": 3.0}]
+    text = replay_batch.summarise(rows)
+    assert "| median planning CPU time [s] | 3.00 |" in text
