@@ -59,11 +59,11 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message}\n")
 
 
-def script_parser(description: str) -> argparse.ArgumentParser:
-    """The argument parser of a script under ``scripts/``: a bad flag is one line on stderr,
-    ``"<script>: error: argument --flag: ..."``, and exit code 2 (argparse's usage is left out,
-    as in ``mcdpr``)."""
-    return _Parser(description=description)
+def script_parser(description: str, **kwargs: Any) -> argparse.ArgumentParser:
+    """The argument parser of a script under ``scripts/`` (``kwargs``: those of
+    ``ArgumentParser``): a bad flag is one line on stderr, ``"<script>: error: argument --flag:
+    ..."``, and exit code 2 (argparse's usage is left out, as in ``mcdpr``)."""
+    return _Parser(description=description, **kwargs)
 
 
 def int_at_least(lo: int) -> Callable[[str], int]:
@@ -77,6 +77,18 @@ def int_at_least(lo: int) -> Callable[[str], int]:
         if value < lo:
             raise argparse.ArgumentTypeError(f"{text!r}: expected an integer ≥ {lo}")
         return value
+
+    return parse
+
+
+def numbers_of(item: Callable[[str], Any]) -> Callable[[str], list[Any]]:
+    """An argparse ``type``: a comma-separated list ``"120,60"``, at least one, each checked by
+    the ``type`` ``item`` (:func:`int_at_least`, :func:`float_in`)."""
+    def parse(text: str) -> list[Any]:
+        parts = [p.strip() for p in text.split(",") if p.strip()]
+        if not parts:
+            raise argparse.ArgumentTypeError(f"{text!r}: expected a comma-separated list")
+        return [item(p) for p in parts]
 
     return parse
 

@@ -37,6 +37,7 @@ import gymnasium as gym
 import numpy as np
 
 import mcdpr_gym  # noqa: F401  (registers the envs)
+from mcdpr_gym.cli import int_at_least, script_parser
 from mcdpr_gym.envs.core import EnvConfig
 
 TARGET_REALTIME = 30.0  # × real time
@@ -144,8 +145,8 @@ def measure(cfg: EnvConfig, steps: int = 300, repeats: int = 3, seed: int = 0,
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0], epilog=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = script_parser(__doc__.splitlines()[0], epilog=__doc__,
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--steps", type=int, default=300, help="env steps per run (default 300)")
     ap.add_argument("--repeats", type=int, default=3, help="runs of each, median (default 3)")
     ap.add_argument("--physics-hz", type=float, default=None,
@@ -153,7 +154,8 @@ def main() -> None:
     ap.add_argument("--kernels", choices=("numba", "numpy"), default="numba",
                     help="compiled kernels or the NumPy reference (MCDPR_KERNELS)")
     ap.add_argument("--all-cores", action="store_true", help="do not pin to one core")
-    ap.add_argument("--seed", type=int, default=0, help="seed of the env and the actions")
+    ap.add_argument("--seed", type=int_at_least(0), default=0,
+                    help="seed of the env and the actions")
     args = ap.parse_args()
     if args.steps < 1 or args.repeats < 1:
         ap.error("--steps and --repeats: expected positive integers")

@@ -24,7 +24,6 @@ Prints medians and the ratios of ours to OMPL's, and writes ``--out`` (CSV).
 
 from __future__ import annotations
 
-import argparse
 import csv
 import io
 import statistics
@@ -34,8 +33,10 @@ from pathlib import Path
 import numpy as np
 
 from agents.sampler_data import search_checker
-from mcdpr_gym.io import write_text_atomic
+from mcdpr_gym.cli import float_in, script_parser
+from mcdpr_gym.io import check_output_file, write_text_atomic
 from planners.baselines.ompl_bases import OMPLBasePlanner, OMPLSampler, ompl_modules
+from planners.batch import read_runs_csv
 from planners.cli import seeds_of_flag
 from planners.registry import make_base_planner
 
@@ -66,19 +67,24 @@ def our_search(seed: int, time_limit: float) -> tuple[bool, float]:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = script_parser(__doc__.splitlines()[0])
     ap.add_argument("--seeds", default="60000-60099", help="scenario seeds")
-    ap.add_argument("--time-limit", type=float, default=10.0, help="per search [s]")
+    ap.add_argument("--time-limit", type=float_in(0.0, lo_open=True), default=10.0,
+                    help="per search [s]")
     ap.add_argument("--runs-csv", type=Path, default=None,
                     help="runs.csv of a mcdpr batch of adaptive-rrt on the same seeds")
     ap.add_argument("--out", type=Path, default=None, help="per-seed CSV")
     args = ap.parse_args()
     plan_cpu: dict[int, float] = {}
-    if args.runs_csv is not None:
-        with open(args.runs_csv, newline="") as fh:
-            for row in csv.DictReader(fh):
-                if row["planner"] == "adaptive-rrt" and row["success"] in ("True", "true", "1"):
-                    plan_cpu[int(row["seed"])] = float(row["planning_time_s"])
+    try:
+        if args.out is not None:
+            check_output_file(args.out, "--out")
+        runs = [] if args.runs_csv is None else read_runs_csv(args.runs_csv)
+    except ValueError as exc:
+        ap.error(str(exc))
+    for row in runs:
+        if row.get("planner") == "adaptive-rrt" and row["success"] and row["seed"] is not None:
+            plan_cpu[row["seed"]] = row["planning_time_s"]
     from tqdm import tqdm
 
     seeds = seeds_of_flag(args.seeds, "bench_ompl_bases")

@@ -13,23 +13,25 @@ than the paper's 2.8 cm / 4.1 cm).
 
 from __future__ import annotations
 
-import argparse
 import json
 from pathlib import Path
 
 import numpy as np
 
+from mcdpr_gym.cli import script_parser
 from mcdpr_gym.config import RobotConfig
 from mcdpr_gym.model.constraints import column_clearance_margin
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = script_parser(__doc__.splitlines()[0])
     ap.add_argument("work", help="replay_batch's folder (runs.jsonl)")
     ap.add_argument("--plans", default=None, help="folder of the plans (default: WORK/plans)")
     args = ap.parse_args()
     work = Path(args.work)
     plans = Path(args.plans) if args.plans else work / "plans"
+    if not (work / "runs.jsonl").is_file():
+        ap.error(f"{work}: expected the folder of a replay_batch run (with runs.jsonl)")
     rows = [json.loads(line)["row"] for line in open(work / "runs.jsonl", encoding="utf-8")]
     robot = RobotConfig()
     counts = {(c, b): 0 for c in (True, False) for b in (True, False)}

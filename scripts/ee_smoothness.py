@@ -12,12 +12,12 @@ end-effector's path length [m] and the trajectory's duration [s].
 
 from __future__ import annotations
 
-import argparse
 from multiprocessing import Pool
 
 import numpy as np
 from tqdm import tqdm
 
+from mcdpr_gym.cli import float_in, int_at_least, numbers_of, script_parser
 from planners.cli import seeds_of_flag
 
 
@@ -38,13 +38,15 @@ def run(task: tuple[int, float, float]) -> dict:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = script_parser(__doc__.splitlines()[0])
     ap.add_argument("--seeds", required=True, help="scenario seeds, e.g. 21000-21199")
-    ap.add_argument("--weights", default="0,5", help="step weights [1/m²], comma-separated")
-    ap.add_argument("--time-limit", type=float, default=10.0, help="planning budget [s]")
-    ap.add_argument("--jobs", type=int, default=1)
+    ap.add_argument("--weights", type=numbers_of(float_in(0.0)), default="0,5",
+                    help="step weights [1/m²], comma-separated")
+    ap.add_argument("--time-limit", type=float_in(0.0, lo_open=True), default=10.0,
+                    help="planning budget [s]")
+    ap.add_argument("--jobs", type=int_at_least(1), default=1)
     args = ap.parse_args()
-    weights = [float(w) for w in args.weights.split(",")]
+    weights = args.weights
     seeds = seeds_of_flag(args.seeds, "ee_smoothness")
     if seeds is None:
         ap.exit(2)

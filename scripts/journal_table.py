@@ -6,21 +6,26 @@ which every planner has finished, with the ratios of the first planner against t
 
 from __future__ import annotations
 
-import argparse
 import json
+import os
 from collections import Counter
 
+from mcdpr_gym.cli import script_parser
 from planners import batch
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = script_parser(__doc__.splitlines()[0])
     ap.add_argument("journal", help="a batch's runs.jsonl")
     args = ap.parse_args()
     from mcdpr_gym.execution import Journal
 
+    if not os.path.isfile(args.journal):
+        ap.error(f"{args.journal}: expected a batch's runs.jsonl file")
     book = Journal(args.journal)
     rows = batch.read_journal(args.journal)
+    if not rows:
+        ap.error(f"{args.journal}: no finished runs in it")
     planners = list(dict.fromkeys(r["planner"] for r in rows))
     count = Counter(r["seed"] for r in rows)
     seeds = sorted(s for s, n in count.items() if n == len(planners))

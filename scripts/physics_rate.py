@@ -14,14 +14,16 @@ to ``WORK/rates.csv``. The tipping agreement per rate is ``scripts/check_tipping
 
 from __future__ import annotations
 
-import argparse
 import csv
+import io
 import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from mcdpr_gym.cli import float_in, numbers_of, script_parser
+from mcdpr_gym.io import check_writable_dir, write_text_atomic
 from mcdpr_gym.plan import Plan, read_plan
 from planners.cli import seeds_of_flag
 
@@ -89,14 +91,19 @@ def summary(rows: list[dict[str, Any]], rates: list[float]) -> str:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = script_parser(__doc__.splitlines()[0])
     ap.add_argument("--seeds", default="21000-21007", help="scenario seeds, '0-9' or '1,4,7'")
-    ap.add_argument("--rates", default="120,60,40,30", help="physics rates [Hz], comma-separated")
+    ap.add_argument("--rates", type=numbers_of(float_in(0.0, 10_000.0, lo_open=True)),
+                    default="120,60,40,30", help="physics rates [Hz], comma-separated")
     ap.add_argument("--work", default="runs/physics-rate", help="folder for plans and rates.csv")
-    ap.add_argument("--time-limit", type=float, default=10.0, help="planning time limit [s]")
+    ap.add_argument("--time-limit", type=float_in(0.0, lo_open=True), default=10.0,
+                    help="planning time limit [s]")
     args = ap.parse_args()
-    rates = [float(r) for r in args.rates.split(",")]
-    work = Path(args.work)
+    rates = args.rates
+    try:
+        work = check_writable_dir(args.work, "--work")
+    except ValueError as exc:
+        ap.error(str(exc))
     seeds = seeds_of_flag(args.seeds, "physics_rate")
     if seeds is None:
         ap.exit(2)
@@ -111,10 +118,11 @@ def main() -> None:
             rows.append(row)
             print(f"{seed} {hz:5g} Hz {row['end']:<12} base {row['base_max_cm']:5.2f} cm, "
                   f"ee {row['ee_max_cm']:5.2f} cm, {row['wall_s']:5.1f} s", flush=True)
-    with open(work / "rates.csv", "w", newline="") as fh:
-        writer = csv.DictWriter(fh, COLUMNS)
-        writer.writeheader()
-        writer.writerows(rows)
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, COLUMNS, lineterminator="\r\n")
+    writer.writeheader()
+    writer.writerows(rows)
+    write_text_atomic(work / "rates.csv", buf.getvalue())
     print(summary(rows, rates))
 
 

@@ -11,7 +11,6 @@ of the goal-conditioned twin (sparse):
 
 from __future__ import annotations
 
-import argparse
 from collections.abc import Callable
 from typing import Any
 
@@ -19,6 +18,7 @@ import gymnasium as gym
 import numpy as np
 
 import mcdpr_gym  # noqa: F401  (registers the envs)
+from mcdpr_gym.cli import int_at_least, script_parser
 
 IDS = {False: "mcdpr_gym/MCDPRKinematic-v0", True: "mcdpr_gym/MCDPRGoalKinematic-v0"}
 
@@ -58,8 +58,8 @@ def episode(policy: str, scenario_seed: int, goal: bool = False) -> dict[str, An
 
 
 def main(argv: list[str] | None = None) -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--scenario-seed", type=int, default=0)
+    ap = script_parser(__doc__.split("\n\n")[0])
+    ap.add_argument("--scenario-seed", type=int_at_least(0), default=0)
     ap.add_argument("--goal", action="store_true", help="the goal-conditioned (sparse) reward")
     args = ap.parse_args(argv)
     print(f"| policy | return | steps | end |  ({IDS[args.goal]}, scenario_seed "

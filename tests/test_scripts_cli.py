@@ -1,4 +1,4 @@
-"""The scripts under scripts/ that README lists: a bad flag is exit 2 and one line on stderr
+"""The scripts under scripts/: a bad flag is exit 2 and one line on stderr
 naming the flag, before any work (it was a traceback, a run that ignored it, or argparse's
 usage on top of the error)."""
 
@@ -41,11 +41,23 @@ def _script(name: str, *args: str) -> subprocess.CompletedProcess[str]:
     ("bench_execution.py", ("--tasks", "-1", "--out", "WORK", "--skip-batch"), "--tasks"),
     ("bench_env.py", ("--vector-sizes", "0"), "--vector-sizes"),
     ("bench_env.py", ("--skip", "nope"), "--skip"),
+    ("bench_bullet.py", ("--steps", "0"), "--steps"),
+    ("bench_bullet.py", ("--seed", "-1"), "--seed"),
+    ("bench_ompl_bases.py", ("--seeds", "0", "--time-limit", "-1"), "--time-limit"),
+    ("bench_ompl_bases.py", ("--seeds", "0", "--runs-csv", "MISSING"), "missing: cannot read"),
+    ("column_contacts.py", ("MISSING",), "missing: expected the folder"),
+    ("ee_smoothness.py", ("--seeds", "0", "--weights", "x"), "--weights"),
+    ("ee_smoothness.py", ("--seeds", "0", "--jobs", "0"), "--jobs"),
+    ("journal_table.py", ("MISSING",), "missing: expected a batch's runs.jsonl"),
+    ("physics_rate.py", ("--seeds", "0", "--work", "WORK", "--rates", "0"), "--rates"),
+    ("physics_rate.py", ("--seeds", "0", "--work", "FILE"), "--work"),
+    ("reward_examples.py", ("--scenario-seed", "-1"), "--scenario-seed"),
 ])
 def test_a_bad_flag_of_a_script_is_exit_2_with_one_line(tmp_path, name, args, flag):
     blocker = tmp_path / "file"
     blocker.write_text("x", encoding="utf-8")
-    places = {"WORK": str(tmp_path / "work"), "FILE": str(blocker)}
+    places = {"WORK": str(tmp_path / "work"), "FILE": str(blocker),
+              "MISSING": str(tmp_path / "missing")}
     r = _script(name, *(places.get(a, a) for a in args))
     lines = r.stderr.strip().splitlines()
     assert r.returncode == 2 and len(lines) == 1, (r.returncode, r.stderr[-2000:])
