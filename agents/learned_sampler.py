@@ -8,8 +8,13 @@ successful searches, conditioned on the obstacles and the start and goal formati
   an MLP, and pooled by mean and max; a second MLP maps the pools and the start and goal to the
   context. Coordinates are divided by the arena's size (:func:`scene_arrays`).
 * Density: a conditional neural spline flow (``zuko.flows.NSF``, :class:`SceneFlow`) or a
-  conditional VAE (:class:`SceneCVAE`) on the same encoder; which one is committed was chosen by
-  measurement on a validation split (``scripts/train_learned_sampler.py``, docs/learning.md).
+  conditional VAE (:class:`SceneCVAE`) on the same encoder, of the configurations of all plans
+  pooled; or a flow of the configuration *at a progress* ``s ∈ [0, 1]`` along the plan
+  (:class:`RouteFlow`, progress = the share of the path's eq. 15 length travelled), which
+  draws whole routes: one base noise per route, mapped at ``ROUTE_POINTS`` progresses, so
+  the draws of a route lie along one continuous curve instead of a cloud over every route of
+  the scene. Which one is committed was chosen by measurement on a validation split
+  (``scripts/train_learned_sampler.py``, docs/learning.md).
 * Use in the planner (:func:`learned_pool`, :func:`learned_sampler`): one batched draw of
   :data:`POOL` configurations per plan, mapped to metres and clipped to the base workspace;
   those that break eq. 2, eq. 3 or the arena are rejected by the compiled checker (and counted
@@ -33,7 +38,8 @@ import numpy as np
 from mcdpr_gym.scenario import Scenario
 
 POOL = 512  # decoder samples drawn per plan [-]
-MODELS = ("flow", "cvae")
+ROUTE_POINTS = 32  # configurations per route drawn by a RouteFlow [-]
+MODELS = ("flow", "cvae", "route")
 
 
 def _scale(arena: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -112,13 +118,53 @@ class SceneFlow(_module_base()):  # type: ignore[misc]
         self.flow = zuko.flows.NSF(features=8, context=context, transforms=transforms,
                                    hidden_features=(hidden, hidden), passes=passes)
 
-    def loss(self, x: Any, obs: Any, mask: Any, ends: Any) -> Any:
-        """Mean negative log-likelihood [nats]."""
+    def loss(self, x: Any, obs: Any, mask: Any, ends: Any, s: Any = None) -> Any:
+        """Mean negative log-likelihood [nats] (``s``, the progress, unused)."""
         return -self.flow(self.encoder(obs, mask, ends)).log_prob(x).mean()
 
     def sample(self, n: int, obs: Any, mask: Any, ends: Any) -> Any:
         """``n`` configurations ``(n, 8)`` for one scene (``obs (1, Q, 3)``, ...)."""
         return self.flow(self.encoder(obs, mask, ends)).sample((n,))[:, 0]
+
+
+class RouteFlow(_module_base()):  # type: ignore[misc]
+    """A conditional neural spline flow of the configuration ``(B, 8)`` (normalised) at
+    progress ``s (B,)`` along a plan; :meth:`sample` draws whole routes."""
+
+    kind = "route"
+
+    def __init__(self, hidden: int = 128, context: int = 64, transforms: int = 4,
+                 passes: int = 2) -> None:
+        super().__init__()
+        import zuko
+
+        self.config = {"hidden": hidden, "context": context, "transforms": transforms,
+                       "passes": passes}
+        self.encoder = SceneEncoder(64, context)
+        self.flow = zuko.flows.NSF(features=8, context=context + 1, transforms=transforms,
+                                   hidden_features=(hidden, hidden), passes=passes)
+
+    def _context(self, obs: Any, mask: Any, ends: Any, s: Any) -> Any:
+        """Scene context of every row ``(B, context)`` with its progress appended."""
+        c = self.encoder(obs, mask, ends)
+        return _torch().cat([c.expand(len(s), -1), s[:, None].to(c.dtype)], dim=1)
+
+    def loss(self, x: Any, obs: Any, mask: Any, ends: Any, s: Any = None) -> Any:
+        """Mean negative log-likelihood [nats] of ``x`` at progress ``s``."""
+        if s is None:
+            raise ValueError("RouteFlow.loss: the progress s of every row is needed")
+        return -self.flow(self._context(obs, mask, ends, s)).log_prob(x).mean()
+
+    def sample(self, n: int, obs: Any, mask: Any, ends: Any) -> Any:
+        """``n`` configurations ``(n, 8)`` for one scene (``obs (1, Q, 3)``, ...): routes of
+        :data:`ROUTE_POINTS` progresses from 0 to 1, one base noise per route, in order
+        (the last route cut short when ``n`` is not a multiple)."""
+        torch = _torch()
+        routes = -(-int(n) // ROUTE_POINTS)
+        s = torch.linspace(0.0, 1.0, ROUTE_POINTS).repeat(routes)
+        z = torch.randn(routes, 1, 8).expand(routes, ROUTE_POINTS, 8).reshape(-1, 8)
+        c = self._context(obs, mask, ends, s)
+        return self.flow(c).transform.inv(z)[: int(n)]
 
 
 class SceneCVAE(_module_base()):  # type: ignore[misc]
@@ -135,8 +181,9 @@ class SceneCVAE(_module_base()):  # type: ignore[misc]
         self.q = _mlp(8 + context, 2 * latent, hidden)
         self.p = _mlp(latent + context, 8, hidden)
 
-    def loss(self, x: Any, obs: Any, mask: Any, ends: Any) -> Any:
-        """Reconstruction MSE plus ``beta`` times the KL divergence to ``N(0, I)``."""
+    def loss(self, x: Any, obs: Any, mask: Any, ends: Any, s: Any = None) -> Any:
+        """Reconstruction MSE plus ``beta`` times the KL divergence to ``N(0, I)`` (``s``,
+        the progress, unused)."""
         torch = _torch()
         c = self.encoder(obs, mask, ends)
         mu, logvar = self.q(torch.cat([x, c], dim=1)).chunk(2, dim=1)
@@ -152,11 +199,14 @@ class SceneCVAE(_module_base()):  # type: ignore[misc]
 
 
 def make_model(kind: str, **config: Any) -> Any:
-    """A fresh :class:`SceneFlow` (``"flow"``) or :class:`SceneCVAE` (``"cvae"``)."""
+    """A fresh :class:`SceneFlow` (``"flow"``), :class:`SceneCVAE` (``"cvae"``) or
+    :class:`RouteFlow` (``"route"``)."""
     if kind == "flow":
         return SceneFlow(**config)
     if kind == "cvae":
         return SceneCVAE(**config)
+    if kind == "route":
+        return RouteFlow(**config)
     raise ValueError(f"model kind {kind!r}: expected one of {', '.join(MODELS)}")
 
 
@@ -194,6 +244,7 @@ class Dataset:
     (``scene[i]``: its scene's index)."""
 
     x: np.ndarray  # (N, 8) normalised configurations
+    s: np.ndarray  # (N,) float32 progress along its path [-]: eq. 15 length share travelled
     scene: np.ndarray  # (N,) int64
     obs: np.ndarray  # (S, Q, 3)
     ends: np.ndarray  # (S, 16)
@@ -211,8 +262,24 @@ def load_dataset(path: str | Path) -> Dataset:
     lo, size = arenas[:, :2].astype(float), (arenas[:, 2:] - arenas[:, :2]).astype(float)
     x = ((M - lo[scene, None, :]) / size[scene, None, :]).reshape(len(M), 8)
     views = [scene_arrays(obstacles[s], starts[s], goals[s], arenas[s]) for s in range(S)]
-    return Dataset(x.astype(np.float32), scene, np.stack([v[0] for v in views]),
-                   np.stack([v[1] for v in views]), seeds, off)
+    return Dataset(x.astype(np.float32), path_progress(M, off).astype(np.float32), scene,
+                   np.stack([v[0] for v in views]), np.stack([v[1] for v in views]), seeds, off)
+
+
+def path_progress(M: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    """Per configuration of the paths ``M (N, 4, 2)`` [m] (path ``k`` is rows
+    ``offsets[k]:offsets[k+1]``): the share [-] of its path's eq. 15 length (summed base
+    distances) travelled up to it, 0 at the start and 1 at the goal (0 for a path that does
+    not move)."""
+    step = np.zeros(len(M))
+    step[1:] = np.sum(np.linalg.norm(np.diff(M, axis=0), axis=-1), axis=-1)
+    step[offsets[:-1][offsets[:-1] < len(M)]] = 0.0  # no step into a path's first row
+    out = np.zeros(len(M))
+    for a, b in zip(offsets[:-1], offsets[1:], strict=True):
+        run = np.cumsum(step[a:b])
+        if b > a and run[-1] > 0:
+            out[a:b] = run / run[-1]
+    return out
 
 
 def split(data: Dataset, val_share: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
@@ -222,12 +289,12 @@ def split(data: Dataset, val_share: float, seed: int) -> tuple[np.ndarray, np.nd
     return np.sort(order[n_val:]), np.sort(order[:n_val])
 
 
-def _batch(data: Dataset, rows: np.ndarray) -> tuple[Any, Any, Any, Any]:
+def _batch(data: Dataset, rows: np.ndarray) -> tuple[Any, Any, Any, Any, Any]:
     torch = _torch()
     s = data.scene[rows]
     obs = torch.as_tensor(data.obs[s])
     return (torch.as_tensor(data.x[rows]), obs, torch.ones(obs.shape[:2], dtype=torch.bool),
-            torch.as_tensor(data.ends[s]))
+            torch.as_tensor(data.ends[s]), torch.as_tensor(data.s[rows]))
 
 
 def _epoch_rows(data: Dataset, scenes: np.ndarray, per_scene: int | None,

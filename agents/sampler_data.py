@@ -64,18 +64,25 @@ def search_checker(seed: int, preset: str) -> Any:
     return planning_checker(scenario_from_seed(seed, pre), pre, options)
 
 
+def _adaptive_rrt(checker: Any, sampler: Any, max_iterations: int) -> Any:
+    """The collaborative planner's base search (``adaptive-rrt``, or its sampler replaced by
+    ``sampler``) on ``checker`` with a budget of ``max_iterations``."""
+    from planners.registry import make_base_planner
+
+    rrt = make_base_planner("adaptive-rrt", checker, checker.preset, sampler)
+    rrt.max_iterations = max_iterations
+    return rrt
+
+
 def base_search(seed: int, preset: str, sampler: Any = None, max_iterations: int = MAX_ITERATIONS,
                 time_limit: float = TIME_LIMIT, checker: Any = None) -> tuple[Any, Any, float]:
     """The collaborative planner's base search (``adaptive-rrt``, or its sampler replaced by
     ``sampler``) on the scenario of ``seed`` with ``checker`` (default
     :func:`search_checker`'s): its :class:`planners.rrt.RRTResult`, the checker (its counters)
     and the search's CPU time [s]."""
-    from planners.registry import make_base_planner
-
     checker = checker if checker is not None else search_checker(seed, preset)
     cpu0 = time.process_time()
-    rrt = make_base_planner("adaptive-rrt", checker, checker.preset, sampler)
-    rrt.max_iterations = max_iterations
+    rrt = _adaptive_rrt(checker, sampler, max_iterations)
     res = rrt.solve(np.random.default_rng(seed), time_limit)
     return res, checker, time.process_time() - cpu0
 
@@ -158,7 +165,27 @@ def build_dataset(seeds: list[int], work_dir: str | Path, preset: str = "paper",
 
 # -- held-out evaluation ----------------------------------------------------------------------
 
-SAMPLER_KINDS = ("learned", "visibility")
+SAMPLER_KINDS = ("learned", "visibility", "oracle")
+ORACLE_SEED_OFFSET = 1_000_003  # the oracle's planner seed is the scenario's plus this [-]
+
+
+def oracle_pool(seed: int, preset: str, max_iterations: int = MAX_ITERATIONS,
+                time_limit: float = TIME_LIMIT) -> np.ndarray:
+    """An upper-bound reference pool, not a sampler anyone can run: the base path ``(P, 4, 2)``
+    [m] of a successful search of the *same* scenario with another planner seed (``seed +
+    ORACLE_SEED_OFFSET``), resampled to steps of at most η/2 per base, so valid by
+    construction and exactly on a route that works. Empty when that search fails. What it costs
+    is not a proposal's cost, so :func:`held_out_search` counts none of it."""
+    from planners.shortcut import resample
+
+    checker = search_checker(seed, preset)
+    rrt = _adaptive_rrt(checker, None, max_iterations)
+    res = rrt.solve(np.random.default_rng(seed + ORACLE_SEED_OFFSET), time_limit)
+    if not res.success:
+        return np.zeros((0, 4, 2))
+    M = res.tree.pos[res.path]
+    eta = checker.preset.planner.eta
+    return np.concatenate([M[:1]] + [resample(a, b, eta / 2) for a, b in zip(M[:-1], M[1:])])
 
 
 @dataclass(frozen=True)
@@ -199,21 +226,27 @@ def held_out_search(seed: int, preset: str, sampler: str, lam: float, model: Any
                     pool: int = 512, max_iterations: int = MAX_ITERATIONS,
                     time_limit: float = TIME_LIMIT) -> dict[str, Any]:
     """One base search on the scenario of ``seed`` with a pool of ``pool`` proposals (the
-    ``model``'s for ``sampler = "learned"``, the visibility graph's for ``"visibility"``) mixed
-    in at ``lam``; its row. The CPU time [s] includes making the pool (inference or graph search,
-    and the rejection of invalid proposals, whose checks count as collision checks)."""
+    ``model``'s for ``sampler = "learned"``, the visibility graph's for ``"visibility"``, a
+    solved path's for the upper-bound reference ``"oracle"``, :func:`oracle_pool`) mixed in at
+    ``lam``; its row. The CPU time [s] includes making the pool (inference or graph search,
+    and the rejection of invalid proposals, whose checks count as collision checks), except the
+    oracle's, which is free by definition."""
     from agents.learned_sampler import learned_pool
     from planners.samplers import MixtureSampler
     from planners.visibility import visibility_pool
 
     if sampler not in SAMPLER_KINDS:
         raise ValueError(f"sampler {sampler!r}: expected one of {', '.join(SAMPLER_KINDS)}")
+    free = oracle_pool(seed, preset, max_iterations, time_limit) \
+        if sampler == "oracle" and lam > 0 else None
     checker = search_checker(seed, preset)
     cpu0 = time.process_time()
     kept = 0
     mixture = None
     if lam > 0:
-        if sampler == "learned":
+        if free is not None:
+            proposals = free
+        elif sampler == "learned":
             proposals, _ = learned_pool(model, checker, pool, seed)
         else:
             proposals = visibility_pool(checker, pool, seed)

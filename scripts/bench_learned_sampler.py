@@ -16,6 +16,9 @@ Writes, in ``--work`` (journaled: the same command run again plans nothing again
   ``{"lambda", "success_rate", "median_collision_checks", "median_cpu_s"}`` plus ``runs``,
   ``median_iterations`` and the ratios to λ = 0;
 * ``heuristic.json``: the same for the visibility-graph sampler (λ = 0 is shared);
+* ``oracle.json``: the same for an upper-bound reference that no one can run, the pool of a
+  solved path of the same scenario (``agents.sampler_data.oracle_pool``; its making is not
+  counted): what the best possible proposal distribution would give under this mixing;
 * ``runs.csv``: one row per run.
 
     python scripts/bench_learned_sampler.py --model checkpoints/sampler_flow.pt \\
@@ -100,6 +103,9 @@ def main() -> None:
     ap.add_argument("--lambdas", default="0,0.25,0.5,0.75", help="mixing weights of the model")
     ap.add_argument("--heuristic-lambdas", default="0.25,0.5",
                     help="mixing weights of the visibility-graph sampler ('' for none)")
+    ap.add_argument("--oracle-lambdas", default="0.25,0.5,0.75",
+                    help="mixing weights of the oracle reference, a solved path of the same "
+                         "scenario as the pool ('' for none)")
     ap.add_argument("--pool", type=int, default=512, help="proposals drawn per search")
     ap.add_argument("--max-iterations", type=int, default=MAX_ITERATIONS,
                     help="work budget per search [RRT iterations]")
@@ -111,9 +117,16 @@ def main() -> None:
     args = ap.parse_args()
     if not args.model.is_file():
         _usage_error(f"--model {args.model}: no such file")
+    for flag, value in (("--pool", args.pool), ("--max-iterations", args.max_iterations)):
+        if value < 1:
+            _usage_error(f"{flag} {value}: expected a positive integer")
+    if not args.time_limit > 0:
+        _usage_error(f"--time-limit {args.time_limit}: expected a positive number of seconds")
     lams = _lams(args.lambdas, "--lambdas")
     hlams = _lams(args.heuristic_lambdas, "--heuristic-lambdas") \
         if args.heuristic_lambdas.strip() else []
+    olams = _lams(args.oracle_lambdas, "--oracle-lambdas") \
+        if args.oracle_lambdas.strip() else []
     try:
         seeds = parse_seeds(args.test_seeds)
     except ValueError as exc:
@@ -128,6 +141,8 @@ def main() -> None:
               for lam in lams if lam > 0 for s in seeds]
     tasks += [EvalTask(s, args.preset, "visibility", lam, **common)
               for lam in hlams if lam > 0 for s in seeds]
+    tasks += [EvalTask(s, args.preset, "oracle", lam, **common)
+              for lam in olams if lam > 0 for s in seeds]
     rows = run_journaled(run_eval_task, tasks, [t.spec for t in tasks],
                          lambda i, msg: {**tasks[i].spec, "success": False, "error": msg},
                          journal=args.work / "runs.jsonl", desc="held-out searches",
@@ -140,7 +155,9 @@ def main() -> None:
     learned = summarise([r for r in rows if r["sampler"] == "learned"], lams, base)
     heur = summarise([r for r in rows if r["sampler"] == "visibility"], [0.0, *hlams], base)
     write_json_atomic(args.work / "summary.json", learned)
+    oracle = summarise([r for r in rows if r["sampler"] == "oracle"], [0.0, *olams], base)
     write_json_atomic(args.work / "heuristic.json", heur)
+    write_json_atomic(args.work / "oracle.json", oracle)
     buf = io.StringIO()
     w = csv.DictWriter(buf, fieldnames=FIELDS, extrasaction="ignore")
     w.writeheader()
@@ -150,6 +167,7 @@ def main() -> None:
           f"iterations, pool {args.pool}")
     print(table("learned", learned))
     print(table("visibility", heur))
+    print(table("oracle (a solved path of the same scene; an upper bound)", oracle))
 
 
 if __name__ == "__main__":

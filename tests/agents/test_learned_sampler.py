@@ -13,7 +13,9 @@ pytest.importorskip("torch")
 pytest.importorskip("zuko")
 
 from agents.learned_sampler import (
+    ROUTE_POINTS,
     draw,
+    path_progress,
     learned_pool,
     learned_sampler,
     load_dataset,
@@ -25,6 +27,7 @@ from agents.learned_sampler import (
 )
 from agents.sampler_data import (
     EvalTask,
+    oracle_pool,
     base_search,
     build_dataset,
     collect_paths,
@@ -49,7 +52,7 @@ def dataset(tmp_path_factory):
     return work, build_dataset(SEEDS, work, command="test")
 
 
-@pytest.fixture(scope="module", params=["flow", "cvae"])
+@pytest.fixture(scope="module", params=["flow", "cvae", "route"])
 def model(request, dataset):
     data = load_dataset(dataset[1])
     m, losses = train_model(data, np.arange(len(data.seeds)), request.param, epochs=6,
@@ -115,7 +118,8 @@ def test_the_model_learns_where_the_scene_puts_the_configurations(kind):
     scene = np.repeat(np.arange(S), per)
     x = (centres[scene, None, :] + offsets + rng.normal(scale=0.01, size=(S * per, 4, 2)))
     obs = np.concatenate([centres, np.full((S, 1), 0.05)], axis=1)[:, None, :]
-    data = Dataset(x.reshape(-1, 8).astype(np.float32), scene, obs.astype(np.float32),
+    data = Dataset(x.reshape(-1, 8).astype(np.float32), np.zeros(S * per, dtype=np.float32),
+                   scene, obs.astype(np.float32),
                    np.full((S, 16), 0.5, dtype=np.float32), np.arange(S),
                    np.arange(0, S * per + 1, per))
     m, _ = train_model(data, np.arange(S), kind, epochs=30, batch_size=128, lr=3e-3, seed=0)
@@ -194,3 +198,46 @@ def test_held_out_runs_share_seeds_and_budgets(model, tmp_path):
     for r in (mixed, heur):
         assert r["pool_kept"] > 0 and r["pool_s"] > 0 and r["cpu_s"] > r["pool_s"]
         assert r["iterations"] <= 3000
+
+
+def test_path_progress_is_the_share_of_eq15_length_travelled():
+    a = np.zeros((3, 4, 2))
+    a[1, 0] = [3.0, 4.0]  # base 0 moves 5 m
+    a[2, 0] = [3.0, 4.0]
+    a[2, 1] = [0.0, 5.0]  # then base 1 moves 5 m
+    still = np.zeros((2, 4, 2))
+    M = np.concatenate([a, still, a[:2]])
+    out = path_progress(M, np.array([0, 3, 5, 7]))
+    np.testing.assert_allclose(out, [0.0, 0.5, 1.0, 0.0, 0.0, 0.0, 1.0])
+
+
+def test_route_model_draws_continuous_routes(dataset):
+    """A route's draws follow one another (one base noise per route): consecutive draws of a
+    route lie much closer together than draws of different routes at the same progress."""
+    data = load_dataset(dataset[1])
+    m, _ = train_model(data, np.arange(len(data.seeds)), "route", epochs=6, batch_size=256,
+                       seed=0)
+    obs, ends = scenario_arrays(scenario_from_seed(6))
+    x = draw(m, obs, ends, 4 * ROUTE_POINTS, seed=1).reshape(4, ROUTE_POINTS, 8)
+    along = np.linalg.norm(np.diff(x, axis=1), axis=-1).mean()
+    across = np.linalg.norm(x[:, None] - x[None], axis=-1)[np.triu_indices(4, 1)].mean()
+    assert along < 0.5 * across, (along, across)
+    import torch
+
+    with pytest.raises(ValueError, match="progress"):
+        m.loss(torch.zeros(2, 8), None, None, None)
+
+
+def test_oracle_pool_is_a_valid_route_and_free():
+    """The upper-bound reference: a solved path of the same scene (another planner seed),
+    resampled to η/2 steps, every configuration valid; its making is not counted."""
+    checker = search_checker(100003, "paper")
+    pool = oracle_pool(100003, "paper", max_iterations=20000)
+    eta = checker.preset.planner.eta
+    assert len(pool) > 10 and not any(checker.state_violations(M).any() for M in pool)
+    assert np.linalg.norm(np.diff(pool, axis=0), axis=-1).max() <= eta / 2 + 1e-9
+    np.testing.assert_allclose(pool[-1], checker.scenario.bases_goal)
+    row = run_eval_task(EvalTask(100003, "paper", "oracle", 0.5, max_iterations=20000))
+    res, chk, _ = base_search(100003, "paper", max_iterations=20000)
+    assert row["pool_kept"] == len(pool) and row["pool_s"] < 0.05
+    assert (row["iterations"], row["checks"]) != (res.iterations, chk.collision_checks)
