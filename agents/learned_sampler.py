@@ -27,6 +27,7 @@ The training data are the base paths of :mod:`agents.sampler_data`.
 
 from __future__ import annotations
 
+import itertools
 import pickle
 import time
 from dataclasses import dataclass
@@ -275,7 +276,7 @@ def path_progress(M: np.ndarray, offsets: np.ndarray) -> np.ndarray:
     step[1:] = np.sum(np.linalg.norm(np.diff(M, axis=0), axis=-1), axis=-1)
     step[offsets[:-1][offsets[:-1] < len(M)]] = 0.0  # no step into a path's first row
     out = np.zeros(len(M))
-    for a, b in zip(offsets[:-1], offsets[1:], strict=True):
+    for a, b in itertools.pairwise(offsets):
         run = np.cumsum(step[a:b])
         if b > a and run[-1] > 0:
             out[a:b] = run / run[-1]

@@ -23,6 +23,7 @@ joins them into ``WORK/dataset.npz``:
 from __future__ import annotations
 
 import functools
+import itertools
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -185,7 +186,7 @@ def oracle_pool(seed: int, preset: str, max_iterations: int = MAX_ITERATIONS,
         return np.zeros((0, 4, 2))
     M = res.tree.pos[res.path]
     eta = checker.preset.planner.eta
-    return np.concatenate([M[:1]] + [resample(a, b, eta / 2) for a, b in zip(M[:-1], M[1:])])
+    return np.concatenate([M[:1]] + [resample(a, b, eta / 2) for a, b in itertools.pairwise(M)])
 
 
 @dataclass(frozen=True)

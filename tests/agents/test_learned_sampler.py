@@ -15,11 +15,11 @@ pytest.importorskip("zuko")
 from agents.learned_sampler import (
     ROUTE_POINTS,
     draw,
-    path_progress,
     learned_pool,
     learned_sampler,
     load_dataset,
     load_model,
+    path_progress,
     save_model,
     scenario_arrays,
     split,
@@ -27,10 +27,10 @@ from agents.learned_sampler import (
 )
 from agents.sampler_data import (
     EvalTask,
-    oracle_pool,
     base_search,
     build_dataset,
     collect_paths,
+    oracle_pool,
     run_eval_task,
     search_checker,
 )
