@@ -66,6 +66,29 @@ class PlanOptions:
         if not 0.0 <= self.fallback_slack <= 1.0:
             raise ValueError(f"fallback_slack = {self.fallback_slack!r}: expected a share in "
                              "[0, 1]")
+        if not _is_int(self.ee_candidates) or self.ee_candidates < 1:
+            raise ValueError(f"ee_candidates = {self.ee_candidates!r}: expected an integer ≥ 1")
+
+
+def _is_int(value: Any) -> bool:
+    """Whether ``value`` is an integer (Python's or NumPy's), not a bool."""
+    return isinstance(value, (int, np.integer)) and not isinstance(value, bool)
+
+
+def check_plan_args(scenario: Any, seed: Any, time_limit: Any, max_iterations: Any) -> None:
+    """``ValueError`` naming the argument of :func:`plan_scenario` that is not of its kind: the
+    scenario a :class:`~mcdpr_gym.scenario.Scenario`, ``seed`` an integer ≥ 0, ``time_limit`` a
+    positive number [s], ``max_iterations`` None or an integer ≥ 1 (RRT iterations)."""
+    if not isinstance(scenario, Scenario):
+        raise ValueError(f"scenario = {type(scenario).__name__}: expected a Scenario "
+                         "(mcdpr_gym.scenario.scenario_from_seed or load_scenario)")
+    if not _is_int(seed) or seed < 0:
+        raise ValueError(f"seed = {seed!r}: expected a non-negative integer")
+    if isinstance(time_limit, bool) or not isinstance(time_limit, (int, float, np.number)) \
+            or not time_limit > 0:
+        raise ValueError(f"time_limit = {time_limit!r}: expected a positive number of seconds")
+    if max_iterations is not None and (not _is_int(max_iterations) or max_iterations < 1):
+        raise ValueError(f"max_iterations = {max_iterations!r}: expected None or an integer ≥ 1")
 
 
 @dataclass(frozen=True)
@@ -320,8 +343,7 @@ def plan_scenario(scenario: Scenario, planner: str = "adaptive-rrt", seed: int =
     deadline = Deadline(time_limit)
     if planner not in PLANNERS:  # checked before anything else is built
         raise ValueError(f"planner {planner!r}: unknown; expected one of {', '.join(PLANNERS)}")
-    if not time_limit > 0:
-        raise ValueError(f"time_limit = {time_limit!r}: expected a positive number of seconds")
+    check_plan_args(scenario, seed, time_limit, max_iterations)
     options = options or PlanOptions()
     preset = with_margins(preset or scenario.resolve(), options)
     validate_scenario(scenario, preset)

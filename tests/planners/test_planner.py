@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -111,6 +112,28 @@ def test_bad_input_raises_value_error():
     assert {"adaptive-rrt", "goal-bias-rrt", "ompl-rrtconnect"} <= set(PLANNERS)
     with pytest.raises(ValueError, match="takes no custom sampler"):
         plan_scenario(scn, "ompl-rrt", sampler=object())
+
+
+@pytest.mark.parametrize("kwargs,field", [
+    ({"seed": "a"}, "seed = 'a'"), ({"seed": -1}, "seed = -1"), ({"seed": 1.5}, "seed = 1.5"),
+    ({"time_limit": "5"}, "time_limit = '5'"), ({"max_iterations": 0}, "max_iterations = 0"),
+    ({"max_iterations": 2.5}, "max_iterations = 2.5"),
+])
+def test_bad_arguments_of_plan_scenario_name_the_field(kwargs, field):
+    """Each was a TypeError, numpy's unnamed "expected non-negative integer", or accepted (a
+    work budget of 0 or 2.5 iterations) instead of a ValueError naming the argument."""
+    with pytest.raises(ValueError, match=re.escape(field)):
+        plan_scenario(scenario_from_seed(8), **{"time_limit": 1.0, **kwargs})
+
+
+def test_a_scenario_that_is_none_or_a_dp_without_candidates_is_a_value_error():
+    """An AttributeError before; a DP with no candidate cell per waypoint planned on and
+    could never succeed."""
+    for bad in (None, 3, "scenario.json"):
+        with pytest.raises(ValueError, match=r"scenario = .*: expected a Scenario"):
+            plan_scenario(bad, time_limit=1.0)  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="ee_candidates = 0"):
+        PlanOptions(ee_candidates=0)
 
 
 # Scenarios 20-29 at 30 s each: required share solved. Measured on a loaded 2-core machine:
