@@ -341,6 +341,9 @@ class Preset:
 
     def with_params(self, params: dict[str, Any]) -> Preset:
         """A copy with plan-file ``params`` overridden; unknown keys raise ``ValueError``."""
+        if not isinstance(params, dict):
+            raise ValueError(f"params = {type(params).__name__}: expected a dict of parameter "
+                             "overrides (name → value)")
         updates: dict[str, dict[str, Any]] = {"robot": {}, "constraints": {}, "planner": {}}
         for key, value in params.items():
             if key not in PARAM_FIELDS:

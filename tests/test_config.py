@@ -41,6 +41,12 @@ def test_unknown_param_is_named():
         get_preset().with_params({"speed": 1.0})
 
 
+@pytest.mark.parametrize("params", [[("t_max", 40.0)], "t_max=40", None])
+def test_params_that_are_not_a_dict_are_a_value_error(params):
+    with pytest.raises(ValueError, match=r"params = \w+: expected a dict"):  # was AttributeError
+        get_preset().with_params(params)
+
+
 def test_unknown_preset_lists_known_ones():
     with pytest.raises(ValueError, match="unknown; expected one of paper"):
         get_preset("nope")
