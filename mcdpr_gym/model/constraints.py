@@ -119,6 +119,22 @@ def arena_margin(bases_xy: np.ndarray, arena: np.ndarray, r_m: float) -> np.ndar
     return np.minimum.reduce([x - a[..., 0], a[..., 2] - x, y - a[..., 1], a[..., 3] - y]) - r_m
 
 
+def _check_state_shapes(bases: np.ndarray, P: np.ndarray, obstacles: np.ndarray,
+                        arena: np.ndarray) -> None:
+    """``ValueError`` naming the argument of :func:`state_margins` whose shape is not its own."""
+    if bases.ndim < 2 or bases.shape[-2:] != (4, 3):
+        raise ValueError(f"bases: expected shape (..., 4, 3) [m, rad], got {bases.shape}")
+    if P.ndim < 1 or P.shape[-1] != 3:
+        raise ValueError(f"P: expected shape (..., 3) [m], got {P.shape}")
+    if obstacles.size % 4 or obstacles.ndim > 2 or (obstacles.ndim == 2 and obstacles.size
+                                                    and obstacles.shape[1] != 4):
+        raise ValueError(f"obstacles: expected shape (Q, 4) rows [x, y, r, h] [m], got "
+                         f"{obstacles.shape}")
+    if arena.shape != (4,):
+        raise ValueError(f"arena: expected shape (4,) [xmin, ymin, xmax, ymax] [m], got "
+                         f"{arena.shape}")
+
+
 def state_margins(bases: np.ndarray, P: np.ndarray, robot: RobotConfig,
                   limits: ConstraintConfig, obstacles: np.ndarray, arena: np.ndarray,
                   with_wrench: bool = True) -> dict[str, np.ndarray]:
@@ -131,8 +147,10 @@ def state_margins(bases: np.ndarray, P: np.ndarray, robot: RobotConfig,
     Returns:
         ``{name: margins}`` with the names of :data:`CONSTRAINTS`.
     """
-    bases = np.asarray(bases, dtype=float)
-    obstacles = np.asarray(obstacles, dtype=float).reshape(-1, 4)
+    bases, P = np.asarray(bases, dtype=float), np.asarray(P, dtype=float)
+    obstacles, arena = np.asarray(obstacles, dtype=float), np.asarray(arena, dtype=float)
+    _check_state_shapes(bases, P, obstacles, arena)
+    obstacles = obstacles.reshape(-1, 4)
     cs = cable_state(bases, P, robot)
     out = {
         "base_separation": base_separation_margin(bases, limits.L_m),

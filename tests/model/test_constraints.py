@@ -140,6 +140,19 @@ def test_state_margins_of_a_feasible_square_formation(robot, preset):
     np.testing.assert_allclose(out["arena"], 3.3 - 0.2)  # y = 4 − 0.7 from the wall y = 0
 
 
+@pytest.mark.parametrize("which,bad,name", [
+    ("bases", np.zeros((3, 3)), "bases"), ("P", np.zeros(2), "P"),
+    ("obstacles", np.zeros((3, 2)), "obstacles"), ("arena", np.zeros(3), "arena")])
+def test_state_margins_name_an_argument_of_the_wrong_shape(robot, preset, which, bad, name):
+    """Was numpy's broadcast or reshape message naming no argument, or an IndexError (arena)."""
+    args = {"bases": square_bases(1.4), "P": np.array([5.0, 4.0, 0.8]),
+            "obstacles": np.array([[8.0, 4.0, 0.25, 0.4]]),
+            "arena": np.array([0.0, 0.0, 10.0, 8.0]), which: bad}
+    with pytest.raises(ValueError, match=rf"^{name}: expected shape"):
+        state_margins(args["bases"], args["P"], robot, preset.constraints, args["obstacles"],
+                      args["arena"])
+
+
 # -- eq. 7: the capacity margin is tight both ways -------------------------------------------
 
 def _crossing(g, lo: float, hi: float) -> tuple[float, float]:
