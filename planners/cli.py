@@ -476,6 +476,9 @@ def cmd_replay(args: argparse.Namespace) -> int:
         if not plan.success:
             raise UserError(f"{args.plan}: not a successful plan (success = false); nothing "
                             "to replay")
+        if len(plan.trajectory["t"]) < 2:
+            raise UserError(f"{args.plan}: trajectory: {len(plan.trajectory['t'])} sample(s), "
+                            "expected at least two to replay")
         if args.video:
             check_output_file(args.video, "--video")
             if Path(args.video).suffix.lower() not in VIDEO_SUFFIXES:

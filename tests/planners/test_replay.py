@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import pytest
 
 from mcdpr_gym.cli import main
@@ -52,6 +54,21 @@ def test_replay_cli_refuses_a_bad_frame_size(plan_file, tmp_path, capsys, flags)
     with pytest.raises(ValueError, match=flags[0].lstrip("-")):
         replay_plan(read_plan(plan_file), backend="kinematic",
                     **{flags[0].lstrip("-"): int(flags[1])})
+
+
+@pytest.mark.parametrize("verify", [True, False])
+def test_a_successful_plan_without_a_trajectory_is_bad_input(plan_file, tmp_path, capsys,
+                                                             verify):
+    """success = true with an empty trajectory (a doctored or truncated file) was a traceback
+    from the tracker (exit 1), with or without --no-verify."""
+    doc = json.loads(plan_file.read_text())
+    doc["trajectory"] = {k: [] for k in doc["trajectory"]}
+    bad = tmp_path / "empty.json"
+    bad.write_text(json.dumps(doc))
+    flags = [] if verify else ["--no-verify"]
+    assert main(["replay", str(bad), "--backend", "kinematic", "--quiet", *flags]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "empty.json: trajectory: 0 sample(s)" in err[0], err
 
 
 def test_a_failed_plan_is_refused(tmp_path):
