@@ -40,6 +40,7 @@ TRAJECTORY_SHAPES: dict[str, tuple[int, ...]] = {
 }
 TRAJECTORY_REQUIRED = ("t", "bases", "ee")
 MAX_DURATION_S = 3600.0  # longest plan a file may hold [s] (docs/model.md, "Limits")
+MAX_SEED = 2**64 - 1  # largest seed a plan file holds (NumPy takes any; a file keeps 64 bits)
 
 
 def _block(name: str, data: Any, shapes: dict[str, tuple[int, ...]],
@@ -218,8 +219,8 @@ def _check_fields(doc: Any) -> None:
         raise ValueError(f"message = {message!r}: expected a string")
     seed = doc.get("seed")
     if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int)
-                             or not 0 <= seed < 2**64):
-        raise ValueError(f"seed = {seed!r}: expected a non-negative integer or null")
+                             or not 0 <= seed <= MAX_SEED):
+        raise ValueError(f"seed = {seed!r}: expected an integer in [0, 2^64 - 1] or null")
     if not isinstance(doc["params"], dict):
         raise ValueError("params: expected an object")
     for key, value in doc["params"].items():

@@ -70,9 +70,12 @@ def check_margin_args(args: argparse.Namespace) -> tuple[float | None, float | N
 
 
 def check_seed(value: int, flag: str = "--seed") -> int:
-    """``value`` if it is a non-negative integer; ``UserError`` otherwise."""
-    if value < 0:
-        raise UserError(f"{flag} = {value}: expected a non-negative integer")
+    """``value`` if it is an integer in [0, 2^64 - 1] (what a plan file keeps); ``UserError``
+    otherwise."""
+    from mcdpr_gym.plan import MAX_SEED
+
+    if not 0 <= value <= MAX_SEED:
+        raise UserError(f"{flag} = {value}: expected an integer in [0, 2^64 - 1]")
     return int(value)
 
 
@@ -305,6 +308,7 @@ def _check_batch_args(args: argparse.Namespace) -> list[str]:
         raise UserError(f"--runs = {args.runs}: expected an integer in [1, {MAX_RUNS}]")
     check_execution_args(args)
     check_seed(args.first_seed, "--first-seed")
+    check_seed(args.first_seed + args.runs - 1, "--first-seed + --runs - 1")
     check_time_limit(args.time_limit)
     check_max_iterations(args.max_iterations)
     check_margin_args(args)

@@ -23,7 +23,7 @@ from mcdpr_gym.model.constraints import CONSTRAINTS, arena_margin, base_separati
 from mcdpr_gym.model.indices import cable_state, performance
 from mcdpr_gym.model.statics import tension_distribution
 from mcdpr_gym.model.tipping import inertial_tipping_moments
-from mcdpr_gym.plan import Plan
+from mcdpr_gym.plan import MAX_SEED, Plan
 from mcdpr_gym.scenario import Scenario, scenario_problems, validate_scenario
 from planners.ee_search import EE_STEP_WEIGHT, EMPTY, Cells, dp_path, near_point, search_many
 from planners.registry import PLANNERS, make_base_planner
@@ -77,13 +77,13 @@ def _is_int(value: Any) -> bool:
 
 def check_plan_args(scenario: Any, seed: Any, time_limit: Any, max_iterations: Any) -> None:
     """``ValueError`` naming the argument of :func:`plan_scenario` that is not of its kind: the
-    scenario a :class:`~mcdpr_gym.scenario.Scenario`, ``seed`` an integer ≥ 0, ``time_limit`` a
+    scenario a :class:`~mcdpr_gym.scenario.Scenario`, ``seed`` in [0, 2^64 - 1], ``time_limit`` a
     positive number [s], ``max_iterations`` None or an integer ≥ 1 (RRT iterations)."""
     if not isinstance(scenario, Scenario):
         raise ValueError(f"scenario = {type(scenario).__name__}: expected a Scenario "
                          "(mcdpr_gym.scenario.scenario_from_seed or load_scenario)")
-    if not _is_int(seed) or seed < 0:
-        raise ValueError(f"seed = {seed!r}: expected a non-negative integer")
+    if not _is_int(seed) or not 0 <= seed <= MAX_SEED:  # a plan file keeps 64 bits
+        raise ValueError(f"seed = {seed!r}: expected an integer in [0, 2^64 - 1]")
     if isinstance(time_limit, bool) or not isinstance(time_limit, (int, float, np.number)) \
             or not time_limit > 0:
         raise ValueError(f"time_limit = {time_limit!r}: expected a positive number of seconds")

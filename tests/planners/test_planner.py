@@ -118,12 +118,23 @@ def test_bad_input_raises_value_error():
     ({"seed": "a"}, "seed = 'a'"), ({"seed": -1}, "seed = -1"), ({"seed": 1.5}, "seed = 1.5"),
     ({"time_limit": "5"}, "time_limit = '5'"), ({"max_iterations": 0}, "max_iterations = 0"),
     ({"max_iterations": 2.5}, "max_iterations = 2.5"),
+    ({"seed": 2**64}, f"seed = {2**64}"),  # a plan file keeps 64 bits
 ])
 def test_bad_arguments_of_plan_scenario_name_the_field(kwargs, field):
     """Each was a TypeError, numpy's unnamed "expected non-negative integer", or accepted (a
     work budget of 0 or 2.5 iterations) instead of a ValueError naming the argument."""
     with pytest.raises(ValueError, match=re.escape(field)):
         plan_scenario(scenario_from_seed(8), **{"time_limit": 1.0, **kwargs})
+
+
+def test_the_largest_seed_gives_a_plan_file_that_reads_back(tmp_path):
+    """The seed range of plan_scenario is the plan file's: 2^70 was planned and written, and
+    the file then refused by read_plan (mcdpr plot)."""
+    from mcdpr_gym.plan import MAX_SEED
+
+    plan = plan_scenario(scenario_from_seed(8), seed=MAX_SEED, time_limit=1e-3)
+    plan.write(tmp_path / "p.json")
+    assert read_plan(tmp_path / "p.json").seed == MAX_SEED
 
 
 def test_a_scenario_that_is_none_or_a_dp_without_candidates_is_a_value_error():

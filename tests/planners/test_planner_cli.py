@@ -113,6 +113,7 @@ def test_list_planners():
     (("plan", "--time-limit", "-1", "--out", "p.json"), "--time-limit"),
     (("plan", "--time-limit", "0", "--out", "p.json"), "--time-limit"),
     (("plan", "--seed", "-1", "--out", "p.json"), "--seed"),
+    (("plan", "--seed", str(2**70), "--out", "p.json"), "--seed"),  # beyond the plan file's
     (("plan", "--preset", "nope", "--out", "p.json"), "preset 'nope'"),
     (("plan", "--scenario", "missing.json", "--out", "p.json"), "missing.json: cannot read"),
     (("plan", "--time-limit", "1"), "--out"),
@@ -195,6 +196,8 @@ def test_batch_writes_runs_in_order_and_the_table(tmp_path):
 
 @pytest.mark.parametrize("args,needle", [
     (("--runs", "0", "--planners", "adaptive-rrt"), "--runs"),
+    (("--runs", "2", "--first-seed", str(2**64 - 1), "--planners", "adaptive-rrt"),
+     "--first-seed + --runs - 1"),
     (("--runs", "10000000000", "--planners", "adaptive-rrt"), "--runs"),  # not 10¹⁰ specs
     (("--runs", "1", "--planners", "adaptive-rrt,nope"), "'nope'"),
     (("--runs", "1", "--planners", "adaptive-rrt,adaptive-rrt"), "more than once"),
