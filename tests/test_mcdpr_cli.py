@@ -37,7 +37,8 @@ def test_scenario_writes_a_valid_file(tmp_path):
 @pytest.mark.parametrize("args,needle", [
     (("info", "--preset", "nope"), "preset 'nope'"),
     (("info", "--seed", "abc"), "invalid int value"),
-    (("scenario", "--seed", "-3", "--out", "x.json"), "seed = -3"),
+    (("scenario", "--seed", "-3", "--out", "x.json"), "--seed = -3"),  # the flag, by name
+    (("info", "--seed", "-1"), "--seed = -1"),
     (("scenario", "--check", "missing.json"), "missing.json: cannot read"),
     (("scenario",), "give --out FILE"),
     (("frobnicate",), "invalid choice"),
