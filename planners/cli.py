@@ -220,8 +220,8 @@ def cmd_plot(args: argparse.Namespace) -> int:
         from planners.plot import check_waypoint, plot_plan
     except ModuleNotFoundError as exc:
         if exc.name and exc.name.split(".")[0] in ("matplotlib", "mpl_toolkits"):
-            raise UserError("plot: matplotlib is not installed; "
-                            "pip install 'mcdpr-gym[plot]'") from None
+            raise UserError("plot: matplotlib is not installed (a dependency of mcdpr-gym); "
+                            "pip install matplotlib") from None
         raise
     with user_input():
         check_writable_dir(args.out, "--out")

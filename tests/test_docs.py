@@ -96,3 +96,19 @@ def test_no_file_cites_a_document_outside_the_repository():
 def test_the_citation_check_sees_a_citation(tmp_path):
     assert OUTSIDE.search("the margins of SPEC §2") and OUTSIDE.search("see ../shared/x")
     assert not OUTSIDE.search("_SPECS: dict = {}")  # a name, not a citation
+
+
+def test_every_extra_named_in_messages_and_docs_exists():
+    """``pip install 'mcdpr-gym[X]'`` in an error message or a doc must name an extra of
+    pyproject.toml (``mcdpr plot`` once suggested ``[plot]``, which does not exist)."""
+    root = DOC.parents[1]
+    section = (root / "pyproject.toml").read_text().split("[project.optional-dependencies]")[1]
+    extras = set(re.findall(r"^([a-z]+) = \[", section.split("\n[", 1)[0], re.M))
+    assert {"learn", "ray", "video"} <= extras
+    files = [root / "README.md", *(root / "docs").glob("*.md"),
+             *(p for d in ("mcdpr_gym", "planners", "agents", "scripts")
+               for p in (root / d).rglob("*.py"))]
+    named = {(f.name, x) for f in files
+             for group in re.findall(r"mcdpr-gym\[([a-z,]+)\]", f.read_text(encoding="utf-8"))
+             for x in group.split(",")}
+    assert {(f, x) for f, x in named if x not in extras} == set()
