@@ -141,10 +141,12 @@ def cmd_info(args: argparse.Namespace) -> int:
     print(f"mcdpr-gym preset '{preset.name}': 4 differential-drive bases, 8 cables, "
           "translational end-effector")
     print("\nparameters (docs/model.md explains each):")
-    for key, value in preset.to_params().items():
+    params = preset.to_params()
+    width = max(map(len, params))  # max_wheel_speed: one column for every value
+    for key, value in params.items():
         if key == "ee_anchors":
             value = f"cube corners, ±{preset.robot.ee_size / 2:g}"
-        print(f"  {key:<14} {_fmt(value):<34} [{PARAM_UNITS[key]}]")
+        print(f"  {key:<{width}} {_fmt(value):<34} [{PARAM_UNITS[key]}]")
     print(f"\nscenario (seed {args.seed}): arena {_fmt(scn.arena.tolist())} m, "
           f"{len(scn.obstacles)} obstacles, target obstacle {scn.target_obstacle}")
     for q, ob in enumerate(scn.obstacles):

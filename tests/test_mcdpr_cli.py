@@ -24,6 +24,9 @@ def test_info_prints_robot_scenario_and_gamma():
     assert r.returncode == 0, r.stderr
     for text in ("t_max", "obstacle 9", "γ = γ_k + γ_s", "eq. 7"):
         assert text in r.stdout
+    params = r.stdout.split("parameters")[1].split("\n\n")[0].splitlines()[1:]
+    starts = {len(line) - len(line.split(maxsplit=1)[1]) for line in params}
+    assert len(params) > 30 and len(starts) == 1, starts  # the values in one column
 
 
 def test_scenario_writes_a_valid_file(tmp_path):
