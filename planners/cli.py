@@ -217,14 +217,16 @@ def cmd_plot(args: argparse.Namespace) -> int:
     from mcdpr_gym.plan import read_plan
 
     try:
-        from planners.plot import check_waypoint, plot_plan
+        from planners.plot import FIGURES, check_waypoint, plot_plan
     except ModuleNotFoundError as exc:
         if exc.name and exc.name.split(".")[0] in ("matplotlib", "mpl_toolkits"):
             raise UserError("plot: matplotlib is not installed (a dependency of mcdpr-gym); "
                             "pip install matplotlib") from None
         raise
     with user_input():
-        check_writable_dir(args.out, "--out")
+        out = check_writable_dir(args.out, "--out")
+        for name in FIGURES:  # a folder in a figure's place: refused before any drawing
+            check_output_file(out / name, "--out")
         plan = read_plan(args.plan, verify=not args.no_verify)
         try:
             check_waypoint(plan, args.waypoint)
@@ -316,7 +318,9 @@ def _check_batch_args(args: argparse.Namespace) -> list[str]:
     names = parse_planner_list(args.planners, known_planners())
     for name in names:
         check_planner_extra(name)
-    check_writable_dir(args.out, "--out")
+    out = check_writable_dir(args.out, "--out")
+    for name in ("runs.csv", "table.md", JOURNAL):  # written at the end: checked before any run
+        check_output_file(out / name, "--out")
     if args.arena_db:
         check_output_file(args.arena_db, "--arena-db")
     return names

@@ -235,6 +235,16 @@ def test_batch_output_locations_are_checked_before_running(tmp_path):
                                 "--out", str(tmp_path / "b"), "--arena-db", str(tmp_path)))
     assert "--arena-db" in line and "is a folder" in line
     assert not (tmp_path / "b" / "runs.csv").exists()
+    (tmp_path / "c" / "table.md").mkdir(parents=True)  # was a traceback after every run
+    line = one_line_error(mcdpr("batch", "--runs", "1", "--planners", "adaptive-rrt",
+                                "--out", str(tmp_path / "c")))
+    assert "table.md: is a folder" in line and not (tmp_path / "c" / "runs.jsonl").exists()
+
+
+def test_plot_refuses_a_folder_in_a_figure_s_place_before_drawing(tmp_path):
+    (tmp_path / "figs" / "top_view.png").mkdir(parents=True)  # was a traceback
+    line = one_line_error(mcdpr("plot", "missing.json", "--out", str(tmp_path / "figs")))
+    assert "top_view.png: is a folder" in line
 
 
 def test_a_raising_run_is_recorded_as_failed():
