@@ -502,9 +502,9 @@ def plot_plan(plan: Plan, out_dir: str | os.PathLike[str], waypoint: int | None 
         written.append(_save(wheel_speeds_figure(plan, states, preset), out / FIGURES[5], dpi))
     if wp_index is not None:
         written.append(_save(gamma_figure(plan), out / FIGURES[6], dpi))
-    for name in FIGURES:  # figures of an earlier plan that this one does not have
-        stale = out / name
-        if stale not in written and stale.is_file():
+    for name in FIGURES:  # figures of an earlier plan that this one does not have (a symbolic
+        stale = out / name  # link is the user's, not an earlier figure: it stays)
+        if stale not in written and stale.is_file() and not stale.is_symlink():
             stale.unlink()
     return written
 

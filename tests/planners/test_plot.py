@@ -142,6 +142,18 @@ def test_a_new_plan_replaces_every_figure_of_an_earlier_one(written, plan, tmp_p
     assert sorted(p.name for p in tmp_path.iterdir()) == ["top_view.png"]
 
 
+def test_a_symbolic_link_in_a_stale_figure_s_place_stays(plan, tmp_path):
+    """Clearing the figures this plan does not draw removed a symbolic link of that name too."""
+    mine = tmp_path / "mine.png"
+    mine.write_bytes(b"x")
+    (tmp_path / "figs").mkdir()
+    (tmp_path / "figs" / "velocity.png").symlink_to(mine)
+    empty = Plan(planner="synthetic", scenario=plan.scenario, params=plan.params,
+                 success=False, message="no path found", seed=0)
+    plot_plan(empty, tmp_path / "figs", dpi=50)
+    assert (tmp_path / "figs" / "velocity.png").is_symlink() and mine.read_bytes() == b"x"
+
+
 def test_a_figure_is_written_atomically(plan, tmp_path, monkeypatch):
     from matplotlib.figure import Figure
 
