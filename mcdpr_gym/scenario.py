@@ -386,6 +386,17 @@ def save_scenario(path: str | os.PathLike[str], scn: Scenario) -> None:
     write_json_atomic(path, scn.to_dict())
 
 
+def _scenario_of_plan(doc: dict[str, Any]) -> dict[str, Any]:
+    """The scenario document of a plan document: its ``scenario`` block with the ``params`` the
+    scenario keeps; ``ValueError`` naming the block that is missing or not an object."""
+    block, params = doc.get("scenario"), doc.get("params") or {}
+    if not isinstance(block, dict):
+        raise ValueError("plan file: scenario: expected an object (the planned scenario)")
+    if not isinstance(params, dict):
+        raise ValueError("plan file: params: expected an object of parameter overrides")
+    return {**block, "params": {k: v for k, v in params.items() if k in PARAM_FIELDS}}
+
+
 def load_scenario(path: str | os.PathLike[str], validate: bool = True) -> Scenario:
     """Read a ``mcdpr-scenario/1`` file (or a plan file, whose ``scenario`` block is used).
 
@@ -394,8 +405,7 @@ def load_scenario(path: str | os.PathLike[str], validate: bool = True) -> Scenar
     doc = read_json(path)
     try:
         if isinstance(doc, dict) and str(doc.get("schema", "")).startswith("mcdpr-plan/"):
-            params = {k: v for k, v in (doc.get("params") or {}).items() if k in PARAM_FIELDS}
-            doc = {**doc["scenario"], "params": params}
+            doc = _scenario_of_plan(doc)
         scn = Scenario.from_dict(doc)
         if validate:
             validate_scenario(scn)

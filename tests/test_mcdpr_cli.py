@@ -128,7 +128,11 @@ def test_bad_scenario_files_exit_2_naming_the_file(tmp_path, capsys):
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and name in err[0] and needle in err[0], (name, err)
     raw = {"deep.json": b"[" * 100_000, "latin1.json": b'{"arena": "\xe9"}',
-           "nan.json": b'{"arena": NaN}'}
+           "nan.json": b'{"arena": NaN}',
+           # a plan file (accepted for its scenario) without one: were tracebacks
+           "plan_noscn.json": b'{"schema": "mcdpr-plan/1"}',
+           "plan_scnlist.json": b'{"schema": "mcdpr-plan/1", "scenario": [1]}',
+           "plan_params.json": b'{"schema": "mcdpr-plan/1", "scenario": {}, "params": [1]}'}
     for name, data in raw.items():
         (tmp_path / name).write_bytes(data)
         assert main(["scenario", "--check", str(tmp_path / name)]) == 2, name
