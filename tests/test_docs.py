@@ -112,3 +112,18 @@ def test_every_extra_named_in_messages_and_docs_exists():
              for group in re.findall(r"mcdpr-gym\[([a-z,]+)\]", f.read_text(encoding="utf-8"))
              for x in group.split(",")}
     assert {(f, x) for f, x in named if x not in extras} == set()
+
+
+def test_the_readme_work_budget_example_finds_a_plan():
+    """README's ``mcdpr plan --seed S --max-iterations N`` gives the same plan on any machine,
+    so it must be one that is found (5000 iterations no longer were for seed 7)."""
+    from mcdpr_gym.scenario import scenario_from_seed
+    from planners.collaborative import plan_scenario
+
+    readme = (DOC.parents[1] / "README.md").read_text(encoding="utf-8")
+    m = re.search(r"mcdpr plan --seed (\d+) --max-iterations (\d+) --time-limit (\d+)", readme)
+    assert m, "the README's work-budget example"
+    seed, budget, limit = map(int, m.groups())
+    plan = plan_scenario(scenario_from_seed(seed), seed=seed, time_limit=limit,
+                         max_iterations=budget)
+    assert plan.success, plan.message
