@@ -127,3 +127,18 @@ def test_the_readme_work_budget_example_finds_a_plan():
     plan = plan_scenario(scenario_from_seed(seed), seed=seed, time_limit=limit,
                          max_iterations=budget)
     assert plan.success, plan.message
+
+
+def test_the_readme_robust_margins_example_finds_a_plan():
+    """README's ``mcdpr plan --seed S --tip-margin T --clearance C``: with 25 N·m no base path
+    of seed 7 exists (the RRT's 200000 iterations, on every machine)."""
+    from mcdpr_gym.scenario import scenario_from_seed
+    from planners.collaborative import PlanOptions, plan_scenario
+
+    readme = (DOC.parents[1] / "README.md").read_text(encoding="utf-8")
+    m = re.search(r"mcdpr plan --seed (\d+) --tip-margin ([\d.]+) --clearance ([\d.]+)", readme)
+    assert m, "the README's robust-margins example"
+    seed, tip, clearance = int(m.group(1)), float(m.group(2)), float(m.group(3))
+    plan = plan_scenario(scenario_from_seed(seed), seed=seed, time_limit=60.0,
+                         options=PlanOptions(tip_margin=tip, clearance=clearance))
+    assert plan.success, plan.message
