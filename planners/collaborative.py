@@ -385,6 +385,11 @@ def plan_scenario(scenario: Scenario, planner: str = "adaptive-rrt", seed: int =
     timing["planning_time_s"] = time.perf_counter() - deadline.start
     message = (last.message if last is not None else
                f"the time limit of {time_limit:g} s ran out before the first attempt")
+    if (last is not None and not last.success and max_iterations is not None
+            and stats["iterations"] >= max_iterations and stats["attempts"] > 1):
+        # the last attempt's "within N iterations" counts only what the earlier ones left
+        message = (f"no plan within {max_iterations} iterations, the work budget, over "
+                   f"{stats['attempts']} attempts (the last: {last.message})")
     blocks = {} if shown is None else {"waypoints": shown.waypoints,
                                        "trajectory": shown.trajectory}
     return Plan(planner=planner, scenario=scenario, params=preset.to_params(), seed=seed,
