@@ -18,6 +18,7 @@ from tqdm import tqdm
 from mcdpr_gym.envs.mcdpr_v0 import MCDPREnv
 from mcdpr_gym.io import atomic_target
 from mcdpr_gym.plan import Plan
+from mcdpr_gym.scenario import Scenario
 from mcdpr_gym.sim.mcdpr import FB_LIMIT
 from planners.expert import PlanTracker
 
@@ -56,6 +57,17 @@ class ReplayResult:
                 "ee_mean": float(self.ee_errors.mean()) if self.ee_errors.size else 0.0}
 
 
+def replay_scenario(plan: Plan) -> Scenario:
+    """The scenario the env replays ``plan`` on: the plan's, with a free end-effector goal
+    (``ee_goal`` null) set to where the plan puts the end-effector last, since the env would
+    otherwise take the goal formation's centre at the start height, which the plan never
+    meant to reach (the replay then ended in its time limit)."""
+    scn = plan.scenario
+    if scn.ee_goal is not None or not len(plan.trajectory["t"]):
+        return scn
+    return Scenario.from_dict({**scn.to_dict(), "ee_goal": plan.trajectory["ee"][-1].tolist()})
+
+
 def replay_plan(plan: Plan, backend: str = "bullet", video: str | Path | None = None,
                 every: int = 3, width: int = 320, height: int = 240,
                 progress: bool = True) -> ReplayResult:
@@ -71,7 +83,7 @@ def replay_plan(plan: Plan, backend: str = "bullet", video: str | Path | None = 
     env = MCDPREnv(backend=backend, render_mode="rgb_array" if video else None,
                    width=width, height=height)
     try:
-        env.reset(seed=0, options={"scenario": plan.scenario})
+        env.reset(seed=0, options={"scenario": replay_scenario(plan)})
         tracker = PlanTracker(plan, env.active_preset, env.config)
         steps = int(np.ceil((tracker.duration + SETTLE_S) / env.config.control_dt))
         base, ee, frames, end = [], [], [], "time limit"

@@ -8,7 +8,7 @@ import pytest
 
 from mcdpr_gym.cli import main
 from mcdpr_gym.plan import read_plan
-from mcdpr_gym.scenario import scenario_from_seed
+from mcdpr_gym.scenario import Scenario, scenario_from_seed
 from planners.collaborative import plan_scenario
 from planners.replay import replay_plan
 
@@ -69,6 +69,17 @@ def test_a_successful_plan_without_a_trajectory_is_bad_input(plan_file, tmp_path
     assert main(["replay", str(bad), "--backend", "kinematic", "--quiet", *flags]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "empty.json: trajectory: 0 sample(s)" in err[0], err
+
+
+def test_a_plan_with_a_free_end_effector_goal_reaches_it_in_replay():
+    """ee_goal null: the env took the goal formation's centre at the start height as the goal,
+    which the plan never meant to reach, and the replay ended in its time limit."""
+    doc = scenario_from_seed(2).to_dict()
+    doc["ee_goal"] = None
+    plan = plan_scenario(Scenario.from_dict(doc), seed=0, time_limit=20.0)
+    assert plan.success, plan.message
+    res = replay_plan(plan, backend="kinematic", progress=False)
+    assert res.termination == "success", res.summary()
 
 
 def test_a_failed_plan_is_refused(tmp_path):
