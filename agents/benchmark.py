@@ -7,7 +7,8 @@ Agents (``--agents``, comma-separated):
   PPO zip from ``mcdpr dagger``): SB3 policies, deterministic; ``her=MODEL.zip`` runs on the
   goal-conditioned twin of the env; ``scene=MODEL.zip``: a PPO zip trained on
   :class:`agents.scene.SceneObservation` (the env's observation plus every obstacle), whose
-  policy encodes the scene itself at each step (counted in its compute);
+  policy encodes the scene itself at each step (counted in its compute); ``mdn=FILE.pt``: the
+  mixture density policy of :mod:`agents.mdn` (the same scene encoding, its mode action);
 * ``random``, ``zero``: references (uniform actions; standing still).
 
 Scenarios are the paper scenarios of seeds ``first_seed …`` (default
@@ -44,6 +45,7 @@ from mcdpr_gym.scenario import MAX_DIFFICULTY, check_difficulty
 GOAL_TWIN = {"mcdpr_gym/MCDPR-v0": "mcdpr_gym/MCDPRGoal-v0",
              "mcdpr_gym/MCDPRKinematic-v0": "mcdpr_gym/MCDPRGoalKinematic-v0"}
 SB3_KINDS = ("ppo", "sac", "bc", "dagger", "her", "scene")
+FILE_KINDS = (*SB3_KINDS, "mdn")  # agents whose argument is a model file
 HELD_OUT_FIRST_SEED = 100_000  # the benchmark's first default seed: never trained on
 COLUMNS = ("agent", "seed", "termination", "success", "collision", "tipping", "steps",
            "sim_time_s", "path_length_m", "gamma_avg", "compute_s", "error")
@@ -69,13 +71,13 @@ def parse_agents(text: str) -> list[AgentSpec]:
             out.append(AgentSpec(item, "planner", arg or "adaptive-rrt"))
         elif kind in ("random", "zero") and not arg:
             out.append(AgentSpec(kind, kind))
-        elif kind in SB3_KINDS and arg:
+        elif kind in FILE_KINDS and arg:
             if not Path(arg).is_file():
                 raise ValueError(f"--agents {item!r}: no model file {arg}")
             out.append(AgentSpec(kind, kind, arg, file_digest(arg)))
         else:
             raise ValueError(f"--agents {item!r}: expected planner[=NAME], random, zero, or "
-                             f"{'|'.join(SB3_KINDS)}=MODEL.zip")
+                             f"{'|'.join(FILE_KINDS)}=MODEL.zip")
     if len({a.name for a in out}) != len(out):
         raise ValueError(f"--agents {text!r}: an agent appears more than once")
     return out
@@ -86,6 +88,12 @@ def _sb3_policy(spec: AgentSpec, env: Any) -> Callable[[Any], np.ndarray]:
 
     if spec.kind == "scene":
         return _scene_policy(spec, env)
+    if spec.kind == "mdn":
+        from agents.mdn import load_mdn, mdn_policy
+
+        if spec.arg is None:
+            raise ValueError(f"--agents {spec.name}: expected a model file (name=PATH)")
+        return mdn_policy(load_mdn(spec.arg), env)
     if spec.arg is None:
         raise ValueError(f"--agents {spec.name}: expected a model file (name=PATH)")
     for cls in (PPO, SAC):  # a bc or dagger zip is a PPO or a SAC model
@@ -100,27 +108,34 @@ def _sb3_policy(spec: AgentSpec, env: Any) -> Callable[[Any], np.ndarray]:
 
 
 def _scene_policy(spec: AgentSpec, env: Any) -> Callable[[Any], np.ndarray]:
-    """The deterministic action of a PPO zip on :class:`agents.scene.SceneObservation`: the
-    scene block of the env's observation and current scenario, then the model's action."""
+    """The deterministic action of a PPO zip on :class:`agents.scene.SceneObservation` (with
+    the route block when the model's input is that long): the blocks of the env's observation
+    and current scenario, then the model's action."""
     from stable_baselines3 import PPO
 
-    from agents.scene import SceneObservation, scene_block
+    from agents.scene import SceneObservation, route_block, scenario_guide, scene_block
 
     if spec.arg is None:
         raise ValueError(f"--agents {spec.name}: expected a model file (name=PATH)")
-    wrapped = SceneObservation(env)
     try:
+        n = int(np.prod(PPO.load(spec.arg, device="cpu").observation_space.shape or (0,)))
+        wrapped = SceneObservation(env, route=n != int(np.prod(
+            SceneObservation(env).observation_space.shape or (0,))))
         model = PPO.load(spec.arg, env=wrapped, device="cpu")
     except (ValueError, KeyError, TypeError, AttributeError) as exc:
         raise ValueError(f"--agents {spec.name}={spec.arg}: not a PPO model of the scene "
                          f"observation ({exc})") from None
+    cache: dict[str, Any] = {}
 
     def policy(obs: Any) -> np.ndarray:
         scn = env.unwrapped.scenario
-        x = np.concatenate([np.asarray(obs, np.float32),
-                            scene_block(obs, scn.obstacles, scn.target_obstacle,
-                                        wrapped.slots)])
-        return model.predict(x, deterministic=True)[0]
+        parts = [np.asarray(obs, np.float32),
+                 scene_block(obs, scn.obstacles, scn.target_obstacle, wrapped.slots)]
+        if wrapped.route:
+            if cache.get("scenario") is not scn:
+                cache.update(scenario=scn, guide=scenario_guide(scn))
+            parts.append(route_block(obs, cache["guide"]))
+        return model.predict(np.concatenate(parts), deterministic=True)[0]
     return policy
 
 

@@ -139,3 +139,68 @@ def test_dagger_with_scene_obs_runs_in_the_benchmark_as_a_scene_agent(tmp_path):
     (wrong,) = parse_agents(f"dagger={path}")
     with pytest.raises(ValueError):
         run_task(EpisodeTask(wrong, 100000, KINEMATIC, max_steps=5, difficulty=0))
+
+
+def test_the_route_guide_goes_straight_when_it_can_and_round_an_obstacle_when_it_cannot():
+    from agents.scene import GROW, RouteGuide, segments_clear
+
+    goals = np.array([[8.0, 2.0], [8.0, 6.0], [8.0, 6.0], [8.0, 6.0]])
+    obstacles = np.array([[5.0, 2.0, 0.25, 0.4]])  # on base 0's straight line only
+    guide = RouteGuide(obstacles, goals, np.array([0.0, 0.0, 10.0, 8.0]))
+    P = np.array([[2.0, 2.0], [2.0, 6.0], [2.0, 6.0], [2.0, 6.0]])
+    W, length = guide.waypoints(P)
+    np.testing.assert_allclose(W[1], goals[1])  # a free line: the goal itself
+    assert length[1] == pytest.approx(6.0)
+    assert abs(W[0, 1] - 2.0) > 0.25 + GROW  # a corner beside the grown obstacle
+    assert length[0] > 6.0 + 1e-3  # the way round is longer than the line
+    clear = obstacles[:, 2] + GROW
+    assert segments_clear(P[:1], W[:1], obstacles[:, :2], clear)[0, 0]
+    # a base inside the grown disk is not stuck: that obstacle is ignored for it
+    _, length2 = guide.waypoints(np.array([[5.0, 2.4], *P[1:]]))
+    assert np.isfinite(length2).all()
+
+
+def test_the_mdn_keeps_a_mode_where_the_mean_squared_error_averages_two():
+    import torch
+
+    from agents.mdn import train_mdn
+
+    torch.set_num_threads(1)
+    rng = np.random.default_rng(0)
+    x = rng.uniform(-1, 1, (4000, 3)).astype(np.float32)
+    side = rng.choice([-1.0, 1.0], size=(4000, 1))  # the same input: left or right
+    y = (0.8 * side + 0.05 * rng.standard_normal((4000, 11))).astype(np.float32)
+    res = train_mdn(x, y, hidden=(32, 32), components=3, epochs=30, seed=0)
+    with torch.no_grad():
+        a = res.model.mode_action(torch.as_tensor(x[:200])).numpy()
+    assert np.abs(a).mean() > 0.6  # a mode (≈ ±0.8), not the mean of the two (≈ 0)
+    assert (np.abs(a.mean(axis=1)) > 0.6).mean() > 0.95  # all 11 dims from one mode
+    assert res.losses[-1] < res.losses[0]
+
+
+def test_an_mdn_file_round_trips_and_runs_in_the_benchmark(tmp_path):
+    import torch
+
+    from agents.benchmark import EpisodeTask, parse_agents, run_task
+    from agents.mdn import load_mdn, save_mdn, train_mdn
+
+    torch.set_num_threads(1)
+    rng = np.random.default_rng(1)
+    d = 75 + block_dim() + 16  # with the route block
+    res = train_mdn(rng.standard_normal((64, d)).astype(np.float32),
+                    rng.uniform(-1, 1, (64, 11)).astype(np.float32), hidden=(8,),
+                    components=2, epochs=1, route=True)
+    path = save_mdn(res, tmp_path / "m.pt")
+    again = load_mdn(path)
+    x = torch.as_tensor(rng.standard_normal((5, d)).astype(np.float32))
+    with torch.no_grad():
+        np.testing.assert_array_equal(again.model.mode_action(x).numpy(),
+                                      res.model.mode_action(x).numpy())
+    assert again.route
+    (agent,) = parse_agents(f"mdn={path}")
+    row = run_task(EpisodeTask(agent, 100000, KINEMATIC, max_steps=5, difficulty=2))
+    assert row["error"] == "" and row["steps"] >= 1
+    bad = tmp_path / "bad.pt"
+    torch.save({"x": 1}, bad)
+    with pytest.raises(ValueError, match="not an MDN"):
+        load_mdn(bad)
