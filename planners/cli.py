@@ -477,7 +477,12 @@ def cmd_replay(args: argparse.Namespace) -> int:
     """Replay a plan in the env, print the tracking errors (exit 1 if the goal is not reached).
     The plan is checked against the constraints first (``--no-verify``: not)."""
     from mcdpr_gym.plan import read_plan
-    from planners.replay import VIDEO_SUFFIXES, check_frame_size, replay_plan
+    from planners.replay import (
+        VIDEO_SUFFIXES,
+        check_frame_size,
+        check_video_writer,
+        replay_plan,
+    )
 
     with user_input():
         plan = read_plan(args.plan, verify=not args.no_verify)
@@ -492,6 +497,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
             if Path(args.video).suffix.lower() not in VIDEO_SUFFIXES:
                 raise UserError(f"--video {args.video}: expected a "
                                 f"{' or '.join(VIDEO_SUFFIXES)} file")
+            check_video_writer(args.video)
         if args.every < 1:
             raise UserError(f"--every = {args.every}: expected an integer ≥ 1")
         check_frame_size(args.width, args.height, prefix="--")

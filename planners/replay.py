@@ -27,6 +27,21 @@ FRAME_LIMITS = {"width": (16, 1920), "height": (16, 1080)}  # video frame size [
 # kept in memory until the video is written (~6 MB each at the largest)
 
 
+def check_video_writer(video: str | Path) -> None:
+    """``ValueError`` naming ``--video`` when the package that writes its format is missing:
+    imageio (``.gif``), and imageio-ffmpeg besides for ``.mp4``; checked before the replay,
+    which takes minutes, rather than when its frames are written."""
+    import importlib.util
+
+    need = [("imageio", "pip install 'mcdpr-gym[video]'")]
+    if Path(video).suffix.lower() != ".gif":
+        need.append(("imageio_ffmpeg", "pip install imageio-ffmpeg"))
+    for module, fix in need:
+        if importlib.util.find_spec(module) is None:
+            raise ValueError(f"--video {video}: {module.replace('_', '-')} is not installed; "
+                             f"{fix}")
+
+
 def check_frame_size(width: int, height: int, prefix: str = "") -> None:
     """``ValueError`` naming ``prefix + "width"`` or ``"height"`` unless each is an integer
     within :data:`FRAME_LIMITS` [px]."""
@@ -80,6 +95,8 @@ def replay_plan(plan: Plan, backend: str = "bullet", video: str | Path | None = 
     if not (isinstance(every, int) and every >= 1):
         raise ValueError(f"every = {every!r}: expected an integer >= 1")
     check_frame_size(width, height)
+    if video is not None:
+        check_video_writer(video)
     env = MCDPREnv(backend=backend, render_mode="rgb_array" if video else None,
                    width=width, height=height)
     try:

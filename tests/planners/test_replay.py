@@ -82,6 +82,20 @@ def test_a_plan_with_a_free_end_effector_goal_reaches_it_in_replay():
     assert res.termination == "success", res.summary()
 
 
+def test_an_mp4_without_its_writer_is_refused_before_the_replay(plan_file, tmp_path, capsys):
+    """Without imageio-ffmpeg the whole replay ran, then its frames met an ImportError."""
+    import importlib.util
+
+    if importlib.util.find_spec("imageio_ffmpeg") is not None:
+        pytest.skip("imageio-ffmpeg is installed: .mp4 can be written")
+    video = tmp_path / "v.mp4"
+    assert main(["replay", str(plan_file), "--backend", "kinematic", "--quiet", "--video",
+                 str(video)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "imageio-ffmpeg is not installed" in err[0], err
+    assert not list(tmp_path.iterdir())
+
+
 def test_a_failed_plan_is_refused(tmp_path):
     plan = plan_scenario(scenario_from_seed(0), seed=0, time_limit=1e-3)
     assert not plan.success
