@@ -469,7 +469,8 @@ def check_waypoint(plan: Plan, waypoint: int | None) -> int | None:
         return n // 2
     if isinstance(waypoint, bool) or not isinstance(waypoint, (int, np.integer)) \
             or not -n <= waypoint < n:
-        raise ValueError(f"waypoint = {waypoint!r}: expected an integer index in [0, {n - 1}]")
+        raise ValueError(f"waypoint = {waypoint!r}: expected an integer index in [0, {n - 1}], "
+                         f"or in [{-n}, -1] from the end")
     return int(waypoint) % n
 
 

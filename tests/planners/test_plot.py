@@ -14,6 +14,7 @@ from mcdpr_gym.plan import Plan
 from mcdpr_gym.scenario import headings_towards, scenario_from_seed
 from planners.plot import (
     FIGURES,
+    check_waypoint,
     plan_preset,
     plan_states,
     plan_wheel_speeds,
@@ -99,6 +100,10 @@ def test_waypoints_only_plan(plan, tmp_path):
 def test_bad_waypoint_index(plan, tmp_path):
     with pytest.raises(ValueError, match="waypoint"):
         plot_plan(plan, tmp_path, waypoint=Q)
+    # the message gives the whole range: -1 (the last waypoint) is accepted
+    with pytest.raises(ValueError, match=rf"in \[0, {Q - 1}\], or in \[{-Q}, -1\] from the end"):
+        check_waypoint(plan, -Q - 1)
+    assert check_waypoint(plan, -1) == Q - 1
 
 
 def test_plot_plan_file(plan, tmp_path):
