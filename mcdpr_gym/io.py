@@ -60,7 +60,10 @@ def check_output_file(path: str | os.PathLike[str], flag: str) -> Path:
         if not os.access(real, os.W_OK):
             raise ValueError(f"{flag} {path}: cannot write there (permission denied)")
         return out
-    check_writable_dir(real.parent, flag)
+    try:
+        check_writable_dir(real.parent, "its folder")
+    except ValueError as exc:  # the user's path first, then the folder that fails
+        raise ValueError(f"{flag} {path}: {exc}") from None
     return out
 
 

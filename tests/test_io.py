@@ -75,6 +75,8 @@ def test_output_checks_name_the_flag_and_the_problem(tmp_path):
         check_output_file(tmp_path / "d", "--out")
     with pytest.raises(ValueError, match=r"--out .*: exists and is not a folder"):
         check_output_file(tmp_path / "f" / "plan.json", "--out")
+    with pytest.raises(ValueError, match=r"^--out .*f/plan\.json: its folder .*f: exists and is"):
+        check_output_file(tmp_path / "f" / "plan.json", "--out")  # the path as given, first
     with pytest.raises(ValueError, match=r"--out .*: exists and is not a folder"):
         check_writable_dir(tmp_path / "f", "--out")
     assert check_output_file(tmp_path / "new" / "plan.json", "--out")  # the parent is made
