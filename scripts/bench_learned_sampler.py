@@ -27,7 +27,6 @@ Writes, in ``--work`` (journaled: the same command run again plans nothing again
 
 from __future__ import annotations
 
-import argparse
 import csv
 import io
 import statistics
@@ -36,6 +35,7 @@ from pathlib import Path
 from typing import NoReturn
 
 from agents.sampler_data import MAX_ITERATIONS, TIME_LIMIT, EvalTask, run_eval_task
+from mcdpr_gym.cli import float_in, int_at_least, script_parser
 from mcdpr_gym.config import PRESETS
 from mcdpr_gym.execution import run_journaled
 from mcdpr_gym.io import file_digest, write_json_atomic, write_text_atomic
@@ -47,7 +47,7 @@ FIELDS = ("seed", "preset", "sampler", "lam", "success", "iterations", "checks",
 
 def _usage_error(message: str) -> NoReturn:
     """One line on stderr and exit 2: a user error, not a traceback."""
-    print(message, file=sys.stderr)
+    print(f"bench_learned_sampler.py: error: {message}", file=sys.stderr)
     raise SystemExit(2)
 
 
@@ -93,7 +93,7 @@ def table(name: str, entries: list[dict]) -> str:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = script_parser(__doc__.splitlines()[0])
     ap.add_argument("--model", type=Path, required=True,
                     help="a saved learned-sampler model, e.g. checkpoints/sampler_flow.pt")
     ap.add_argument("--preset", default="paper", choices=sorted(PRESETS),
@@ -106,22 +106,18 @@ def main() -> None:
     ap.add_argument("--oracle-lambdas", default="0.25,0.5,0.75",
                     help="mixing weights of the oracle reference, a solved path of the same "
                          "scenario as the pool ('' for none)")
-    ap.add_argument("--pool", type=int, default=512, help="proposals drawn per search")
-    ap.add_argument("--max-iterations", type=int, default=MAX_ITERATIONS,
+    ap.add_argument("--pool", type=int_at_least(1), default=512, help="proposals drawn per search")
+    ap.add_argument("--max-iterations", type=int_at_least(1), default=MAX_ITERATIONS,
                     help="work budget per search [RRT iterations]")
-    ap.add_argument("--time-limit", type=float, default=TIME_LIMIT,
+    ap.add_argument("--time-limit", type=float_in(0.0, lo_open=True), default=TIME_LIMIT,
                     help="wall-clock guard per search [s]")
     ap.add_argument("--work", type=Path, required=True, help="journal and outputs")
     ap.add_argument("--backend", choices=("local", "ray"), default="local")
-    ap.add_argument("--jobs", type=int, default=None, help="workers (default: all CPUs)")
+    ap.add_argument("--jobs", type=int_at_least(1), default=None,
+                    help="workers (default: all CPUs)")
     args = ap.parse_args()
     if not args.model.is_file():
         _usage_error(f"--model {args.model}: no such file")
-    for flag, value in (("--pool", args.pool), ("--max-iterations", args.max_iterations)):
-        if value < 1:
-            _usage_error(f"{flag} {value}: expected a positive integer")
-    if not args.time_limit > 0:
-        _usage_error(f"--time-limit {args.time_limit}: expected a positive number of seconds")
     lams = _lams(args.lambdas, "--lambdas")
     hlams = _lams(args.heuristic_lambdas, "--heuristic-lambdas") \
         if args.heuristic_lambdas.strip() else []

@@ -12,7 +12,6 @@ Seeds from 100 000 are held out (the training scenes are 0–10 999).
 
 from __future__ import annotations
 
-import argparse
 import statistics
 from pathlib import Path
 
@@ -20,6 +19,8 @@ import numpy as np
 
 from agents.learned_sampler import POOL, coverage, learned_pool, load_model
 from agents.sampler_data import base_search, search_checker
+from mcdpr_gym.cli import int_at_least, script_parser
+from mcdpr_gym.config import PRESETS
 from planners.cli import parse_seeds
 from planners.visibility import visibility_pool
 
@@ -30,14 +31,16 @@ def median_coverage(path: np.ndarray, pool: np.ndarray) -> float:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = script_parser(__doc__.splitlines()[0])
     ap.add_argument("--model", type=Path, default=Path("checkpoints/sampler_flow.pt"),
                     help="a saved learned-sampler model")
     ap.add_argument("--seeds", default="100000-100003", help="scenario seeds")
-    ap.add_argument("--preset", default="paper", help="scene family")
-    ap.add_argument("--pool", type=int, default=POOL, help="proposals per scenario")
+    ap.add_argument("--preset", default="paper", choices=sorted(PRESETS), help="scene family")
+    ap.add_argument("--pool", type=int_at_least(1), default=POOL, help="proposals per scenario")
     ap.add_argument("--out", type=Path, default=None, help="a PNG of the first four scenarios")
     args = ap.parse_args()
+    if not args.model.is_file():
+        ap.error(f"--model {args.model}: no such file")
     try:
         model = load_model(args.model)
         seeds = parse_seeds(args.seeds)

@@ -25,7 +25,6 @@ candidates goes to ``--report`` (JSON).
 
 from __future__ import annotations
 
-import argparse
 import time
 from pathlib import Path
 
@@ -40,6 +39,7 @@ from agents.learned_sampler import (
     split,
     train_model,
 )
+from mcdpr_gym.cli import float_in, int_at_least, script_parser
 from mcdpr_gym.io import write_json_atomic
 
 
@@ -81,21 +81,23 @@ def searches(model, data, scenes: np.ndarray, lam: float) -> dict[str, float]:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = script_parser(__doc__.splitlines()[0])
     ap.add_argument("--dataset", type=Path, required=True, help="dataset.npz of sampler_data")
     ap.add_argument("--models", default="flow,cvae", help=f"candidates, of {', '.join(MODELS)}")
-    ap.add_argument("--epochs", type=int, default=30)
-    ap.add_argument("--batch-size", type=int, default=512)
-    ap.add_argument("--lr", type=float, default=1e-3)
-    ap.add_argument("--val-share", type=float, default=0.05, help="scenes held back")
-    ap.add_argument("--val-scenes", type=int, default=200, help="of those, measured")
-    ap.add_argument("--val-draws", type=int, default=512, help="draws per validation scene")
-    ap.add_argument("--per-scene", type=int, default=16,
+    ap.add_argument("--epochs", type=int_at_least(1), default=30)
+    ap.add_argument("--batch-size", type=int_at_least(1), default=512)
+    ap.add_argument("--lr", type=float_in(0.0, lo_open=True), default=1e-3)
+    ap.add_argument("--val-share", type=float_in(0.0, 1.0, lo_open=True), default=0.05,
+                    help="scenes held back")
+    ap.add_argument("--val-scenes", type=int_at_least(1), default=200, help="of those, measured")
+    ap.add_argument("--val-draws", type=int_at_least(1), default=512,
+                    help="draws per validation scene")
+    ap.add_argument("--per-scene", type=int_at_least(1), default=16,
                     help="configurations drawn per scene per epoch")
-    ap.add_argument("--val-searches", type=int, default=60,
+    ap.add_argument("--val-searches", type=int_at_least(1), default=60,
                     help="validation scenes searched with each model")
-    ap.add_argument("--val-lambda", type=float, default=0.5)
-    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--val-lambda", type=float_in(0.0, 1.0), default=0.5)
+    ap.add_argument("--seed", type=int_at_least(0), default=0)
     ap.add_argument("--out", type=Path, required=True, help="the chosen model (.pt)")
     ap.add_argument("--report", type=Path, required=True, help="the candidates' table (JSON)")
     args = ap.parse_args()
@@ -108,7 +110,11 @@ def main() -> None:
     import torch
 
     torch.set_num_threads(1)  # small networks: threads cost more than they give here
-    data = load_dataset(args.dataset)
+    try:
+        data = load_dataset(args.dataset)
+    except (OSError, KeyError, ValueError) as exc:
+        ap.error(f"--dataset {args.dataset}: not a dataset.npz of agents/sampler_data.py "
+                 f"({type(exc).__name__}: {exc})")
     train, val = split(data, args.val_share, args.seed)
     print(f"dataset: {len(data.seeds)} scenes, {len(data.x)} configurations; "
           f"{len(train)} training scenes, {len(val)} validation scenes")

@@ -52,6 +52,18 @@ def _script(name: str, *args: str) -> subprocess.CompletedProcess[str]:
     ("physics_rate.py", ("--seeds", "0", "--work", "WORK", "--rates", "0"), "--rates"),
     ("physics_rate.py", ("--seeds", "0", "--work", "FILE"), "--work"),
     ("reward_examples.py", ("--scenario-seed", "-1"), "--scenario-seed"),
+    ("check_learned_sampler.py", ("--pool", "0"), "--pool"),
+    ("check_learned_sampler.py", ("--model", "MISSING"), "--model"),
+    ("train_learned_sampler.py", ("--dataset", "MISSING", "--out", "WORK", "--report", "WORK"),
+     "--dataset"),
+    ("train_learned_sampler.py", ("--dataset", "FILE", "--out", "WORK", "--report", "WORK"),
+     "--dataset"),
+    ("train_learned_sampler.py", ("--dataset", "FILE", "--out", "WORK", "--report", "WORK",
+                                  "--val-share", "1.5"), "--val-share"),
+    ("bench_learned_sampler.py", ("--model", "MISSING", "--work", "WORK"), "--model"),
+    ("bench_learned_sampler.py", ("--model", "FILE", "--work", "WORK", "--pool", "0"), "--pool"),
+    ("bench_learned_sampler.py", ("--model", "FILE", "--work", "WORK", "--time-limit", "0"),
+     "--time-limit"),
 ])
 def test_a_bad_flag_of_a_script_is_exit_2_with_one_line(tmp_path, name, args, flag):
     blocker = tmp_path / "file"
