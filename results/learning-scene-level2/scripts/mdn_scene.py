@@ -18,13 +18,14 @@ p.add_argument("--net", default="256,256"); p.add_argument("--components", type=
 p.add_argument("--epochs", type=int, default=20); p.add_argument("--lr", type=float, default=1e-3)
 p.add_argument("--holdout", type=int, default=30); p.add_argument("--eval", default="50000:50010")
 p.add_argument("--out", default=None)
+p.add_argument("--min-step", type=int, default=0, help="drop the rows of earlier steps (step 0: the teacher's label at the start is ~0)")
 args = p.parse_args()
 env = gym.make("mcdpr_gym/MCDPRKinematic-v0", difficulty=2, max_episode_steps=2000)
 os.makedirs("runs/scene/enc", exist_ok=True)
 X, Y, S = [], [], []
 t0 = time.time()
 for f in sorted(glob.glob(args.data)):
-    d = np.load(f); keep = np.isin(d["seed"], d["ok_seeds"])
+    d = np.load(f); keep = np.isin(d["seed"], d["ok_seeds"]) & (d["step"] >= args.min_step)
     cache = f"runs/scene/enc/{os.path.basename(f)[:-4]}_{'route' if args.route else 'scene'}.npy"
     if os.path.exists(cache):
         enc = np.load(cache)
