@@ -22,8 +22,12 @@ def load_demos(dataset_id: str, successful_only: bool = True) -> tuple[np.ndarra
     each action was taken in); episodes whose expert found no plan are left out by default."""
     import minari
 
+    try:
+        dataset = minari.load_dataset(dataset_id)
+    except FileNotFoundError as exc:
+        raise ValueError(f"dataset {dataset_id!r}: no such Minari dataset ({exc})") from None
     obs, act = [], []
-    for ep in minari.load_dataset(dataset_id).iterate_episodes():
+    for ep in dataset.iterate_episodes():
         if isinstance(ep.observations, dict):
             raise ValueError(f"dataset {dataset_id!r}: goal-conditioned (Dict) observations; "
                              "behaviour cloning takes the flat-observation envs' datasets")
@@ -111,9 +115,19 @@ def train_bc(obs: np.ndarray, actions: np.ndarray, env: Any, algo: str = "ppo",
     return BCResult(model, losses)
 
 
-def save_bc(result: BCResult, path: str | Path) -> Path:
-    """Save the model (SB3's zip); reload with ``PPO.load`` / ``SAC.load``."""
+def save_sb3(model: Any, path: str | Path) -> Path:
+    """Save an SB3 model as its zip at ``path`` (``.zip`` added when missing), atomically: a
+    crash leaves the old file or the new one, never half a file
+    (:func:`mcdpr_gym.io.atomic_target`); the path written."""
+    from mcdpr_gym.io import atomic_target
+
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    result.model.save(path)
-    return path.with_suffix(".zip") if path.suffix != ".zip" else path
+    path = path if path.suffix == ".zip" else path.with_name(path.name + ".zip")
+    with atomic_target(path) as tmp, open(tmp, "wb") as f:
+        model.save(f)
+    return path
+
+
+def save_bc(result: BCResult, path: str | Path) -> Path:
+    """Save the model (SB3's zip, :func:`save_sb3`); reload with ``PPO.load`` / ``SAC.load``."""
+    return save_sb3(result.model, path)

@@ -170,6 +170,17 @@ def _make(spec: AgentSpec, env_id: str, max_steps: int | None = None,
     return env, lambda seed: policy
 
 
+def check_agents(agents: Sequence[AgentSpec], env_id: str, max_steps: int | None = None,
+                 difficulty: int = MAX_DIFFICULTY) -> None:
+    """Load every policy agent's model once, before any episode: ``ValueError`` naming the
+    agent when its file is not a model it can run (a benchmark would otherwise record every
+    episode of it as an error and exit 0)."""
+    for spec in agents:
+        if spec.kind in FILE_KINDS:
+            env, _ = _make(spec, env_id, max_steps, difficulty)
+            env.close()
+
+
 def run_episode(env: Any, policy: Callable[[Any], np.ndarray] | None, seed: int
                 ) -> dict[str, Any]:
     """One episode on the scenario of ``seed``; the row of :data:`COLUMNS` (without agent)."""

@@ -82,6 +82,9 @@ def cmd_train(args: argparse.Namespace) -> int:
         from agents.train import TrainConfig, load_hyperparams, train
 
         load_hyperparams(args.algo, args.env)  # bad --algo / --env: exit 2 before any work
+        if args.init is not None and not any(
+                p.is_file() for p in (Path(args.init), Path(f"{args.init}.zip"))):
+            raise ValueError(f"--init {args.init}: no such model file")
         overrides = dict(_key_value(text) for text in args.hp)
         cfg = TrainConfig(algo=args.algo, env_id=args.env, steps=args.steps, seed=args.seed,
                           eval_freq=args.eval_freq, eval_episodes=args.eval_episodes,
@@ -222,6 +225,7 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
         if any(a.kind in bm.SB3_KINDS for a in agents):
             _need_learn_extra()
         out = check_writable_dir(args.out, "--out")
+        bm.check_agents(agents, args.env, args.max_episode_steps, args.difficulty)
     try:
         rows = bm.run_benchmark(agents, seeds, args.env, progress=not args.quiet,
                                 max_steps=args.max_episode_steps, difficulty=args.difficulty,

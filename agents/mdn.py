@@ -117,13 +117,16 @@ def train_mdn(obs: np.ndarray, actions: np.ndarray, hidden: Sequence[int] = (256
 
 
 def save_mdn(result: MDNResult, path: str | Path) -> Path:
-    """Save weights, input statistics, shape and ``route`` (a torch file)."""
+    """Save weights, input statistics, shape and ``route`` (a torch file), atomically
+    (:func:`mcdpr_gym.io.atomic_target`)."""
+    from mcdpr_gym.io import atomic_target
+
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     m = result.model
-    torch.save({"format": "mcdpr-mdn/1", "state": m.state_dict(), "hidden": m.hidden,
-                "components": m.components, "dim": int(m.mean.shape[0]),
-                "route": result.route}, path)
+    with atomic_target(path) as tmp:
+        torch.save({"format": "mcdpr-mdn/1", "state": m.state_dict(), "hidden": m.hidden,
+                    "components": m.components, "dim": int(m.mean.shape[0]),
+                    "route": result.route}, tmp)
     return path
 
 
@@ -132,7 +135,9 @@ def load_mdn(path: str | Path) -> MDNResult:
     try:
         doc = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:  # torch raises many kinds for a foreign file
-        raise ValueError(f"{path}: not an MDN policy file ({exc})") from None
+        first = (str(exc).strip().splitlines() or [""])[0]
+        raise ValueError(f"{path}: not an MDN policy file ({type(exc).__name__}: {first})"
+                         ) from None
     if not isinstance(doc, dict) or doc.get("format") != "mcdpr-mdn/1":
         raise ValueError(f"{path}: not an MDN policy file (format mcdpr-mdn/1)")
     d = int(doc["dim"])

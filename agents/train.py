@@ -201,6 +201,9 @@ def train(cfg: TrainConfig) -> Path:
     import yaml
     from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback, EvalCallback
 
+    from agents.bc import save_sb3
+    from mcdpr_gym.io import write_text_atomic
+
     hp = {**load_hyperparams(cfg.algo, cfg.env_id), **(cfg.overrides or {})}
     n_envs = int(hp.pop("n_envs", 1))
     if cfg.num_envs is not None:
@@ -210,7 +213,7 @@ def train(cfg: TrainConfig) -> Path:
     cls, hp = _algorithm(cfg.algo, hp)
     out = run_dir(cfg)
     out.mkdir(parents=True, exist_ok=False)
-    (out / "hyperparams.yml").write_text(yaml.safe_dump(
+    write_text_atomic(out / "hyperparams.yml", yaml.safe_dump(
         {"algo": cfg.algo, "env": cfg.env_id, "steps": cfg.steps, "seed": cfg.seed,
          "n_envs": n_envs, "vec_env": "native" if uses_native_vec_env(cfg) else "dummy",
          "difficulty": cfg.start_difficulty, "curriculum": cfg.curriculum,
@@ -240,7 +243,7 @@ def train(cfg: TrainConfig) -> Path:
                                             name_prefix=cfg.algo))
     model.learn(total_timesteps=cfg.steps, callback=callbacks,
                 progress_bar=cfg.progress_bar, tb_log_name=cfg.algo)
-    model.save(out / "model")
+    save_sb3(model, out / "model.zip")
     env.close()
     eval_env.close()
     return out
