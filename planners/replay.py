@@ -16,6 +16,7 @@ import numpy as np
 from tqdm import tqdm
 
 from mcdpr_gym.envs.mcdpr_v0 import MCDPREnv
+from mcdpr_gym.envs.render import FRAME_LIMITS, check_frame_size  # noqa: F401
 from mcdpr_gym.io import atomic_target
 from mcdpr_gym.plan import Plan
 from mcdpr_gym.scenario import Scenario
@@ -23,8 +24,6 @@ from mcdpr_gym.sim.mcdpr import FB_LIMIT
 from planners.expert import PlanTracker
 
 VIDEO_SUFFIXES = (".gif", ".mp4")
-FRAME_LIMITS = {"width": (16, 1920), "height": (16, 1080)}  # video frame size [px]; frames are
-# kept in memory until the video is written (~6 MB each at the largest)
 
 
 def check_video_writer(video: str | Path) -> None:
@@ -42,15 +41,6 @@ def check_video_writer(video: str | Path) -> None:
                              f"{fix}")
 
 
-def check_frame_size(width: int, height: int, prefix: str = "") -> None:
-    """``ValueError`` naming ``prefix + "width"`` or ``"height"`` unless each is an integer
-    within :data:`FRAME_LIMITS` [px]."""
-    for name, value in (("width", width), ("height", height)):
-        lo, hi = FRAME_LIMITS[name]
-        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) \
-                or not lo <= value <= hi:
-            raise ValueError(f"{prefix}{name} = {value!r}: expected an integer in [{lo}, {hi}] "
-                             "pixels")
 SETTLE_S = 10.0  # time allowed after the reference ends to settle into the goal tolerance [s]
 
 

@@ -13,7 +13,7 @@ from mcdpr_gym.config import Preset, RobotConfig, get_preset
 from mcdpr_gym.envs import core, fused
 from mcdpr_gym.envs.backends import BulletRobot, KinematicRobot
 from mcdpr_gym.envs.experts import Expert, make_expert
-from mcdpr_gym.envs.render import topview
+from mcdpr_gym.envs.render import check_frame_size, topview
 from mcdpr_gym.model import kernels
 from mcdpr_gym.scenario import (
     MAX_DIFFICULTY,
@@ -127,6 +127,8 @@ class MCDPREnv(gym.Env):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode = {render_mode!r}: expected None or one of "
                              f"{', '.join(self.metadata['render_modes'])}")
+        if render_mode is not None:
+            check_frame_size(width, height)
         self.backend, self.render_mode = backend, render_mode
         self.difficulty = check_difficulty(difficulty)
         self.preset = get_preset(preset) if isinstance(preset, str) else preset

@@ -11,6 +11,19 @@ GOAL = (60, 170, 80)
 BASE = (50, 115, 205)
 CABLE = (90, 90, 90)
 EE = (240, 190, 25)
+FRAME_LIMITS = {"width": (16, 1920), "height": (16, 1080)}  # frame size [px]; a replay's video
+# keeps its frames in memory until it is written (~6 MB each at the largest)
+
+
+def check_frame_size(width: int, height: int, prefix: str = "") -> None:
+    """``ValueError`` naming ``prefix + "width"`` or ``"height"`` unless each is an integer
+    within :data:`FRAME_LIMITS` [px]."""
+    for name, value in (("width", width), ("height", height)):
+        lo, hi = FRAME_LIMITS[name]
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) \
+                or not lo <= value <= hi:
+            raise ValueError(f"{prefix}{name} = {value!r}: expected an integer in [{lo}, {hi}] "
+                             "pixels")
 
 
 def _grid(arena: np.ndarray, width: int, height: int) -> tuple[np.ndarray, np.ndarray, float]:

@@ -378,3 +378,14 @@ def test_gym_make_takes_a_config_dict(env_id):
         gym.make(env_id, config=0.2)
     with pytest.raises(ValueError, match=r"EnvConfig\.weights"):
         gym.make(env_id, config={"weights": 1.0})
+
+
+@pytest.mark.parametrize("size", [{"width": -5}, {"height": 0}, {"width": 100_000},
+                                  {"width": 64.5}])
+def test_a_frame_size_out_of_range_is_refused_when_rendering(size):
+    """A bad frame size is a ValueError naming it at make(), not a failure (or a 28 GiB frame)
+    at the first render."""
+    name = next(iter(size))
+    with pytest.raises(ValueError, match=f"{name} = "):
+        gym.make(KINEMATIC, render_mode="rgb_array", **size)
+    gym.make(KINEMATIC, **size).close()  # without rendering the size is never used
