@@ -53,15 +53,16 @@ class PathTask:
                 "time_limit": self.time_limit}
 
 
-def search_checker(seed: int, preset: str) -> Any:
+def search_checker(seed: int, preset: str, params: dict[str, Any] | None = None) -> Any:
     """The checker of the collaborative planner's base search on the scenario of ``seed`` (the
-    margins and clearance of :func:`planners.collaborative.plan_scenario`)."""
+    margins and clearance of :func:`planners.collaborative.plan_scenario`), the preset's
+    parameters overridden by ``params`` (plan-file names, :meth:`Preset.with_params`)."""
     from mcdpr_gym.config import get_preset
     from mcdpr_gym.scenario import scenario_from_seed
     from planners.collaborative import PlanOptions, planning_checker, with_margins
 
     options = PlanOptions()
-    pre = with_margins(get_preset(preset), options)
+    pre = with_margins(get_preset(preset).with_params(dict(params or {})), options)
     return planning_checker(scenario_from_seed(seed, pre), pre, options)
 
 
@@ -171,7 +172,8 @@ ORACLE_SEED_OFFSET = 1_000_003  # the oracle's planner seed is the scenario's pl
 
 
 def oracle_pool(seed: int, preset: str, max_iterations: int = MAX_ITERATIONS,
-                time_limit: float = TIME_LIMIT) -> np.ndarray:
+                time_limit: float = TIME_LIMIT, params: dict[str, Any] | None = None
+                ) -> np.ndarray:
     """An upper-bound reference pool, not a sampler anyone can run: the base path ``(P, 4, 2)``
     [m] of a successful search of the *same* scenario with another planner seed (``seed +
     ORACLE_SEED_OFFSET``), resampled to steps of at most η/2 per base, so valid by
@@ -179,7 +181,7 @@ def oracle_pool(seed: int, preset: str, max_iterations: int = MAX_ITERATIONS,
     is not a proposal's cost, so :func:`held_out_search` counts none of it."""
     from planners.shortcut import resample
 
-    checker = search_checker(seed, preset)
+    checker = search_checker(seed, preset, params)
     rrt = _adaptive_rrt(checker, None, max_iterations)
     res = rrt.solve(np.random.default_rng(seed + ORACLE_SEED_OFFSET), time_limit)
     if not res.success:
@@ -204,14 +206,19 @@ class EvalTask:
     pool: int = 512  # proposals drawn per search
     max_iterations: int = MAX_ITERATIONS
     time_limit: float = TIME_LIMIT
+    params: tuple[tuple[str, Any], ...] = ()  # planner parameter overrides (name, value)
 
     @property
     def spec(self) -> dict[str, Any]:
-        """The task's identity in the journal."""
-        return {"seed": self.seed, "preset": self.preset, "sampler": self.sampler,
-                "lam": self.lam, "model": self.model_digest if self.sampler == "learned" else "",
-                "pool": self.pool, "max_iterations": self.max_iterations,
-                "time_limit": self.time_limit}
+        """The task's identity in the journal (``params`` only when there are any, as in the
+        journals written before them)."""
+        out = {"seed": self.seed, "preset": self.preset, "sampler": self.sampler,
+               "lam": self.lam, "model": self.model_digest if self.sampler == "learned" else "",
+               "pool": self.pool, "max_iterations": self.max_iterations,
+               "time_limit": self.time_limit}
+        if self.params:
+            out["params"] = dict(self.params)
+        return out
 
 
 @functools.lru_cache(maxsize=2)
@@ -225,7 +232,8 @@ def _model(path: str, digest: str) -> Any:
 
 def held_out_search(seed: int, preset: str, sampler: str, lam: float, model: Any = None,
                     pool: int = 512, max_iterations: int = MAX_ITERATIONS,
-                    time_limit: float = TIME_LIMIT) -> dict[str, Any]:
+                    time_limit: float = TIME_LIMIT, params: dict[str, Any] | None = None
+                    ) -> dict[str, Any]:
     """One base search on the scenario of ``seed`` with a pool of ``pool`` proposals (the
     ``model``'s for ``sampler = "learned"``, the visibility graph's for ``"visibility"``, a
     solved path's for the upper-bound reference ``"oracle"``, :func:`oracle_pool`) mixed in at
@@ -238,9 +246,9 @@ def held_out_search(seed: int, preset: str, sampler: str, lam: float, model: Any
 
     if sampler not in SAMPLER_KINDS:
         raise ValueError(f"sampler {sampler!r}: expected one of {', '.join(SAMPLER_KINDS)}")
-    free = oracle_pool(seed, preset, max_iterations, time_limit) \
+    free = oracle_pool(seed, preset, max_iterations, time_limit, params) \
         if sampler == "oracle" and lam > 0 else None
-    checker = search_checker(seed, preset)
+    checker = search_checker(seed, preset, params)
     cpu0 = time.process_time()
     kept = 0
     mixture = None
@@ -266,4 +274,4 @@ def run_eval_task(task: EvalTask) -> dict[str, Any]:
     model = _model(task.model_path, task.model_digest) if task.sampler == "learned" \
         and task.lam > 0 else None
     return held_out_search(task.seed, task.preset, task.sampler, task.lam, model, task.pool,
-                           task.max_iterations, task.time_limit)
+                           task.max_iterations, task.time_limit, dict(task.params))

@@ -61,6 +61,26 @@ def _lams(text: str, flag: str) -> list[float]:
     return out
 
 
+def _params(texts: list[str], preset: str) -> tuple[tuple[str, object], ...]:
+    """``--param NAME=VALUE`` flags (values read as YAML) as sorted pairs, checked against the
+    preset's parameters (exit 2 naming the flag otherwise)."""
+    import yaml
+
+    from mcdpr_gym.config import get_preset
+
+    out = {}
+    for text in texts:
+        name, sep, value = text.partition("=")
+        if not sep or not name:
+            _usage_error(f"--param {text!r}: expected NAME=VALUE, e.g. edge_room=0")
+        out[name.strip()] = yaml.safe_load(value)
+    try:
+        get_preset(preset).with_params(out)
+    except (ValueError, TypeError) as exc:
+        _usage_error(f"--param: {exc}")
+    return tuple(sorted(out.items()))
+
+
 def summarise(rows: list[dict], lams: list[float], base: list[dict]) -> list[dict]:
     """One entry per λ; medians over all runs (a failed run counts its full budget)."""
     def med(rs: list[dict], key: str) -> float:
@@ -111,6 +131,9 @@ def main() -> None:
                     help="work budget per search [RRT iterations]")
     ap.add_argument("--time-limit", type=float_in(0.0, lo_open=True), default=TIME_LIMIT,
                     help="wall-clock guard per search [s]")
+    ap.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                    help="a planner parameter override by its plan-file name (repeatable), "
+                         "e.g. --param edge_room=0; see mcdpr info")
     ap.add_argument("--work", type=Path, required=True, help="journal and outputs")
     ap.add_argument("--backend", choices=("local", "ray"), default="local")
     ap.add_argument("--jobs", type=int_at_least(1), default=None,
@@ -129,9 +152,10 @@ def main() -> None:
         _usage_error(f"--test-seeds {args.test_seeds!r}: {exc}")
     if min(seeds) < 11000 and args.preset == "paper":
         _usage_error("--test-seeds: seeds below 11000 are training scenes of the paper preset")
+    params = _params(args.param, args.preset)
     digest = file_digest(args.model)
     common = {"pool": args.pool, "max_iterations": args.max_iterations,
-              "time_limit": args.time_limit}
+              "time_limit": args.time_limit, "params": params}
     tasks = [EvalTask(s, args.preset, "learned", 0.0, **common) for s in seeds]
     tasks += [EvalTask(s, args.preset, "learned", lam, str(args.model), digest, **common)
               for lam in lams if lam > 0 for s in seeds]

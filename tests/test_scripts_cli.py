@@ -64,6 +64,10 @@ def _script(name: str, *args: str) -> subprocess.CompletedProcess[str]:
     ("bench_learned_sampler.py", ("--model", "FILE", "--work", "WORK", "--pool", "0"), "--pool"),
     ("bench_learned_sampler.py", ("--model", "FILE", "--work", "WORK", "--time-limit", "0"),
      "--time-limit"),
+    ("bench_learned_sampler.py", ("--model", "FILE", "--work", "WORK", "--param", "nope=1"),
+     "--param"),
+    ("bench_learned_sampler.py", ("--model", "FILE", "--work", "WORK", "--param", "eta"),
+     "--param"),
 ])
 def test_a_bad_flag_of_a_script_is_exit_2_with_one_line(tmp_path, name, args, flag):
     blocker = tmp_path / "file"

@@ -241,3 +241,13 @@ def test_oracle_pool_is_a_valid_route_and_free():
     res, chk, _ = base_search(100003, "paper", max_iterations=20000)
     assert row["pool_kept"] == len(pool) and row["pool_s"] < 0.05
     assert (row["iterations"], row["checks"]) != (res.iterations, chk.collision_checks)
+
+
+def test_planner_parameter_overrides_reach_the_search_and_the_journal_key():
+    assert search_checker(3, "paper", {"eta": 0.1}).preset.planner.eta == 0.1
+    plain = EvalTask(100003, "paper", "learned", 0.0, max_iterations=2000)
+    tuned = EvalTask(100003, "paper", "learned", 0.0, max_iterations=2000,
+                     params=(("eta", 0.1),))
+    assert "params" not in plain.spec and tuned.spec["params"] == {"eta": 0.1}
+    a, b = run_eval_task(plain), run_eval_task(tuned)
+    assert (a["iterations"], a["checks"]) != (b["iterations"], b["checks"])
