@@ -235,9 +235,17 @@ class PlannerConfig:
     # the RRT's base checks keep this much more from the obstacles than the dense re-check, room
     # for the smoothed spline between the straight edges [m] (docs/planner.md "Edge room")
     edge_room: float = 0.005
+    # 1: partial steps, an option of ours (off, 0, is the paper's Algorithm 1): when the joint
+    # move check (eq. 2-4, arena) flags some bases' step, the RRT retries the step once with
+    # those bases kept where they are (docs/planner.md "Partial steps (option)") [-]
+    partial_steps: int = 0
 
     def __post_init__(self) -> None:
         owner = "PlannerConfig"
+        flag = self.partial_steps
+        if isinstance(flag, bool) or not isinstance(flag, int) or flag not in (0, 1):
+            raise ValueError(f"{owner}.partial_steps = {self.partial_steps!r}: expected 0 (off) "
+                             "or 1 (on)")
         for name in ("eta", "r_c", "r_gc"):
             _check_range(owner, name, getattr(self, name), 0.0, lo_open=True)
         _check_range(owner, "dt", self.dt, 0.0, MAX_DT, lo_open=True)
@@ -305,6 +313,7 @@ PARAM_FIELDS: dict[str, tuple[str, str]] = {
     "tip_margin": ("planner", "tip_margin"),
     "clearance": ("planner", "clearance"),
     "edge_room": ("planner", "edge_room"),
+    "partial_steps": ("planner", "partial_steps"),
     "wheel_radius": ("robot", "wheel_radius"),
     "column_radius": ("robot", "column_radius"),
     **{name: ("robot", name) for name in MOTION_LIMIT_BOUNDS},
@@ -379,9 +388,11 @@ def _inside_triangle(p: np.ndarray, tri: np.ndarray) -> bool:
 
 PRESETS: dict[str, Preset] = {
     "paper": Preset(name="paper"),
-    # the paper's strict feasibility: no tipping margin, no clearance, no room (its Table 2)
+    # the paper's strict feasibility: no tipping margin, no clearance, no room (its Table 2), and
+    # its Algorithm 1 (no partial steps)
     "paper-exact": Preset(name="paper-exact",
-                          planner=PlannerConfig(tip_margin=0.0, clearance=0.0, edge_room=0.0)),
+                          planner=PlannerConfig(tip_margin=0.0, clearance=0.0, edge_room=0.0,
+                                                partial_steps=0)),
     # harder scene families of the paper's robot and planner (docs/learning.md, the learned
     # sampler's held-out families): more obstacles; more obstacles with narrow gaps between them
     "paper-dense": Preset(name="paper-dense", scene=SceneConfig(n_obstacles=16)),
