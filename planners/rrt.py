@@ -169,6 +169,14 @@ class BaseRRT:
                              tree.direction[parent])
         return direction, move_headings(d, tree.heading[parent])
 
+    @staticmethod
+    def _partial_step(tree: Tree, near: int, M1: np.ndarray, arrived: np.ndarray,
+                      bad: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The step ``near → M1`` with the bases flagged in ``bad (4,)`` kept at ``near`` (and
+        their arrival flags as there): ``PlannerConfig.partial_steps``."""
+        return (np.where(bad[:, None], tree.pos[near], M1),
+                np.where(bad, tree.arrived[near], arrived))
+
     def _edge_violations(self, tree: Tree, parent: int, M1: np.ndarray) -> np.ndarray:
         """Per-base violation flags of the move ``parent → M1`` (eq. 2–4, arena)."""
         M0 = tree.pos[parent]
@@ -259,6 +267,7 @@ class BaseRRT:
                               r_gc=self.preset.planner.r_gc, parent=0, positions=tree.pos,
                               goal_extended=tree.goal_extended, tries=tree.tries,
                               fails=tree.fails, active_from=0)
+        partial = bool(self.preset.planner.partial_steps)
         it = 0
         while it < self.max_iterations:
             it += 1
@@ -281,7 +290,11 @@ class BaseRRT:
             bad = self._edge_violations(tree, near, M1)
             if bad.any():
                 tree.fails[near] += bad & moving
-                continue
+                if not partial:
+                    continue
+                M1, arrived = self._partial_step(tree, near, M1, arrived, bad)
+                if np.allclose(M1, tree.pos[near]) or self._edge_violations(tree, near, M1).any():
+                    continue
             parent = self._choose_parent(tree, near, M1, arrived, lo)
             k = self._add_candidate(tree, near, parent, M1, arrived)
             if k is None:
@@ -308,6 +321,7 @@ class BaseRRT:
         fixed = (np.array(goal), chk.lower, chk.upper, float(pl.r_gc), float(pl.eta), float(pl.r_c),
                  chk._obs_xy, chk._clear, float(self.preset.constraints.L_m),
                  float(np.cos(self.preset.constraints.beta_max)), M1, arrived)
+        partial = bool(pl.partial_steps)
         p_goal = float(getattr(self.sampler, "p", 0.0))
         pool, lam = K.sampler_pool(self.sampler)
 
@@ -322,7 +336,7 @@ class BaseRRT:
                                      f"{st[K.IT]} iterations, {tree.n} vertices", [])
             out = K.grow(rng, kind, p_goal, pool, lam, tree.pos, tree.direction, tree.cost,
                          tree.arrived, tree.goal_extended, tree.tries, tree.fails, st,
-                         self.max_iterations, K.CHUNK, *fixed)
+                         self.max_iterations, K.CHUNK, partial, *fixed)
             if out == K.ITERATIONS_DONE:
                 return result(False, f"no plan within {self.max_iterations} iterations", [])
             if out == K.CHUNK_DONE:

@@ -134,6 +134,16 @@ def edge_violations(M0, d_prev, M1, lower, upper, obs_xy, clear, L_m, cos_beta):
 
 
 @_jit
+def partial_step(M0, arrived0, bad, M1, arrived_new):
+    """The step ``M0 → M1`` with the bases flagged in ``bad (4,)`` kept at ``M0`` and their
+    arrival flags at ``arrived0`` (``PlannerConfig.partial_steps``), in place."""
+    for j in range(4):
+        if bad[j]:
+            M1[j, 0], M1[j, 1] = M0[j, 0], M0[j, 1]
+            arrived_new[j] = arrived0[j]
+
+
+@_jit
 def choose_parent(pos, direction, cost, arrived, lo, n, near, M1, arrived_new, eta, r_c,
                   lower, upper, obs_xy, clear, L_m, cos_beta, st):
     """RRT*-style cheapest valid parent within ``r_c`` [m] (Algorithm 1, lines 12–20;
@@ -215,8 +225,8 @@ def nearest(pos, lo, n, M_rand):
 
 @_jit
 def grow(rng, kind, p_goal, pool, lam, pos, direction, cost, arrived, goal_ext, tries, fails,
-         st, max_it, chunk, goal, lower, upper, r_gc, eta, r_c, obs_xy, clear, L_m, cos_beta, M1,
-         arrived_new):
+         st, max_it, chunk, partial, goal, lower, upper, r_gc, eta, r_c, obs_xy, clear, L_m,
+         cos_beta, M1, arrived_new):
     """Run RRT iterations (Algorithm 1 up to the witness) until one yields a candidate vertex
     (``CANDIDATE``: ``M1``, ``arrived_new``, ``st[NEAR]`` and ``st[PARENT]`` hold it), ``chunk``
     iterations pass (``CHUNK_DONE``) or ``st[IT]`` reaches ``max_it`` (``ITERATIONS_DONE``).
@@ -226,7 +236,9 @@ def grow(rng, kind, p_goal, pool, lam, pos, direction, cost, arrived, goal_ext, 
     updated in place (``goal_ext``, ``tries``, ``fails``). ``kind`` selects the sampler
     (``UNIFORM``, ``GOAL_BIAS`` with probability ``p_goal``, ``ADAPTIVE``; with ``lam > 0``
     and a non-empty ``pool (P, 4, 2)`` [m], the adaptive sampler mixed with draws from the pool,
-    :class:`planners.samplers.MixtureSampler`).
+    :class:`planners.samplers.MixtureSampler`). With ``partial`` (``PlannerConfig.partial_steps``)
+    a step the move check flags is retried once with the flagged bases kept at ``near``
+    (:func:`partial_step`; the fail counts are those of the full step).
     """
     M_rand = np.empty((4, 2))
     done = 0
@@ -256,7 +268,15 @@ def grow(rng, kind, p_goal, pool, lam, pos, direction, cost, arrived, goal_ext, 
             for j in range(4):
                 if bad[j] and not arrived[near, j]:
                     fails[near, j] += 1
-            continue
+            if not partial:
+                continue
+            partial_step(pos[near], arrived[near], bad, M1, arrived_new)
+            if all_close(M1, pos[near]):
+                continue
+            st[CHECKS] += 1
+            if edge_violations(pos[near], direction[near], M1, lower, upper, obs_xy, clear, L_m,
+                               cos_beta).any():
+                continue
         st[NEAR] = near
         st[PARENT] = choose_parent(pos, direction, cost, arrived, lo, n, near, M1, arrived_new,
                                    eta, r_c, lower, upper, obs_xy, clear, L_m, cos_beta, st)
@@ -315,7 +335,7 @@ def warm_up() -> float:
     grow(np.random.default_rng(0), ADAPTIVE, 0.0, np.zeros((1, 4, 2)), 0.5,
          np.zeros((cap, 4, 2)), np.zeros((cap, 4, 2)), np.zeros(cap),
          np.zeros((cap, 4), dtype=bool), np.zeros((cap, 4), dtype=bool),
-         np.zeros((cap, 4), dtype=np.int64), np.zeros((cap, 4), dtype=np.int64), st, 1, 1,
+         np.zeros((cap, 4), dtype=np.int64), np.zeros((cap, 4), dtype=np.int64), st, 1, 1, False,
          np.zeros((4, 2)), z2, np.ones(2), 0.1, 0.1, 0.1, np.zeros((0, 2)), np.zeros(0), 0.0,
          0.0, np.empty((4, 2)), np.empty(4, dtype=bool))
     _warm = True

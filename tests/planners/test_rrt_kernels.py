@@ -116,14 +116,18 @@ def test_choose_parent_and_edge_checks_equal_the_python_loop(checker: Checker) -
     assert chosen_other > 10  # the rewiring branch was exercised, not only "keep near"
 
 
+@pytest.mark.parametrize("partial", [0, 1])
 @pytest.mark.parametrize("sampler", ["adaptive", "goal-bias", "uniform"])
 @pytest.mark.parametrize("seed", [0, 2])
-def test_compiled_search_equals_the_python_loop_byte_for_byte(sampler: str, seed: int) -> None:
+def test_compiled_search_equals_the_python_loop_byte_for_byte(sampler: str, seed: int,
+                                                              partial: int) -> None:
+    """Also with ``PlannerConfig.partial_steps`` on (``partial = 1``)."""
     scn = scenario_from_seed(seed)
+    preset = PRESET.with_params({"partial_steps": partial})
     out = []
     for use in (True, False):
-        chk = Checker(scn, PRESET, use_kernels=use)
-        res = BaseRRT(chk, PRESET, SAMPLERS[sampler](), max_iterations=2500).solve(
+        chk = Checker(scn, preset, use_kernels=use)
+        res = BaseRRT(chk, preset, SAMPLERS[sampler](), max_iterations=2500).solve(
             np.random.default_rng(seed), 600.0)
         t = res.tree
         out.append((res.success, res.message, res.iterations, tuple(res.path), t.n,
@@ -156,6 +160,25 @@ def test_other_samplers_use_the_python_loop() -> None:
     res = BaseRRT(Checker(scenario_from_seed(2), PRESET), PRESET, sampler,
                   max_iterations=50).solve(np.random.default_rng(0), 600.0)
     assert sampler.calls == res.iterations > 0
+
+
+def test_partial_step_keeps_the_flagged_bases_at_near() -> None:
+    """:func:`rrt_kernels.partial_step` equals :meth:`BaseRRT._partial_step`: flagged bases back
+    at ``near`` with its arrival flags, the others' step untouched."""
+    rng = np.random.default_rng(5)
+    checker = Checker(scenario_from_seed(3), PRESET)
+    for _ in range(100):
+        tree = _random_tree(rng, 3, checker)
+        near = int(rng.integers(0, 3))
+        M1 = tree.pos[near] + rng.normal(scale=0.1, size=(4, 2))
+        arrived = tree.arrived[near] | (rng.uniform(size=4) < 0.5)
+        bad = rng.uniform(size=4) < 0.5
+        want_M, want_a = BaseRRT._partial_step(tree, near, M1, arrived, bad)
+        got_M, got_a = M1.copy(), arrived.copy()
+        K.partial_step(tree.pos[near], tree.arrived[near], bad, got_M, got_a)
+        assert got_M.tobytes() == want_M.tobytes() and np.array_equal(got_a, want_a)
+        assert np.array_equal(got_M[bad], tree.pos[near][bad])
+        assert np.array_equal(got_M[~bad], M1[~bad]) and np.array_equal(got_a[~bad], arrived[~bad])
 
 
 @pytest.mark.parametrize("lam", [0.0, 0.3])
