@@ -140,3 +140,18 @@ def test_bad_scenario_files_exit_2_naming_the_file(tmp_path, capsys):
         assert len(err) == 1 and name in err[0], (name, err)
     assert main(["scenario", "--check", "/dev/zero"]) == 2  # bounded read, no MemoryError
     assert "/dev/zero: larger than the limit" in capsys.readouterr().err
+
+
+def test_a_reader_that_leaves_early_ends_the_command_quietly():
+    """``mcdpr info | head -1``: the pipe's reader is gone before the output is written; the
+    command stops with exit 1 and no BrokenPipeError traceback on stderr."""
+    import os
+
+    read, write = os.pipe()
+    os.close(read)  # the reader has left before the first line
+    try:
+        r = subprocess.run([sys.executable, "-m", "mcdpr_gym.cli", "info", "--preset", "paper"],
+                           stdout=write, stderr=subprocess.PIPE, text=True, timeout=120)
+    finally:
+        os.close(write)
+    assert r.returncode == 1 and "Traceback" not in r.stderr, r.stderr[-2000:]
