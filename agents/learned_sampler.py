@@ -105,6 +105,7 @@ class SceneFlow(_module_base()):  # type: ignore[misc]
     """A conditional neural spline flow of configurations ``(B, 8)`` (normalised)."""
 
     kind = "flow"
+    extra_context = 0  # inputs of the flow's condition besides the scene's context
 
     def __init__(self, hidden: int = 128, context: int = 64, transforms: int = 4,
                  passes: int = 2) -> None:
@@ -116,8 +117,9 @@ class SceneFlow(_module_base()):  # type: ignore[misc]
         self.encoder = SceneEncoder(64, context)
         # passes = 2: coupling transforms, whose inverse (sampling) takes two network passes
         # instead of one per feature (8× cheaper than the autoregressive flow at the same size)
-        self.flow = zuko.flows.NSF(features=8, context=context, transforms=transforms,
-                                   hidden_features=(hidden, hidden), passes=passes)
+        self.flow = zuko.flows.NSF(features=8, context=context + self.extra_context,
+                                   transforms=transforms, hidden_features=(hidden, hidden),
+                                   passes=passes)
 
     def loss(self, x: Any, obs: Any, mask: Any, ends: Any, s: Any = None) -> Any:
         """Mean negative log-likelihood [nats] (``s``, the progress, unused)."""
@@ -128,22 +130,13 @@ class SceneFlow(_module_base()):  # type: ignore[misc]
         return self.flow(self.encoder(obs, mask, ends)).sample((n,))[:, 0]
 
 
-class RouteFlow(_module_base()):  # type: ignore[misc]
+class RouteFlow(SceneFlow):
     """A conditional neural spline flow of the configuration ``(B, 8)`` (normalised) at
-    progress ``s (B,)`` along a plan; :meth:`sample` draws whole routes."""
+    progress ``s (B,)`` along a plan (the progress appended to the scene's context);
+    :meth:`sample` draws whole routes."""
 
     kind = "route"
-
-    def __init__(self, hidden: int = 128, context: int = 64, transforms: int = 4,
-                 passes: int = 2) -> None:
-        super().__init__()
-        import zuko
-
-        self.config = {"hidden": hidden, "context": context, "transforms": transforms,
-                       "passes": passes}
-        self.encoder = SceneEncoder(64, context)
-        self.flow = zuko.flows.NSF(features=8, context=context + 1, transforms=transforms,
-                                   hidden_features=(hidden, hidden), passes=passes)
+    extra_context = 1
 
     def _context(self, obs: Any, mask: Any, ends: Any, s: Any) -> Any:
         """Scene context of every row ``(B, context)`` with its progress appended."""
