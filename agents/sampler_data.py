@@ -239,7 +239,8 @@ def held_out_search(seed: int, preset: str, sampler: str, lam: float, model: Any
     solved path's for the upper-bound reference ``"oracle"``, :func:`oracle_pool`) mixed in at
     ``lam``; its row. The CPU time [s] includes making the pool (inference or graph search,
     and the rejection of invalid proposals, whose checks count as collision checks), except the
-    oracle's, which is free by definition."""
+    oracle's, which is free by definition. ``params``: planner parameter overrides by plan-file
+    name (:func:`search_checker`)."""
     from agents.learned_sampler import learned_pool
     from planners.samplers import MixtureSampler
     from planners.visibility import visibility_pool
