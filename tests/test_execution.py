@@ -196,12 +196,16 @@ def test_a_killed_benchmark_resumes_to_the_same_episodes(full_benchmark, tmp_pat
 
 
 def test_an_agent_that_raises_is_recorded_per_episode_and_the_others_go_on(tmp_path):
+    """The execution layer records an episode that raises and runs the rest (two workers).
+    The agent here raises because its model file is not one; ``mcdpr benchmark`` refuses such a
+    file before any episode (tests/agents/test_cli_inputs.py), so the API is driven directly."""
+    pytest.importorskip("stable_baselines3", reason="the learn extra is not installed")
+    from agents.benchmark import parse_agents, run_benchmark
+
     bad = tmp_path / "broken.zip"
     bad.write_bytes(b"not a zip file")
-    r = mcdpr("benchmark", "--agents", f"zero,ppo={bad}", "--episodes", "2",
-              "--max-episode-steps", "20", "--quiet", "--jobs", "2", "--out", str(tmp_path / "b"))
-    assert r.returncode == 0, r.stderr
-    rows = read_csv(tmp_path / "b" / "episodes.csv")
+    rows = run_benchmark(parse_agents(f"zero,ppo={bad}"), [100000, 100001],
+                         "mcdpr_gym/MCDPRKinematic-v0", progress=False, max_steps=20, jobs=2)
     assert [row["termination"] for row in rows[:2]] == ["time limit"] * 2
     assert [row["termination"] for row in rows[2:]] == ["error"] * 2
     assert all("not a PPO or SAC model" in row["error"] for row in rows[2:])
