@@ -265,13 +265,13 @@ def path_progress(M: np.ndarray, offsets: np.ndarray) -> np.ndarray:
     ``offsets[k]:offsets[k+1]``): the share [-] of its path's eq. 15 length (summed base
     distances) travelled up to it, 0 at the start and 1 at the goal (0 for a path that does
     not move)."""
-    step = np.zeros(len(M))
-    step[1:] = np.sum(np.linalg.norm(np.diff(M, axis=0), axis=-1), axis=-1)
-    step[offsets[:-1][offsets[:-1] < len(M)]] = 0.0  # no step into a path's first row
     out = np.zeros(len(M))
     for a, b in itertools.pairwise(offsets):
-        run = np.cumsum(step[a:b])
-        if b > a and run[-1] > 0:
+        if b - a < 2:
+            continue
+        run = np.cumsum(np.r_[0.0, np.sum(np.linalg.norm(np.diff(M[a:b], axis=0), axis=-1),
+                                          axis=-1)])
+        if run[-1] > 0:
             out[a:b] = run / run[-1]
     return out
 
