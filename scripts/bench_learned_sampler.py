@@ -32,10 +32,9 @@ import io
 import statistics
 import sys
 from pathlib import Path
-from typing import NoReturn
 
 from agents.sampler_data import MAX_ITERATIONS, TIME_LIMIT, EvalTask, run_eval_task
-from mcdpr_gym.cli import float_in, int_at_least, script_parser
+from mcdpr_gym.cli import float_in, int_at_least, numbers_of, script_parser
 from mcdpr_gym.config import PRESETS
 from mcdpr_gym.execution import run_journaled
 from mcdpr_gym.io import file_digest, write_json_atomic, write_text_atomic
@@ -45,25 +44,14 @@ FIELDS = ("seed", "preset", "sampler", "lam", "success", "iterations", "checks",
           "pool_s", "pool_kept", "nodes", "error")
 
 
-def _usage_error(message: str) -> NoReturn:
-    """One line on stderr and exit 2: a user error, not a traceback."""
-    print(f"bench_learned_sampler.py: error: {message}", file=sys.stderr)
-    raise SystemExit(2)
-
-
-def _lams(text: str, flag: str) -> list[float]:
-    try:
-        out = [float(v) for v in text.split(",") if v.strip()]
-    except ValueError:
-        out = []
-    if not out or any(not 0.0 <= v <= 1.0 for v in out):
-        _usage_error(f"{flag} {text!r}: expected comma-separated numbers in [0, 1]")
-    return out
+def _weights(text: str) -> list[float]:
+    """An argparse ``type``: comma-separated mixing weights in [0, 1]; ``''`` for none."""
+    return numbers_of(float_in(0.0, 1.0))(text) if text.strip() else []
 
 
 def _params(texts: list[str], preset: str) -> tuple[tuple[str, object], ...]:
     """``--param NAME=VALUE`` flags (values read as YAML) as sorted pairs, checked against the
-    preset's parameters (exit 2 naming the flag otherwise)."""
+    preset's parameters (``ValueError`` naming the flag otherwise)."""
     import yaml
 
     from mcdpr_gym.config import get_preset
@@ -72,12 +60,12 @@ def _params(texts: list[str], preset: str) -> tuple[tuple[str, object], ...]:
     for text in texts:
         name, sep, value = text.partition("=")
         if not sep or not name:
-            _usage_error(f"--param {text!r}: expected NAME=VALUE, e.g. edge_room=0")
+            raise ValueError(f"--param {text!r}: expected NAME=VALUE, e.g. edge_room=0")
         out[name.strip()] = yaml.safe_load(value)
     try:
         get_preset(preset).with_params(out)
     except (ValueError, TypeError) as exc:
-        _usage_error(f"--param: {exc}")
+        raise ValueError(f"--param: {exc}") from None
     return tuple(sorted(out.items()))
 
 
@@ -120,10 +108,11 @@ def main() -> None:
                     help="scene family of the test scenarios")
     ap.add_argument("--test-seeds", default="100000-100199",
                     help="held-out scenario seeds (never in the training data: those are 0-10999)")
-    ap.add_argument("--lambdas", default="0,0.25,0.5,0.75", help="mixing weights of the model")
-    ap.add_argument("--heuristic-lambdas", default="0.25,0.5",
+    ap.add_argument("--lambdas", type=_weights, default="0,0.25,0.5,0.75",
+                    help="mixing weights of the model")
+    ap.add_argument("--heuristic-lambdas", type=_weights, default="0.25,0.5",
                     help="mixing weights of the visibility-graph sampler ('' for none)")
-    ap.add_argument("--oracle-lambdas", default="0.25,0.5,0.75",
+    ap.add_argument("--oracle-lambdas", type=_weights, default="0.25,0.5,0.75",
                     help="mixing weights of the oracle reference, a solved path of the same "
                          "scenario as the pool ('' for none)")
     ap.add_argument("--pool", type=int_at_least(1), default=512, help="proposals drawn per search")
@@ -140,19 +129,20 @@ def main() -> None:
                     help="workers (default: all CPUs)")
     args = ap.parse_args()
     if not args.model.is_file():
-        _usage_error(f"--model {args.model}: no such file")
-    lams = _lams(args.lambdas, "--lambdas")
-    hlams = _lams(args.heuristic_lambdas, "--heuristic-lambdas") \
-        if args.heuristic_lambdas.strip() else []
-    olams = _lams(args.oracle_lambdas, "--oracle-lambdas") \
-        if args.oracle_lambdas.strip() else []
+        ap.error(f"--model {args.model}: no such file")
+    if not args.lambdas:
+        ap.error("--lambdas: expected at least one mixing weight")
+    lams, hlams, olams = args.lambdas, args.heuristic_lambdas, args.oracle_lambdas
     try:
         seeds = parse_seeds(args.test_seeds)
     except ValueError as exc:
-        _usage_error(f"--test-seeds {args.test_seeds!r}: {exc}")
+        ap.error(f"--test-seeds {args.test_seeds!r}: {exc}")
     if min(seeds) < 11000 and args.preset == "paper":
-        _usage_error("--test-seeds: seeds below 11000 are training scenes of the paper preset")
-    params = _params(args.param, args.preset)
+        ap.error("--test-seeds: seeds below 11000 are training scenes of the paper preset")
+    try:
+        params = _params(args.param, args.preset)
+    except ValueError as exc:
+        ap.error(str(exc))
     digest = file_digest(args.model)
     common = {"pool": args.pool, "max_iterations": args.max_iterations,
               "time_limit": args.time_limit, "params": params}
