@@ -3,6 +3,7 @@ end-effector on eight cables to the goals of a paper-style scenario."""
 
 from __future__ import annotations
 
+import dataclasses
 import os
 from typing import Any
 
@@ -29,27 +30,52 @@ BACKENDS = ("bullet", "kinematic")
 _RESTART, _NO_RESTART = np.ones(1, dtype=bool), np.zeros(1, dtype=bool)
 
 
+def default_ee_goal(scn: Scenario) -> np.ndarray:
+    """The env's end-effector goal ``(3,)`` [m] for a scenario without one: the goal
+    formation's centre at the start height."""
+    return np.array([*np.asarray(scn.bases_goal, dtype=float).mean(axis=0), scn.ee_start[2]])
+
+
 def scenario_goals(scn: Scenario) -> dict[str, np.ndarray]:
     """Base goals ``(4, 2)`` and the end-effector goal ``(3,)`` [m]; a scenario without an
-    end-effector goal uses the goal formation's centre at the start height."""
-    bases = np.asarray(scn.bases_goal, dtype=float)
-    ee = scn.ee_goal if scn.ee_goal is not None else \
-        np.array([*bases.mean(axis=0), scn.ee_start[2]])
-    return {"bases": bases, "ee": np.asarray(ee, dtype=float)}
+    end-effector goal uses :func:`default_ee_goal`."""
+    ee = scn.ee_goal if scn.ee_goal is not None else default_ee_goal(scn)
+    return {"bases": np.asarray(scn.bases_goal, dtype=float), "ee": np.asarray(ee, dtype=float)}
+
+
+def with_ee_goal(scn: Scenario) -> Scenario:
+    """``scn`` with the end-effector goal the env scores (:func:`default_ee_goal` where the
+    scenario has none), validated at the goal (eq. 5–7), so that the expert plans to the goal
+    the episode's success asks for; ``ValueError`` when that goal is not feasible."""
+    if scn.ee_goal is not None:
+        return scn
+    out = dataclasses.replace(scn, ee_goal=default_ee_goal(scn))
+    try:
+        validate_scenario(out)
+    except ValueError as exc:
+        raise ValueError(f"the scenario has no ee_goal, and the env's default (the goal "
+                         f"formation's centre at the start height, "
+                         f"{np.round(out.ee_goal, 3).tolist()} m) is not feasible: {exc}; "
+                         f"give an ee_goal") from None
+    return out
 
 
 def _scenario_option(value: Any) -> Scenario:
     """A scenario given to the env, validated (eq. 2–7 at start and goal); ``ValueError``
     naming ``options['scenario']`` and the problem otherwise."""
     if isinstance(value, (str, os.PathLike)):
-        return load_scenario(value)  # validated, errors name the file
+        scn = load_scenario(value)  # validated, errors name the file
+        try:
+            return with_ee_goal(scn)
+        except ValueError as exc:
+            raise ValueError(f"{value}: {exc}") from None
     if isinstance(value, (Scenario, dict)):
         try:
             scn = value if isinstance(value, Scenario) else Scenario.from_dict(value)
             validate_scenario(scn)
+            return with_ee_goal(scn)
         except ValueError as exc:
             raise ValueError(f"options['scenario']: {exc}") from None
-        return scn
     raise ValueError(f"options['scenario']: expected a Scenario, a mcdpr-scenario/1 dict or a "
                      f"file path, got {type(value).__name__}")
 
