@@ -35,15 +35,32 @@ def cable_state(bases: np.ndarray, P: np.ndarray, robot: RobotConfig) -> CableSt
     return CableState(a=a, l=l, length=length, u=u, c0=c0, C=C)
 
 
+def _poses(name: str, value: object, tail: tuple[int, ...]) -> np.ndarray:
+    """``value`` as a float array of shape ``(..., *tail)`` with finite entries; ``ValueError``
+    naming ``name`` otherwise (a NaN would give a finite, meaningless γ)."""
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name}: expected numbers of shape (..., "
+                         f"{', '.join(map(str, tail))}), got {type(value).__name__}") from None
+    if arr.ndim < len(tail) or arr.shape[arr.ndim - len(tail):] != tail:
+        raise ValueError(f"{name}: expected shape (..., {', '.join(map(str, tail))}), "
+                         f"got {arr.shape}")
+    if not np.isfinite(arr).all():
+        raise ValueError(f"{name}: expected finite numbers (NaN or inf found)")
+    return arr
+
+
 def performance(bases: np.ndarray, P: np.ndarray, robot: RobotConfig
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(γ_k, γ_s, γ)`` for base poses ``(..., 4, 3)`` and end-effector positions ``(..., 3)``.
 
+    ``ValueError`` naming ``bases`` or ``P`` for another shape or a non-finite entry.
     Broadcasts: one configuration ``(4, 3)`` against a grid ``(N, 3)`` gives arrays of shape (N,).
     Large grids are evaluated in chunks of :data:`CHUNK` cells, which keeps the temporaries in
     cache (about twice as fast as one pass over 10⁵ cells).
     """
-    bases, P = np.asarray(bases, dtype=float), np.asarray(P, dtype=float)
+    bases, P = _poses("bases", bases, (4, 3)), _poses("P", P, (3,))
     if bases.ndim == 2 and P.ndim == 2 and len(P) > CHUNK:
         parts = [performance(bases, P[k: k + CHUNK], robot) for k in range(0, len(P), CHUNK)]
         return tuple(np.concatenate(p) for p in zip(*parts, strict=True))  # type: ignore

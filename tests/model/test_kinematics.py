@@ -79,3 +79,20 @@ def test_gamma_k_is_one_for_isotropic_and_zero_for_planar():
     assert np.isclose(gamma_k(iso), 1.0)
     planar = np.array([[np.cos(a), np.sin(a), 0] for a in np.linspace(0, 6, 8)])
     assert gamma_k(planar) < 1e-6
+
+
+def test_performance_refuses_non_finite_and_misshapen_input(robot):
+    import pytest
+
+    from mcdpr_gym.model.indices import performance
+
+    bases, P = square_bases(), np.array([0.0, 0.0, 0.8])
+    assert np.isfinite(performance(bases, P, robot)[2])
+    for bad, field in (([np.nan, 0.0, 0.8], "P"), ([0.0, 0.8], "P"), (None, "P")):
+        with pytest.raises(ValueError, match=rf"^{field}: expected"):
+            performance(bases, bad, robot)
+    broken = bases.copy()
+    broken[2, 1] = np.inf
+    for bad in (broken, bases[:3]):
+        with pytest.raises(ValueError, match=r"^bases: expected"):
+            performance(bad, P, robot)
