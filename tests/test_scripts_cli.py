@@ -94,3 +94,11 @@ def test_replay_batch_summary_survives_a_crashed_run(monkeypatch):
             {"seed": 2, "planned": False, "message": "no plan", "plan_cpu_s": 3.0}]
     text = replay_batch.summarise(rows)
     assert "| median planning CPU time [s] | 3.00 |" in text
+
+
+def test_check_ee_search_without_a_successful_plan_says_so_in_one_line():
+    """No plan within the budget: one line and exit 1, not a NameError traceback."""
+    r = _script("check_ee_search.py", "--seeds", "1", "--time-limit", "0.001")
+    lines = r.stderr.strip().splitlines()
+    assert r.returncode == 1 and len(lines) == 1, (r.returncode, r.stderr[-2000:])
+    assert "no plan of scenarios 0..0 succeeded within 0.001 s" in lines[0]
