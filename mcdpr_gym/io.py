@@ -47,13 +47,24 @@ def check_writable_dir(path: str | os.PathLike[str], flag: str) -> Path:
     return out
 
 
+def _real_target(path: Path, flag: str) -> Path:
+    """The file that writing ``path`` writes: the path with symbolic links resolved;
+    ``ValueError`` (naming ``flag``) for a link to nothing, which would create a file wherever
+    it points."""
+    real = Path(os.path.realpath(path))
+    if path.is_symlink() and not os.path.lexists(real):
+        raise ValueError(f"{flag + ' ' if flag else ''}{path}: is a symbolic link to a missing "
+                         f"file ({os.readlink(path)}); remove the link or give another name")
+    return real
+
+
 def check_output_file(path: str | os.PathLike[str], flag: str) -> Path:
     """``path`` as a file that can be written, checked before any long run: not a folder, in a
     folder that exists (created if needed) and is writable, or an existing device or pipe that
-    is writable (written in place, see :func:`atomic_target`). Symbolic links are followed.
-    ``ValueError`` naming ``flag`` otherwise."""
+    is writable (written in place, see :func:`atomic_target`). Symbolic links are followed;
+    a dangling one is refused. ``ValueError`` naming ``flag`` otherwise."""
     out = Path(path)
-    real = Path(os.path.realpath(out))
+    real = _real_target(out, flag)
     if real.is_dir():
         raise ValueError(f"{flag} {path}: is a folder, expected a file name")
     if real.exists() and not real.is_file():
@@ -73,11 +84,12 @@ def atomic_target(path: str | os.PathLike[str]) -> Iterator[Path]:
     permissions a new file gets under the umask), on any error it is removed. A crash leaves
     either the old file or the new one, never half a file.
 
-    A symbolic link is written through (its target is replaced, the link stays); a device or a
-    pipe (``/dev/null``, ``/dev/stdout``) is written in place, since it cannot be replaced; a
-    folder raises ``ValueError``.
+    A symbolic link is written through (its target is replaced, the link stays); a dangling
+    one raises ``ValueError`` (its target could be anywhere); a device or a pipe
+    (``/dev/null``, ``/dev/stdout``) is written in place, since it cannot be replaced; a folder
+    raises ``ValueError``.
     """
-    real = Path(os.path.realpath(path))
+    real = _real_target(Path(path), "")
     if real.is_dir():
         raise ValueError(f"{path}: is a folder, expected a file name")
     if real.exists() and not real.is_file():

@@ -93,3 +93,18 @@ def test_a_read_only_folder_is_refused(tmp_path):
             check_output_file(ro / "plan.json", "--out")
     finally:
         ro.chmod(0o700)
+
+
+@pytest.mark.parametrize("write", [
+    lambda p: write_text_atomic(p, "new"),
+    lambda p: write_npz_atomic(p, {"new": np.zeros(2)}),
+    lambda p: check_output_file(p, "--out"),
+])
+def test_a_dangling_symlink_is_refused_and_nothing_is_created(tmp_path, write):
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    link = tmp_path / "out.json"
+    link.symlink_to(elsewhere / "target.json")
+    with pytest.raises(ValueError, match=r"out\.json: is a symbolic link to a missing file"):
+        write(link)
+    assert link.is_symlink() and list(elsewhere.iterdir()) == []
