@@ -49,13 +49,14 @@ def with_ee_goal(scn: Scenario) -> Scenario:
     the episode's success asks for; ``ValueError`` when that goal is not feasible."""
     if scn.ee_goal is not None:
         return scn
-    out = dataclasses.replace(scn, ee_goal=default_ee_goal(scn))
+    goal = default_ee_goal(scn)
+    out = dataclasses.replace(scn, ee_goal=goal)
     try:
         validate_scenario(out)
     except ValueError as exc:
         raise ValueError(f"the scenario has no ee_goal, and the env's default (the goal "
                          f"formation's centre at the start height, "
-                         f"{np.round(out.ee_goal, 3).tolist()} m) is not feasible: {exc}; "
+                         f"{np.round(goal, 3).tolist()} m) is not feasible: {exc}; "
                          f"give an ee_goal") from None
     return out
 
