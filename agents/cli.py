@@ -92,7 +92,7 @@ def cmd_train(args: argparse.Namespace) -> int:
                           max_episode_steps=args.max_episode_steps, runs_dir=args.runs_dir,
                           progress_bar=not args.quiet, init=args.init, overrides=overrides,
                           num_envs=args.num_envs, difficulty=args.difficulty,
-                          curriculum=args.curriculum)
+                          curriculum=args.curriculum, curriculum_window=args.curriculum_window)
     out = train(cfg)
     print(f"mcdpr train: {args.algo} on {args.env} for {args.steps} steps; run folder {out}")
     print(f"  model {out / 'model.zip'}; TensorBoard: tensorboard --logdir {out / 'tb'}")
@@ -305,8 +305,13 @@ def add_commands(sub: Any) -> None:
                    "DIFFICULTIES")
     p.add_argument("--curriculum", type=float, default=None, metavar="RATE",
                    help="start at --difficulty (default 0) and raise the level by one whenever "
-                   "the success rate of the last 20 training episodes reaches RATE (0 < RATE "
-                   "<= 1, e.g. 0.8)")
+                   "the success rate of the last --curriculum-window training episodes "
+                   "reaches RATE (0 < RATE <= 1, e.g. 0.8)")
+    p.add_argument("--curriculum-window", type=int, default=100, metavar="N",
+                   help="finished training episodes the curriculum's success rate is taken "
+                   "over, afresh at each level (default 100, SB3's own success window). With "
+                   "many envs the short episodes, the successes, end first at a new level: "
+                   "take N of at least --num-envs, or the level rises on a lucky start")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_train)
 

@@ -17,7 +17,8 @@ object per env), for the others SB3's ``DummyVecEnv`` of N envs. Without it, the
 :data:`mcdpr_gym.scenario.DIFFICULTIES` (0 the easiest … 3 the paper task, the default);
 ``curriculum`` (``--curriculum RATE``) starts there (level 0 unless ``--difficulty`` says
 otherwise) and raises the level of the training and evaluation envs by one whenever the success
-rate of the last ``curriculum_window`` finished training episodes reaches RATE
+rate of the last ``curriculum_window`` finished training episodes (``--curriculum-window``,
+default 100) reaches RATE
 (:class:`Curriculum`; the level is logged as ``curriculum/difficulty``).
 """
 
@@ -66,7 +67,7 @@ class TrainConfig:
     num_envs: int | None = None  # envs stepped together (native vector env where there is one)
     difficulty: int | None = None  # graded task 0 … 3 (None: 3, the paper task; 0 with curriculum)
     curriculum: float | None = None  # raise the level at this recent success rate (None: off)
-    curriculum_window: int = 20  # finished training episodes the success rate is taken over
+    curriculum_window: int = 100  # finished training episodes the success rate is taken over
 
     @property
     def start_difficulty(self) -> int:
@@ -85,7 +86,7 @@ class TrainConfig:
                              "(0, 1], e.g. 0.8")
         if isinstance(self.curriculum_window, bool) or not isinstance(
                 self.curriculum_window, int) or self.curriculum_window < 1:
-            raise ValueError(f"curriculum_window = {self.curriculum_window!r}: expected an "
+            raise ValueError(f"--curriculum-window = {self.curriculum_window!r}: expected an "
                              "integer >= 1")
         if self.num_envs is not None and (isinstance(self.num_envs, bool) or not isinstance(
                 self.num_envs, int) or self.num_envs < 1):

@@ -88,15 +88,16 @@ def test_mcdpr_train_difficulty_runs(tmp_path) -> None:
     args = ["train", "--algo", "ppo", "--env", KINEMATIC, "--steps", "32", "--eval-freq", "0",
             "--checkpoint-freq", "0", "--max-episode-steps", "8", "--runs-dir", str(tmp_path),
             "--hp", "n_steps=16", "--hp", "batch_size=16", "--hp", "n_envs=2",
-            "--difficulty", "1", "--curriculum", "0.5", "--quiet"]
+            "--difficulty", "1", "--curriculum", "0.5", "--curriculum-window", "300", "--quiet"]
     assert main(args) == 0
     (run,) = tmp_path.iterdir()
     hp = yaml.safe_load((run / "hyperparams.yml").read_text())
-    assert (hp["difficulty"], hp["curriculum"]) == (1, 0.5)
+    assert (hp["difficulty"], hp["curriculum"], hp["curriculum_window"]) == (1, 0.5, 300)
 
 
 @pytest.mark.parametrize(("option", "value"), [("--difficulty", "4"), ("--difficulty", "-1"),
-                                               ("--curriculum", "0"), ("--curriculum", "1.5")])
+                                               ("--curriculum", "0"), ("--curriculum", "1.5"),
+                                               ("--curriculum-window", "0")])
 def test_mcdpr_train_refuses_bad_levels_and_rates(capsys, tmp_path, option, value) -> None:
     assert main(["train", "--algo", "ppo", "--env", KINEMATIC, "--steps", "64",
                  "--runs-dir", str(tmp_path), option, value]) == 2
