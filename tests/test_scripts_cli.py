@@ -102,3 +102,21 @@ def test_check_ee_search_without_a_successful_plan_says_so_in_one_line():
     lines = r.stderr.strip().splitlines()
     assert r.returncode == 1 and len(lines) == 1, (r.returncode, r.stderr[-2000:])
     assert "no plan of scenarios 0..0 succeeded within 0.001 s" in lines[0]
+
+
+def test_plot_training_draws_a_real_runs_curves_and_refuses_a_folder_without_one(tmp_path):
+    from mcdpr_gym.cli import main
+
+    assert main(["train", "--algo", "ppo", "--env", "mcdpr_gym/MCDPRKinematic-v0", "--steps",
+                 "64", "--eval-freq", "0", "--checkpoint-freq", "0", "--max-episode-steps", "4",
+                 "--runs-dir", str(tmp_path / "runs"), "--hp", "n_steps=16", "--hp",
+                 "batch_size=16", "--hp", "n_envs=2", "--curriculum", "0.5", "--quiet"]) == 0
+    (run,) = (tmp_path / "runs").iterdir()
+    r = _script("plot_training.py", str(run), "--out", str(tmp_path / "curve.png"))
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "curriculum: level 0 from" in r.stdout and "training success" in r.stdout
+    assert (tmp_path / "curve.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    r = _script("plot_training.py", str(tmp_path), "--out", str(tmp_path / "none.png"))
+    lines = r.stderr.strip().splitlines()
+    assert r.returncode == 2 and len(lines) == 1 and "no TensorBoard events" in lines[0]
+    assert not (tmp_path / "none.png").exists()
