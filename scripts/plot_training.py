@@ -7,7 +7,7 @@ the last 100 finished training episodes) and mean return (``rollout/ep_rew_mean`
 steps, and the same against wall-clock hours; the level (``curriculum/difficulty``) is drawn
 where the run has a curriculum. Prints where each level began and the last values.
 
-    python scripts/plot_training.py runs/ppo/mcdpr_gym_MCDPRKinematic-v0__ppo__0__1797863045 --out curve.png
+    python scripts/plot_training.py runs/ppo/RUN_FOLDER --out curve.png
 """
 
 from __future__ import annotations
