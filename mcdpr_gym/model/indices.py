@@ -62,8 +62,14 @@ def performance(bases: np.ndarray, P: np.ndarray, robot: RobotConfig
     """
     bases, P = _poses("bases", bases, (4, 3)), _poses("P", P, (3,))
     if bases.ndim == 2 and P.ndim == 2 and len(P) > CHUNK:
-        parts = [performance(bases, P[k: k + CHUNK], robot) for k in range(0, len(P), CHUNK)]
+        parts = [_performance(bases, P[k: k + CHUNK], robot) for k in range(0, len(P), CHUNK)]
         return tuple(np.concatenate(p) for p in zip(*parts, strict=True))  # type: ignore
+    return _performance(bases, P, robot)
+
+
+def _performance(bases: np.ndarray, P: np.ndarray, robot: RobotConfig
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`performance` of checked float arrays, in one pass."""
     cs = cable_state(bases, P, robot)
     gk = gamma_k(jacobian(cs.u))
     gs = gamma_s(cs.c0, cs.C, robot.t_min, robot.t_max)
