@@ -15,7 +15,9 @@ Scenarios are the paper scenarios of seeds ``first_seed …`` (default
 :data:`HELD_OUT_FIRST_SEED`, 100000: demonstrations, DAgger and training use other seeds and
 generator-drawn scenarios). Per episode: outcome, collision, tipping,
 the bases' travelled path length [m], time to goal [s] (successes), average γ = γ_k + γ_s over the
-steps, and wall-clock compute [s] (planning plus every action's inference, not the simulation).
+steps, and wall-clock compute [s] (planning plus every action's inference, not the simulation;
+an SB3 model's inference is the NumPy forward of its weights where it is a plain MLP,
+:mod:`agents.inference`, unless ``--inference sb3``).
 Per agent (``table.md``, ``summary.csv``): the rates, success with its 95 % Wilson interval
 (:func:`wilson_interval`), and the means.
 
@@ -45,6 +47,9 @@ from mcdpr_gym.scenario import MAX_DIFFICULTY, check_difficulty
 GOAL_TWIN = {"mcdpr_gym/MCDPR-v0": "mcdpr_gym/MCDPRGoal-v0",
              "mcdpr_gym/MCDPRKinematic-v0": "mcdpr_gym/MCDPRGoalKinematic-v0"}
 SB3_KINDS = ("ppo", "sac", "bc", "dagger", "her", "scene")
+INFERENCE = ("lean", "sb3")  # how an SB3 model acts: agents.inference, or SB3's predict
+INFERENCE_LABEL = {"lean": "the NumPy forward of their weights (agents.inference)",
+                   "sb3": "SB3's predict"}
 FILE_KINDS = (*SB3_KINDS, "mdn")  # agents whose argument is a model file
 HELD_OUT_FIRST_SEED = 100_000  # the benchmark's first default seed: never trained on
 COLUMNS = ("agent", "seed", "termination", "success", "collision", "tipping", "steps",
@@ -54,16 +59,21 @@ COLUMNS = ("agent", "seed", "termination", "success", "collision", "tipping", "s
 @dataclass(frozen=True)
 class AgentSpec:
     """One agent of the benchmark: a display ``name``, its ``kind`` and ``arg`` (a planner name
-    or a model path)."""
+    or a model path); ``inference`` (SB3 models): ``"lean"``, the weights' NumPy forward where
+    the policy is a plain MLP (:mod:`agents.inference`), or ``"sb3"``, SB3's ``predict``."""
 
     name: str
     kind: str
     arg: str | None = None
     digest: str | None = None  # of the model file (journal identity: a retrained model reruns)
+    inference: str = "lean"
 
 
-def parse_agents(text: str) -> list[AgentSpec]:
-    """``"planner,ppo=run/model.zip,random"`` → specs; ``ValueError`` naming a bad entry."""
+def parse_agents(text: str, inference: str = "lean") -> list[AgentSpec]:
+    """``"planner,ppo=run/model.zip,random"`` → specs; ``ValueError`` naming a bad entry.
+    ``inference``: how the SB3 models act (:class:`AgentSpec`)."""
+    if inference not in INFERENCE:
+        raise ValueError(f"--inference {inference!r}: expected one of {', '.join(INFERENCE)}")
     out = []
     for item in (t.strip() for t in text.split(",")):
         kind, _, arg = item.partition("=")
@@ -74,7 +84,7 @@ def parse_agents(text: str) -> list[AgentSpec]:
         elif kind in FILE_KINDS and arg:
             if not Path(arg).is_file():
                 raise ValueError(f"--agents {item!r}: no model file {arg}")
-            out.append(AgentSpec(kind, kind, arg, file_digest(arg)))
+            out.append(AgentSpec(kind, kind, arg, file_digest(arg), inference))
         else:
             raise ValueError(f"--agents {item!r}: expected planner[=NAME], random, zero, or "
                              f"{'|'.join(FILE_KINDS)}=MODEL.zip")
@@ -104,7 +114,38 @@ def _sb3_policy(spec: AgentSpec, env: Any) -> Callable[[Any], np.ndarray]:
             continue
     else:
         raise ValueError(f"--agents {spec.name}={spec.arg}: not a PPO or SAC model file")
+    return _actor(model, spec)
+
+
+def _actor(model: Any, spec: AgentSpec) -> Callable[[Any], np.ndarray]:
+    """The deterministic action of a loaded SB3 ``model``: :func:`agents.inference.lean_policy`
+    when ``spec.inference`` is ``"lean"`` and the policy is a plain MLP, else ``predict``."""
+    from agents.inference import lean_policy
+
+    lean = lean_policy(model) if spec.inference == "lean" else None
+    if lean is not None:
+        return lean
     return lambda obs: model.predict(obs, deterministic=True)[0]
+
+
+def inference_used(spec: AgentSpec) -> str:
+    """How ``spec``'s policy acts (as :func:`_actor` decides): ``"lean"``, ``"sb3"`` (SB3's
+    ``predict``), or ``""`` for agents without an SB3 model."""
+    from stable_baselines3 import PPO, SAC
+
+    from agents.inference import lean_policy
+
+    if spec.kind not in SB3_KINDS:
+        return ""
+    if spec.inference == "sb3" or spec.kind == "her" or spec.arg is None:  # her: dict obs
+        return "sb3"
+    for cls in (PPO, SAC):
+        try:
+            model = cls.load(spec.arg, device="cpu")
+        except (ValueError, KeyError, TypeError, AttributeError):
+            continue
+        return "lean" if lean_policy(model) is not None else "sb3"
+    return "sb3"
 
 
 def _scene_policy(spec: AgentSpec, env: Any) -> Callable[[Any], np.ndarray]:
@@ -125,6 +166,7 @@ def _scene_policy(spec: AgentSpec, env: Any) -> Callable[[Any], np.ndarray]:
     except (ValueError, KeyError, TypeError, AttributeError) as exc:
         raise ValueError(f"--agents {spec.name}={spec.arg}: not a PPO model of the scene "
                          f"observation ({exc})") from None
+    act = _actor(model, spec)
     cache: dict[str, Any] = {}
 
     def policy(obs: Any) -> np.ndarray:
@@ -135,7 +177,7 @@ def _scene_policy(spec: AgentSpec, env: Any) -> Callable[[Any], np.ndarray]:
             if cache.get("scenario") is not scn:
                 cache.update(scenario=scn, guide=scenario_guide(scn))
             parts.append(route_block(obs, cache["guide"]))
-        return model.predict(np.concatenate(parts), deterministic=True)[0]
+        return act(np.concatenate(parts))
     return policy
 
 
@@ -228,6 +270,8 @@ class EpisodeTask:
         out = {"agent": self.agent.name, "kind": self.agent.kind, "arg": self.agent.arg,
                "digest": self.agent.digest, "seed": self.seed, "env_id": self.env_id,
                "max_steps": self.max_steps}
+        if self.agent.kind in SB3_KINDS and self.agent.inference != "sb3":
+            out["inference"] = self.agent.inference  # journals before it: SB3's predict
         if self.difficulty != MAX_DIFFICULTY:
             out["difficulty"] = self.difficulty
         return out

@@ -219,7 +219,7 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
 
     with user_input():
         seeds = list(_check_episodes(args))
-        agents = bm.parse_agents(args.agents)
+        agents = bm.parse_agents(args.agents, args.inference)
         check_execution_args(args)
         check_difficulty(args.difficulty, "--difficulty")
         if any(a.kind in bm.SB3_KINDS for a in agents):
@@ -236,6 +236,10 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
     level = "paper" if args.difficulty == MAX_DIFFICULTY else f"difficulty-{args.difficulty}"
     footer = (f"{args.env}, {level} scenarios of seeds {seeds[0]}–{seeds[-1]} "
               f"({len(seeds)} per agent), {execution_label(args)}.")
+    how = {a.name: bm.inference_used(a) for a in agents}
+    if any(how.values()):
+        footer += " Policies act by " + "; ".join(
+            f"{name}: {bm.INFERENCE_LABEL[h]}" for name, h in how.items() if h) + "."
     table = bm.table_markdown(summ, footer)
     write_text_atomic(Path(out) / "episodes.csv", bm.rows_csv(rows))
     write_text_atomic(Path(out) / "table.md", table)
@@ -249,6 +253,8 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
 
 def add_commands(sub: Any) -> None:
     """The learning layer's commands."""
+    from agents.benchmark import INFERENCE
+
     p = sub.add_parser("demos", help="roll the planner expert and store a Minari dataset",
                        description="Roll the planner expert in an env on the paper scenarios of "
                        "seeds S..S+N-1 and store the episodes as a Minari dataset (offline, under "
@@ -426,6 +432,11 @@ def add_commands(sub: Any) -> None:
     p.add_argument("--difficulty", type=int, default=MAX_DIFFICULTY, metavar="K",
                    help="the scenarios' graded task, 0 (easiest) ... 3 (the paper task, the "
                    "default): mcdpr_gym.scenario.DIFFICULTIES")
+    p.add_argument("--inference", choices=INFERENCE, default="lean",
+                   help="how the SB3 models act: 'lean' (default), their weights as NumPy "
+                   "matrix products where the policy is a plain MLP (the same actions as "
+                   "SB3's predict to float32 rounding, without its ~0.1 ms of overhead a "
+                   "call; agents.inference), or 'sb3', SB3's predict for every model")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     add_execution_args(p)
     p.set_defaults(func=cmd_benchmark)
