@@ -319,6 +319,20 @@ def _obstacle_problems(scn: Scenario) -> list[str]:
     return out
 
 
+def overlap_problems(label: str, bases: np.ndarray, radius: float) -> list[str]:
+    """The pairs of bases ``(4, ≥2)`` [m] whose disks of ``radius`` r_m [m] touch or overlap.
+
+    Eq. 2 with the paper's Table 1 (L_m = 0.38 m, r_m = 0.2 m) allows centres 0.38 m apart,
+    where two bases would be inside each other: a state that no robot can take."""
+    out = []
+    for h, i in BASE_PAIRS:
+        d = float(np.linalg.norm(bases[h, :2] - bases[i, :2]))
+        if not d > 2.0 * radius:
+            out.append(f"{label}: bases {h} and {i} overlap: centres {d:.3f} m apart, less "
+                       f"than twice the base radius r_m = {radius:g} m")
+    return out
+
+
 def state_problems(label: str, bases: np.ndarray, ee: np.ndarray | None, scn: Scenario,
                    preset: Preset) -> list[str]:
     """Problems of one state (base poses ``(4, 3)``, end-effector ``(3,)`` or None for the
@@ -339,6 +353,7 @@ def state_problems(label: str, bases: np.ndarray, ee: np.ndarray | None, scn: Sc
     for k in np.flatnonzero(m["base_separation"] <= 0):
         h, i = BASE_PAIRS[k]
         say("base_separation", f"bases {h} and {i}", m["base_separation"][k])
+    out += overlap_problems(label, bases, preset.robot.base_radius)
     for j, q in zip(*np.nonzero(m["base_obstacle"] <= 0), strict=True):
         say("base_obstacle", f"base {j} and obstacle {q}", m["base_obstacle"][j, q])
     if ee is None:

@@ -157,13 +157,19 @@ def margin_preset(preset: Preset, clearance: float) -> Preset:
 def clearance_preset(scenario: Scenario, preset: Preset) -> Preset:
     """The preset the search uses: the bases ``PlannerConfig.clearance`` fatter
     (:func:`margin_preset`), or half, a quarter of it, or none where the scenario's start or
-    goals leave no more room."""
+    goals leave no more room. With a clearance, the base separation never drops below the
+    bases' contact, ``L_m ≥ 2 r_m`` (the paper's L_m = 0.38 m is less than 2 r_m = 0.4 m); the
+    ``paper-exact`` preset (no clearance) keeps the paper's eq. 2."""
     clearance = preset.planner.clearance
-    for share in (1.0, 0.5, 0.25):
-        if clearance > 0.0:
-            fat = margin_preset(preset, share * clearance)
-            if not scenario_problems(scenario, fat):
-                return fat
+    if not clearance > 0.0:
+        return preset
+    contact = 2.0 * preset.robot.base_radius
+    for share in (1.0, 0.5, 0.25, 0.0):
+        fat = margin_preset(preset, share * clearance)
+        if fat.constraints.L_m < contact:
+            fat = fat.with_params({"L_m": contact})
+        if not scenario_problems(scenario, fat):
+            return fat
     return preset
 
 
@@ -352,7 +358,10 @@ def plan_scenario(scenario: Scenario, planner: str = "adaptive-rrt", seed: int =
     planning = checker.preset
     rrt_planner = make_base_planner(planner, checker, planning, sampler)
     stats: dict[str, Any] = {"sampler": rrt_planner.sampler.name, "attempts": 0,
-                             "iterations": 0, "nodes": 0}
+                             "iterations": 0, "nodes": 0,
+                             "clearance_used": round(planning.robot.base_radius
+                                                     - preset.robot.base_radius, 12),
+                             "base_separation_used": round(planning.constraints.L_m, 12)}
     if max_iterations is not None:
         stats["max_iterations"] = int(max_iterations)
     timing: dict[str, float] = {}
@@ -454,16 +463,15 @@ def _attempt(checker: Checker, rrt_planner: BaseRRT, rng: np.random.Generator,
 
 def _waypoints(checker: Checker, traj: TimedTrajectory, bases_xy: np.ndarray,
                ee: np.ndarray) -> dict[str, np.ndarray]:
-    """The plan's waypoints, with headings taken from the trajectory at their times."""
+    """The plan's waypoints: the trajectory's headings at the waypoints (not those of the
+    nearest sample), and tensions that keep every tipping moment at most ``−tip_margin``
+    [N·m] (eq. 7 with the planner's margin; the LP's most upright tensions where none does)."""
     robot = checker.preset.robot
-    t_way = traj.waypoint_t
-    idx = np.clip(np.searchsorted(traj.t, t_way - 1e-9), 0, len(traj.t) - 1)
-    theta = traj.bases[idx, :, 2]
-    bases = np.concatenate([bases_xy, theta[..., None]], axis=-1)
+    bases = np.concatenate([bases_xy, traj.waypoint_theta[..., None]], axis=-1)
     gk, gs, _ = performance(bases, ee, robot)
     cs = cable_state(bases, ee, robot)
-    tensions = tension_distribution(cs.u, cs.c0, cs.C, robot).tensions
-    return {"t": t_way, "bases": bases, "ee": ee, "gamma_k": gk, "gamma_s": gs,
+    tensions = tension_distribution(cs.u, cs.c0 + checker.tip_margin, cs.C, robot).tensions
+    return {"t": traj.waypoint_t, "bases": bases, "ee": ee, "gamma_k": gk, "gamma_s": gs,
             "tensions": tensions}
 
 

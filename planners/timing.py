@@ -86,6 +86,7 @@ class TimedTrajectory(Trajectory):
     wheel_acc: np.ndarray  # (N, 4, 2) wheel angular accelerations [rad/s²]
     cable_rate: np.ndarray  # (N, 8) cable length rates [m/s]
     waypoint_t: np.ndarray  # (Q,) times at which the waypoints are passed [s]
+    waypoint_theta: np.ndarray  # (Q, 4) the bases' headings there [rad]
 
 
 class TrailerHeadings:
@@ -531,4 +532,4 @@ def _sample(path: MotionPath, grid: np.ndarray, sd: np.ndarray, t_grid: np.ndarr
         ee_acc=st["ddP"] * (ud**2)[:, None] + st["dP"] * sdd[:, None], wheel=wheel,
         s=u, turn_rate=omega, turn_acc=st["ddth"] * (ud**2)[:, None] + st["dth"] * sdd[:, None],
         cable_rate=path.cable_rates(st) * ud[:, None], waypoint_t=t_grid[k],
-        wheel_acc=wheel_acc)
+        waypoint_theta=path.state(np.asarray(t_way, float))["th"], wheel_acc=wheel_acc)

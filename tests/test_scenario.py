@@ -110,6 +110,17 @@ def test_bases_too_close_are_reported():
     assert any("start: bases 0 and 1 breaks eq. 2" in p for p in problems)
 
 
+def test_bases_that_overlap_are_reported_where_eq2_allows_them():
+    # Table 1: L_m = 0.38 m < 2 r_m = 0.4 m; at 0.39 m eq. 2 holds but the disks intersect
+    doc = scenario_from_seed(2).to_dict()
+    doc["bases_goal"][1] = [doc["bases_goal"][0][0] + 0.39, doc["bases_goal"][0][1]]
+    problems = scenario_problems(Scenario.from_dict(doc))
+    assert not any("breaks eq. 2" in p for p in problems)
+    assert any(p.startswith("goal: bases 0 and 1 overlap: centres 0.390 m apart") for p in problems)
+    doc["bases_goal"][1][0] += 0.02  # 0.41 m: clear of each other
+    assert not any("overlap" in p for p in scenario_problems(Scenario.from_dict(doc)))
+
+
 @pytest.mark.parametrize("changes,message", [
     ({"arena": [0, 0, 10]}, r"scenario\.arena: expected shape \(4\)"),
     ({"obstacles": [[1, 2, 3]]}, r"scenario\.obstacles: expected shape \(Q, 4\)"),

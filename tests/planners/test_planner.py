@@ -10,9 +10,11 @@ import pytest
 from conftest import busy_seconds
 from recheck import recheck_plan
 
-from mcdpr_gym.plan import read_plan
-from mcdpr_gym.scenario import scenario_from_seed
-from planners.collaborative import PLANNERS, PlanOptions, plan_scenario
+from mcdpr_gym.config import get_preset
+from mcdpr_gym.model.indices import cable_state
+from mcdpr_gym.plan import plan_params, read_plan
+from mcdpr_gym.scenario import Scenario, scenario_from_seed
+from planners.collaborative import PLANNERS, PlanOptions, clearance_preset, plan_scenario
 
 EASY_SEEDS = (8, 2)  # seconds each on this machine; more seeds run in the slow suite
 
@@ -44,6 +46,29 @@ def test_trajectory_starts_and_ends_at_rest_at_start_and_goal(easy_plans):
         # v = a = 0 at both ends is checked on the splines in test_smoothing.py and on the
         # sampled trajectory by the independent re-check (recheck.py, "at rest" test)
         assert np.allclose(tr["wheel_speeds"][[0, -1]], 0.0, atol=1e-6)
+
+
+def test_waypoint_headings_are_the_trajectorys_at_the_waypoint_times(easy_plans):
+    # the trajectory's heading at a waypoint's time, linearly interpolated between its 0.1 s
+    # samples (error ~1e-3 rad); the nearest later sample lags by up to a sample (~0.1 rad)
+    for seed, (plan, _) in easy_plans.items():
+        w, tr = plan.waypoints, plan.trajectory
+        th = np.unwrap(tr["bases"][..., 2], axis=0)
+        at = np.stack([np.interp(w["t"], tr["t"], th[:, j]) for j in range(4)], axis=1)
+        gap = np.angle(np.exp(1j * (w["bases"][..., 2] - at)))
+        assert np.abs(gap).max() < 0.01, seed
+
+
+def test_waypoint_tensions_keep_the_tip_margin_and_hold_the_end_effector(easy_plans):
+    for seed, (plan, _) in easy_plans.items():
+        w, robot = plan.waypoints, plan_params(plan.scenario, plan.params).robot
+        cs = cable_state(w["bases"], w["ee"], robot)
+        t = w["tensions"]
+        moments = cs.c0 + np.einsum("qjnk,qjk->qjn", cs.C, t.reshape(-1, 4, 2))
+        assert moments.max() <= -plan.params["tip_margin"] + 1e-6, seed
+        wrench = np.einsum("qcx,qc->qx", cs.u, t) + robot.ee_weight  # the cables and gravity
+        assert np.abs(wrench).max() < 1e-6, seed
+        assert t.min() >= robot.t_min - 1e-9 and t.max() <= robot.t_max + 1e-9
 
 
 def test_arrived_bases_stay_at_their_goal(easy_plans):
@@ -182,3 +207,27 @@ def test_a_waypoint_without_a_cell_keeping_all_slack_gets_one_with_half():
     assert strict.stats["attempts"] > 1
     with pytest.raises(ValueError, match="fallback_slack"):
         PlanOptions(fallback_slack=1.5)
+
+
+def test_the_clearance_never_lets_the_bases_overlap_and_the_exact_preset_keeps_eq2():
+    # a start pair 0.405 m apart leaves no room for any share of the 0.03 m clearance; the
+    # search then keeps the bases' contact distance 2 r_m = 0.40 m, not the paper's 0.38 m
+    scn = scenario_from_seed(2)
+    doc = scn.to_dict()
+    doc["bases_start"][1][:2] = [doc["bases_start"][0][0] + 0.405, doc["bases_start"][0][1]]
+    tight = Scenario.from_dict(doc)
+    paper, exact = get_preset("paper"), get_preset("paper-exact")
+    used = clearance_preset(tight, paper)
+    assert used.constraints.L_m == pytest.approx(0.40)
+    assert used.robot.base_radius == pytest.approx(paper.robot.base_radius)
+    assert clearance_preset(tight, exact).constraints.L_m == pytest.approx(0.38)
+    roomy = clearance_preset(scn, paper)  # the generated scenario: the whole clearance
+    assert roomy.constraints.L_m == pytest.approx(0.38 + 2 * 0.03)
+    assert roomy.robot.base_radius == pytest.approx(0.2 + 0.03)
+
+
+def test_the_plan_records_the_clearance_and_separation_it_used(easy_plans):
+    for plan, _ in easy_plans.values():
+        assert plan.stats["clearance_used"] == pytest.approx(plan.params["clearance"])
+        assert plan.stats["base_separation_used"] == pytest.approx(
+            plan.params["L_m"] + 2 * plan.params["clearance"])
