@@ -177,6 +177,12 @@ class RobotConfig:
         return np.array(self.wheel_contacts, dtype=float)
 
     @property
+    def axle_offset(self) -> float:
+        """How far [m] the base frame origin (the column) lies ahead of the driven wheels' axle
+        (the midpoint of ``wheel_contacts`` 1 and 2): ``d`` of the differential drive."""
+        return float(-np.mean(self.contacts[1:, 0]))
+
+    @property
     def ee_weight(self) -> np.ndarray:
         """Gravity wrench on the end-effector ``m_e g`` [N], shape (3,)."""
         return np.array([0.0, 0.0, -self.ee_mass * self.gravity])

@@ -22,6 +22,8 @@ import numpy as np
 
 from mcdpr_gym.config import PARAM_FIELDS, Preset, get_preset
 from mcdpr_gym.io import read_json, write_json_atomic
+from mcdpr_gym.model.constraints import CONSTRAINTS, state_margins
+from mcdpr_gym.model.motion import difference_excess, first_differences
 from mcdpr_gym.scenario import (
     MAX_ABS,
     Scenario,
@@ -273,8 +275,9 @@ def plan_problems(plan: Plan, trajectory: bool | None = None) -> list[str]:
     """Everything that breaks a constraint in ``plan``, as messages (empty when it is valid):
     the scenario as a scenario file is checked (:func:`mcdpr_gym.scenario.scenario_problems`),
     every waypoint (eq. 2, 3, 5–7 and the arena) and, for a successful plan (or with
-    ``trajectory=True``), the bases of every trajectory sample (eq. 2, 3 and the arena; the
-    rest is the planner's dense re-check, with the inertial loads). Eq. 4 is not checked.
+    ``trajectory=True``), the trajectory (:func:`trajectory_problems`). Eq. 4 is not checked,
+    nor eq. 7 between the waypoints (it depends on the accelerations, which the file does not
+    hold: the planner's dense re-check has it).
     """
     preset = plan_params(plan.scenario, plan.params)
     out = scenario_problems(plan.scenario, preset)
@@ -287,13 +290,89 @@ def plan_problems(plan: Plan, trajectory: bool | None = None) -> list[str]:
         if out:
             return out
     if plan.success if trajectory is None else trajectory:
-        tr = plan.trajectory
-        for k in range(len(tr["t"])):
-            out += state_problems(f"trajectory[{k}]", tr["bases"][k], None, plan.scenario,
-                                  preset)
-            if out:
-                return out
+        out += trajectory_problems(plan, preset)
     return out
+
+
+END_TOLERANCE = 1e-6  # how far [m, rad] the trajectory's ends may lie from the scenario's
+LATERAL_TOLERANCE = 0.01  # the axle's sideways speed [m/s] a sampled differential drive keeps
+
+
+def trajectory_problems(plan: Plan, preset: Preset) -> list[str]:
+    """What breaks the rules in ``plan``'s trajectory (at most one message per rule):
+
+    * its times increase strictly;
+    * every sample keeps eq. 2, 3, 5, 6 and the arena (the end-effector included);
+    * the difference quotients of the samples keep every motion limit of ``RobotConfig``
+      (:mod:`mcdpr_gym.model.motion`: a quotient is a mean of the rate, so this holds for any
+      trajectory within the limits);
+    * the bases drive as differential drives: the axle, ``axle_offset`` behind the column, moves
+      along the heading (sideways at most :data:`LATERAL_TOLERANCE`, the error of the samples);
+    * it starts at the scenario's start state and ends at its goal (bases and end-effector,
+      within :data:`END_TOLERANCE`), at rest (wheel speeds).
+    """
+    tr, scn, robot = plan.trajectory, plan.scenario, preset.robot
+    t, B, P = tr["t"], tr["bases"], tr["ee"]
+    if len(t) < 2:
+        return [f"trajectory: {len(t)} sample(s); expected at least 2"]
+    if not np.all(np.diff(t) > 0):
+        k = int(np.flatnonzero(np.diff(t) <= 0)[0])
+        return [f"trajectory[{k + 1}]: t = {t[k + 1]:.6g} s does not follow t = {t[k]:.6g} s"]
+    out = []
+    margins = state_margins(B, P, robot, preset.constraints, scn.obstacles, scn.arena,
+                            with_wrench=False)
+    for name, m in margins.items():
+        per = m.reshape(len(t), -1).min(axis=1)
+        bad = np.flatnonzero(per <= 0 if name in STRICT else per < 0)
+        if bad.size:
+            k = int(bad[0])
+            info = CONSTRAINTS[name]
+            out.append(f"trajectory[{k}] (t = {t[k]:.2f} s) breaks eq. {info.eq} ({info.text}); "
+                       f"margin {per[k]:.4f} {info.unit} ({bad.size} samples)")
+    for name, (excess, k) in difference_excess(t, B, P, tr.get("wheel_speeds"), robot).items():
+        out.append(f"trajectory[{k}] (t = {t[k]:.2f} s): {name} = {getattr(robot, name):g} "
+                   f"exceeded by {100 * excess:.1f} % (difference quotient of the samples)")
+    side = _axle_lateral_speed(t, B, robot.axle_offset)
+    if side.max() > LATERAL_TOLERANCE:
+        k, j = (int(i) for i in np.unravel_index(np.argmax(side), side.shape))
+        out.append(f"trajectory[{k}] (t = {t[k]:.2f} s): base {j}'s axle moves sideways at "
+                   f"{side[k, j]:.3f} m/s; a differential drive moves along its heading")
+    return out + _end_problems(tr, scn)
+
+
+STRICT = ("base_separation", "base_obstacle", "cable_obstacle")  # '>' in eq. 2, 3, 5
+
+
+def _end_problems(tr: dict[str, np.ndarray], scn: Scenario) -> list[str]:
+    """The trajectory's first and last samples against the scenario's start and goal."""
+    out = []
+    start = np.asarray(scn.bases_start, dtype=float)
+    turn = np.abs(np.angle(np.exp(1j * (tr["bases"][0, :, 2] - start[:, 2]))))
+    gaps = {"start bases": float(np.abs(tr["bases"][0, :, :2] - start[:, :2]).max()),
+            "start headings": float(turn.max()),
+            "start end-effector": float(np.abs(tr["ee"][0] - scn.ee_start).max()),
+            "goal bases": float(np.abs(tr["bases"][-1, :, :2] - scn.bases_goal).max())}
+    if scn.ee_goal is not None:
+        gaps["goal end-effector"] = float(np.abs(tr["ee"][-1] - scn.ee_goal).max())
+    for what, gap in gaps.items():
+        if gap > END_TOLERANCE:
+            k = 0 if what.startswith("start") else len(tr["t"]) - 1
+            out.append(f"trajectory[{k}]: {what} {gap:.4g} from the scenario's "
+                       f"(expected within {END_TOLERANCE:g})")
+    wheel = tr.get("wheel_speeds")
+    if wheel is not None and np.abs(wheel[[0, -1]]).max() > END_TOLERANCE:
+        out.append("trajectory: the wheels turn at the first or last sample (expected at rest)")
+    return out
+
+
+def _axle_lateral_speed(t: np.ndarray, bases: np.ndarray, d: float) -> np.ndarray:
+    """``(N − 1, 4)`` [m/s]: the axle's mean velocity over each interval across the mean heading
+    (the axle lies ``d`` [m] behind the column, bases ``(N, 4, 3)``)."""
+    th = np.unwrap(bases[..., 2], axis=0)
+    axle = bases[..., :2] - d * np.stack([np.cos(th), np.sin(th)], axis=-1)
+    v = first_differences(t, axle)
+    mid = 0.5 * (th[1:] + th[:-1])
+    return np.abs(-np.sin(mid) * v[..., 0] + np.cos(mid) * v[..., 1])
 
 
 def read_plan(path: str | os.PathLike[str], verify: bool = False) -> Plan:

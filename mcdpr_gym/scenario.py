@@ -353,7 +353,6 @@ def state_problems(label: str, bases: np.ndarray, ee: np.ndarray | None, scn: Sc
     for k in np.flatnonzero(m["base_separation"] <= 0):
         h, i = BASE_PAIRS[k]
         say("base_separation", f"bases {h} and {i}", m["base_separation"][k])
-    out += overlap_problems(label, bases, preset.robot.base_radius)
     for j, q in zip(*np.nonzero(m["base_obstacle"] <= 0), strict=True):
         say("base_obstacle", f"base {j} and obstacle {q}", m["base_obstacle"][j, q])
     if ee is None:
@@ -373,16 +372,19 @@ def scenario_problems(scn: Scenario, preset: Preset | None = None) -> list[str]:
 
     Checks the obstacles (inside the arena, no overlaps), the start state (eq. 2, 3, 5–7 and the
     arena, with ``ee_start``) and the goal state (eq. 2, 3 and the arena; eq. 5–7 with ``ee_goal``
-    when given, the bases facing along their straight start-to-goal direction).
+    when given, the bases facing along their straight start-to-goal direction), and that no two
+    bases overlap at the start or the goal (:func:`overlap_problems`).
     """
     preset = preset or scn.resolve()
     out = _obstacle_problems(scn)
     if out:
         return out
     out += state_problems("start", scn.bases_start, scn.ee_start, scn, preset)
+    out += overlap_problems("start", scn.bases_start, preset.robot.base_radius)
     goal_heading = headings_towards(scn.bases_start[:, :2], scn.bases_goal)
     goal = np.column_stack([scn.bases_goal, goal_heading])
     out += state_problems("goal", goal, scn.ee_goal, scn, preset)
+    out += overlap_problems("goal", goal, preset.robot.base_radius)
     return out
 
 

@@ -47,6 +47,7 @@ from scipy.interpolate import CubicHermiteSpline
 from mcdpr_gym.config import RobotConfig
 from mcdpr_gym.envs.backends import axle_offset
 from mcdpr_gym.model import kernels
+from mcdpr_gym.model.motion import difference_violations
 from planners.smoothing import (
     PathSpline,
     Trajectory,
@@ -404,55 +405,12 @@ def limit_violations(traj: TimedTrajectory, robot: RobotConfig, tol: float = 1e-
     return out
 
 
-def _first_differences(t: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """``Δx/Δt`` per interval, shape ``(N − 1, ...)`` (the mean of ``ẋ`` over it)."""
-    return np.diff(x, axis=0) / np.diff(t).reshape((-1,) + (1,) * (x.ndim - 1))
-
-
-def _second_differences(t: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """Central second difference quotients, shape ``(N − 2, ...)`` (a weighted mean of ``ẍ``)."""
-    v = _first_differences(t, x)
-    span = (t[2:] - t[:-2]).reshape((-1,) + (1,) * (x.ndim - 1))
-    return 2.0 * np.diff(v, axis=0) / span
-
-
-def _cable_lengths(traj: TimedTrajectory, robot: RobotConfig) -> np.ndarray:
-    """Cable lengths (N, 8) [m] of the samples (exit points on the columns' axes)."""
-    a = np.repeat(traj.bases[..., :2], 2, axis=1)
-    a = np.concatenate([a, np.broadcast_to(robot.heights[None, :, None], a.shape[:2] + (1,))],
-                       axis=-1)
-    return np.linalg.norm(traj.ee[:, None, :] + robot.anchors[None] - a, axis=-1)
-
-
 def _difference_violations(traj: TimedTrajectory, robot: RobotConfig, k: float) -> np.ndarray:
     """Samples (N,) next to a difference quotient of the samples beyond a limit (× ``k``): what
-    an independent check of the plan file sees (tests/planners/recheck.py). A quotient is a mean
-    of the derivative, so it exceeds a limit only where the motion between samples does."""
-    t, r = traj.t, robot
-    th = np.unwrap(traj.bases[..., 2], axis=0)
-    first = [
-        (np.linalg.norm(_first_differences(t, traj.bases[..., :2]), axis=-1),
-         r.max_base_speed),
-        (np.abs(_first_differences(t, th)), r.max_turn_rate),
-        (np.abs(_first_differences(t, traj.wheel)).reshape(len(t) - 1, -1), r.max_wheel_accel),
-        (np.linalg.norm(_first_differences(t, traj.ee), axis=-1)[:, None], r.max_ee_speed),
-        (np.abs(_first_differences(t, _cable_lengths(traj, r))), r.max_cable_speed)]
-    second = [
-        (np.linalg.norm(_second_differences(t, traj.bases[..., :2]), axis=-1),
-         r.max_base_accel),
-        (np.abs(_second_differences(t, th)), r.max_turn_accel),
-        (np.linalg.norm(_second_differences(t, traj.ee), axis=-1)[:, None], r.max_ee_accel)]
-    bad = np.zeros(len(t), dtype=bool)
-    for values, limit in first:
-        over = (values > k * limit).any(axis=-1)
-        bad[:-1] |= over
-        bad[1:] |= over
-    for values, limit in second:
-        over = (values > k * limit).any(axis=-1)
-        bad[:-2] |= over
-        bad[1:-1] |= over
-        bad[2:] |= over
-    return bad
+    an independent check of the plan file sees (tests/planners/recheck.py,
+    :func:`mcdpr_gym.plan.plan_problems`). A quotient is a mean of the derivative, so it exceeds
+    a limit only where the motion between samples does."""
+    return difference_violations(traj.t, traj.bases, traj.ee, traj.wheel, robot, k)
 
 
 def _bad_samples(traj: TimedTrajectory, robot: RobotConfig, tol: float = 1e-6) -> np.ndarray:

@@ -15,13 +15,17 @@ import pytest
 from mcdpr_gym.cli import main
 from mcdpr_gym.config import get_preset
 from mcdpr_gym.plan import Plan, plan_problems, read_plan
-from mcdpr_gym.scenario import scenario_from_seed
+from mcdpr_gym.scenario import Scenario, scenario_from_seed
 
 
 def standing_plan() -> dict[str, Any]:
-    """A valid plan that stays at the start state of scenario 3 for one second (every state
-    satisfies the constraints, since a valid scenario's start state does)."""
-    scn = scenario_from_seed(3)
+    """A valid plan that stays at the start state of scenario 3 for one second, with the goal
+    set to the start (every state satisfies the constraints, since a valid scenario's start
+    state does)."""
+    doc = scenario_from_seed(3).to_dict()
+    doc["bases_goal"] = [b[:2] for b in doc["bases_start"]]
+    doc["ee_goal"] = doc["ee_start"]
+    scn = Scenario.from_dict(doc)
     bases, ee = np.stack([scn.bases_start] * 2), np.stack([scn.ee_start] * 2)
     t = np.array([0.0, 1.0])
     wp = {"t": t, "bases": bases, "ee": ee, "gamma_k": np.ones(2), "gamma_s": np.ones(2),
@@ -109,7 +113,7 @@ def test_verify_finds_a_waypoint_in_an_obstacle_and_an_invalid_scenario(tmp_path
 def test_verify_checks_the_bases_of_a_successful_plans_trajectory(tmp_path):
     doc = standing_plan()
     doc["trajectory"]["bases"][1][2][:2] = doc["scenario"]["obstacles"][0][:2]
-    with pytest.raises(ValueError, match=r"trajectory\[1\]: base 2 and obstacle 0"):
+    with pytest.raises(ValueError, match=r"trajectory\[1\] \(t = 1\.00 s\) breaks eq\. 3"):
         read_plan(_write(tmp_path, doc), verify=True)
     doc["success"] = False  # a failed plan's trajectory may be the one that failed
     read_plan(_write(tmp_path, doc), verify=True)

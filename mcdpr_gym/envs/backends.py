@@ -32,8 +32,9 @@ EE_LEAD = 0.2  # the commanded end-effector position stays within this of the cu
 
 
 def axle_offset(robot: RobotConfig) -> float:
-    """How far [m] the base frame origin (the column) lies ahead of the driven wheels' axle."""
-    return float(-np.mean(robot.contacts[1:, 0]))
+    """How far [m] the base frame origin (the column) lies ahead of the driven wheels' axle
+    (:attr:`mcdpr_gym.config.RobotConfig.axle_offset`)."""
+    return robot.axle_offset
 
 
 def unicycle(bases: np.ndarray, speed: np.ndarray, turn: np.ndarray, dt: float, d: float

@@ -12,7 +12,7 @@ from recheck import recheck_plan
 
 from mcdpr_gym.config import get_preset
 from mcdpr_gym.model.indices import cable_state
-from mcdpr_gym.plan import plan_params, read_plan
+from mcdpr_gym.plan import plan_params, plan_problems, read_plan
 from mcdpr_gym.scenario import Scenario, scenario_from_seed
 from planners.collaborative import PLANNERS, PlanOptions, clearance_preset, plan_scenario
 
@@ -231,3 +231,46 @@ def test_the_plan_records_the_clearance_and_separation_it_used(easy_plans):
         assert plan.stats["clearance_used"] == pytest.approx(plan.params["clearance"])
         assert plan.stats["base_separation_used"] == pytest.approx(
             plan.params["L_m"] + 2 * plan.params["clearance"])
+
+
+def _tampered(path, change):
+    doc = json.loads(path.read_text())
+    change(doc["trajectory"], doc["scenario"])
+    out = path.with_name("tampered.json")
+    out.write_text(json.dumps(doc))
+    return out
+
+
+def _faster(tr, scn):
+    tr["t"] = [t / 5 for t in tr["t"]]
+
+
+def _ee_into_obstacle(tr, scn):
+    mid = len(tr["t"]) // 2
+    x, y, _, h = scn["obstacles"][scn["target_obstacle"]]
+    tr["ee"][mid] = [x, y, 0.5 * h]
+
+
+def _sideways(tr, scn):
+    for row in tr["bases"]:
+        row[0][2] += np.pi / 2
+
+
+def _truncated(tr, scn):
+    half = len(tr["t"]) // 2
+    for key in tr:
+        tr[key] = tr[key][:half]
+
+
+@pytest.mark.parametrize("change,needle", [
+    (_faster, r"max_base_speed = 0\.4 exceeded by"),
+    (_ee_into_obstacle, r"breaks eq\. 5"),
+    (_sideways, r"base 0's axle moves sideways"),
+    (_truncated, r"goal bases .* from the scenario's"),
+])
+def test_verify_finds_a_trajectory_too_fast_in_an_obstacle_sideways_or_short(easy_plans,
+                                                                           change, needle):
+    _, path = easy_plans[2]
+    assert plan_problems(read_plan(path)) == []  # the plan itself passes every check
+    problems = plan_problems(read_plan(_tampered(path, change)))
+    assert any(re.search(needle, p) for p in problems), problems
