@@ -47,17 +47,20 @@ def only_numbers(value: Any, depth: int = 3) -> bool:
 
 
 def _array(name: str, value: Any, shape: tuple[int | None, ...]) -> np.ndarray:
+    want = str(tuple("Q" if s is None else s for s in shape)).replace("'", "")  # "(Q, 4)", "(3,)"
     if not only_numbers(value, len(shape)):
-        raise ValueError(f"scenario.{name}: expected numbers of shape {shape} (not strings or "
+        raise ValueError(f"scenario.{name}: expected numbers of shape {want} (not strings or "
                          "booleans)")
     try:
         arr = np.array(value, dtype=float)
     except (TypeError, ValueError, OverflowError):
-        raise ValueError(f"scenario.{name}: expected numbers of shape {shape}") from None
+        raise ValueError(f"scenario.{name}: expected numbers of shape {want}") from None
+    if shape[0] is None and arr.size == 0:
+        raise ValueError(f"scenario.{name}: expected at least one row of shape {want} (the "
+                         "target obstacle among them), got none")
     ok = arr.ndim == len(shape) and all(s is None or s == n for s, n in zip(shape, arr.shape,
                                                                               strict=False))
     if not ok:
-        want = "(" + ", ".join("Q" if s is None else str(s) for s in shape) + ")"
         raise ValueError(f"scenario.{name}: expected shape {want}, got {arr.shape}")
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"scenario.{name}: expected finite numbers")

@@ -122,7 +122,8 @@ def test_bases_that_overlap_are_reported_where_eq2_allows_them():
 
 
 @pytest.mark.parametrize("changes,message", [
-    ({"arena": [0, 0, 10]}, r"scenario\.arena: expected shape \(4\)"),
+    ({"arena": [0, 0, 10]}, r"scenario\.arena: expected shape \(4,\), got \(3,\)"),
+    ({"obstacles": []}, r"scenario\.obstacles: expected at least one row of shape \(Q, 4\)"),
     ({"obstacles": [[1, 2, 3]]}, r"scenario\.obstacles: expected shape \(Q, 4\)"),
     ({"target_obstacle": 10}, r"target_obstacle = 10: expected an integer index in \[0, 9\]"),
     ({"bases_start": [[0, 0, 0]] * 3}, r"bases_start: expected shape \(4, 3\)"),
