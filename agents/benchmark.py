@@ -93,9 +93,19 @@ def parse_agents(text: str, inference: str = "lean") -> list[AgentSpec]:
     return out
 
 
-def _sb3_policy(spec: AgentSpec, env: Any) -> Callable[[Any], np.ndarray]:
+def _load_sb3(path: str, env: Any = None) -> Any | None:
+    """The PPO or SAC model in ``path`` (a bc or dagger zip is one of them), or None."""
     from stable_baselines3 import PPO, SAC
 
+    for cls in (PPO, SAC):
+        try:
+            return cls.load(path, env=env, device="cpu")
+        except (ValueError, KeyError, TypeError, AttributeError):
+            continue
+    return None
+
+
+def _sb3_policy(spec: AgentSpec, env: Any) -> Callable[[Any], np.ndarray]:
     if spec.kind == "scene":
         return _scene_policy(spec, env)
     if spec.kind == "mdn":
@@ -106,13 +116,8 @@ def _sb3_policy(spec: AgentSpec, env: Any) -> Callable[[Any], np.ndarray]:
         return mdn_policy(load_mdn(spec.arg), env)
     if spec.arg is None:
         raise ValueError(f"--agents {spec.name}: expected a model file (name=PATH)")
-    for cls in (PPO, SAC):  # a bc or dagger zip is a PPO or a SAC model
-        try:
-            model = cls.load(spec.arg, env=env, device="cpu")
-            break
-        except (ValueError, KeyError, TypeError, AttributeError):
-            continue
-    else:
+    model = _load_sb3(spec.arg, env)
+    if model is None:
         raise ValueError(f"--agents {spec.name}={spec.arg}: not a PPO or SAC model file")
     return _actor(model, spec)
 
@@ -131,21 +136,14 @@ def _actor(model: Any, spec: AgentSpec) -> Callable[[Any], np.ndarray]:
 def inference_used(spec: AgentSpec) -> str:
     """How ``spec``'s policy acts (as :func:`_actor` decides): ``"lean"``, ``"sb3"`` (SB3's
     ``predict``), or ``""`` for agents without an SB3 model."""
-    from stable_baselines3 import PPO, SAC
-
     from agents.inference import lean_policy
 
     if spec.kind not in SB3_KINDS:
         return ""
     if spec.inference == "sb3" or spec.kind == "her" or spec.arg is None:  # her: dict obs
         return "sb3"
-    for cls in (PPO, SAC):
-        try:
-            model = cls.load(spec.arg, device="cpu")
-        except (ValueError, KeyError, TypeError, AttributeError):
-            continue
-        return "lean" if lean_policy(model) is not None else "sb3"
-    return "sb3"
+    model = _load_sb3(spec.arg)
+    return "lean" if model is not None and lean_policy(model) is not None else "sb3"
 
 
 def _scene_policy(spec: AgentSpec, env: Any) -> Callable[[Any], np.ndarray]:
