@@ -97,7 +97,9 @@ class PlanTracker:
 
 
 class PlannerExpert:
-    """Plans with ``planner`` at every reset (``time_limit`` [s]), then tracks the plan.
+    """Plans with ``planner`` at every reset (``time_limit`` [s]; ``max_iterations``, a work
+    budget of RRT iterations, with a generous time limit makes the plan the same on a loaded
+    machine), then tracks the plan.
 
     The plan is the planner's own, with the preset's robust margins (``PlannerConfig``'s
     ``tip_margin`` [N·m] and ``clearance`` [m], docs/planner.md "Robust margins") unless
@@ -108,7 +110,7 @@ class PlannerExpert:
 
     def __init__(self, planner: str = "adaptive-rrt", time_limit: float = 60.0,
                  clearance: float | None = None, wrench_slack: float | None = None,
-                 tip_margin: float | None = None) -> None:
+                 tip_margin: float | None = None, max_iterations: int | None = None) -> None:
         if planner not in PLANNERS:
             raise ValueError(f"planner {planner!r}: unknown; expected one of {', '.join(PLANNERS)}")
         for name, value in (("time_limit", time_limit), ("clearance", clearance),
@@ -118,7 +120,11 @@ class PlannerExpert:
             if isinstance(value, bool) or not (isinstance(value, (int, float))
                                                and np.isfinite(value) and value >= 0):
                 raise ValueError(f"{name} = {value!r}: expected a non-negative number")
+        if max_iterations is not None and (isinstance(max_iterations, bool) or not isinstance(
+                max_iterations, (int, np.integer)) or max_iterations < 1):
+            raise ValueError(f"max_iterations = {max_iterations!r}: expected an integer >= 1")
         self.planner, self.time_limit = planner, float(time_limit)
+        self.max_iterations = None if max_iterations is None else int(max_iterations)
         self.clearance, self.tip_margin = clearance, tip_margin
         self.wrench_slack = WRENCH_SLACK_PHYSICS if wrench_slack is None else float(wrench_slack)
         self.plan: Plan | None = None
@@ -130,7 +136,8 @@ class PlannerExpert:
         slack = (*ROBUST_SLACK[:2], max(ROBUST_SLACK[2], self.wrench_slack))
         options = PlanOptions(slack=slack, tip_margin=self.tip_margin, clearance=self.clearance)
         self.plan = plan_scenario(scenario, self.planner, seed=seed, time_limit=self.time_limit,
-                                  preset=preset, options=options)
+                                  preset=preset, options=options,
+                                  max_iterations=self.max_iterations)
         self.tracker = PlanTracker(self.plan, preset, config) if self.plan.success else None
 
     def act(self, t: float, state: dict[str, Any]) -> np.ndarray:

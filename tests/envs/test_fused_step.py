@@ -167,6 +167,8 @@ def _agree(b: sk.Batch, ref: dict) -> None:
 
 @pytest.mark.parametrize("threads", [1, 2])
 def test_ten_thousand_random_states_equal_the_reference(threads):
+    if threads > fused.max_threads():
+        pytest.skip(f"NUMBA_NUM_THREADS allows {fused.max_threads()} thread(s)")
     scn = scenario_from_seed(3, PRESET)
     B, P = random_states(np.random.default_rng(21), 10_000)
     centre = np.asarray(scn.bases_start)[:, :2].mean(axis=0)

@@ -18,6 +18,8 @@ ID, GOAL_ID = "mcdpr_gym/MCDPRKinematic-v0", "mcdpr_gym/MCDPRGoalKinematic-v0"
 SCENARIO = {"scenario_seed": 0}
 VIOLATIONS = ("tipping", "base_separation", "base_obstacle", "cable_obstacle", "arena",
               "cable_length")
+# a work budget with a time limit no loaded machine meets: the same plan on both kernel paths
+EXPERT_BUDGET = {"time_limit": 600.0, "max_iterations": 100_000}
 STOP_DISTANCE = 1.0  # the "survive" policy follows the expert until this close [m], then stops
 
 
@@ -35,8 +37,8 @@ def run(policy: str, env_id: str = ID, shaping: bool = False) -> dict[str, Any]:
     ``survive`` (the expert until :data:`STOP_DISTANCE` from the goals, then still); ``crash``
     (every base full speed ahead). With ``shaping``, also the sums of the shaping terms and
     the potential difference ``Φ(s_T) − Φ(s_0)``."""
-    env = gym.make(env_id, **({"expert": "adaptive-rrt"} if policy in ("expert", "survive")
-                              else {}))
+    env = gym.make(env_id, **({"expert": "adaptive-rrt", "expert_options": EXPERT_BUDGET}
+                              if policy in ("expert", "survive") else {}))
     _, info = env.reset(seed=0, options=SCENARIO)
     u = env.unwrapped
     phi0 = potential(env, info) if shaping else None

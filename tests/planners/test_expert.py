@@ -64,10 +64,22 @@ def test_expert_names_and_errors():
         make_expert("nope")
     with pytest.raises(ValueError, match="clearance"):
         PlannerExpert(clearance=-1.0)
+    for bad in (0, 2.5, True):
+        with pytest.raises(ValueError, match="max_iterations"):
+            PlannerExpert(max_iterations=bad)
     env = gym.make("mcdpr_gym/MCDPRKinematic-v0")
     env.reset(seed=0)
     with pytest.raises(ValueError, match="has no expert"):
         env.unwrapped.expert_action()
+
+
+def test_the_expert_plans_within_its_work_budget():
+    expert = PlannerExpert(time_limit=600.0, max_iterations=5)
+    scn = scenario_from_seed(0)
+    expert.reset(scn, scn.resolve(), EnvConfig(), seed=0)
+    assert expert.plan is not None and not expert.plan.success
+    assert expert.plan.stats["max_iterations"] == 5 and expert.plan.stats["iterations"] <= 5
+    assert not expert.act(0.0, {}).any()  # no plan: it stands still
 
 
 def test_an_expert_without_a_plan_stands_still():
