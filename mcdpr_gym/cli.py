@@ -182,7 +182,8 @@ def cmd_scenario(args: argparse.Namespace) -> int:
     with user_input():
         if args.check:
             scn = load_scenario(args.check)
-            print(f"{args.check}: valid scenario ({len(scn.obstacles)} obstacles)")
+            n = len(scn.obstacles)
+            print(f"{args.check}: valid scenario ({n} obstacle{'' if n == 1 else 's'})")
             return 0
         if not args.out:
             raise UserError("scenario: give --out FILE to write a scenario, or --check FILE")
