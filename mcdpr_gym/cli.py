@@ -59,11 +59,13 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message}\n")
 
 
-def script_parser(description: str, **kwargs: Any) -> argparse.ArgumentParser:
+def script_parser(doc: str | None, **kwargs: Any) -> argparse.ArgumentParser:
     """The argument parser of a script under ``scripts/`` (``kwargs``: those of
-    ``ArgumentParser``): a bad flag is one line on stderr, ``"<script>: error: argument --flag:
-    ..."``, and exit code 2 (argparse's usage is left out, as in ``mcdpr``)."""
-    return _Parser(description=description, **kwargs)
+    ``ArgumentParser``): its description is the first paragraph of the script's docstring
+    ``doc``; a bad flag is one line on stderr, ``"<script>: error: argument --flag: ..."``, and
+    exit code 2 (argparse's usage is left out, as in ``mcdpr``)."""
+    first = (doc or "").strip().split("\n\n")[0]
+    return _Parser(description=" ".join(first.split()), **kwargs)
 
 
 def int_at_least(lo: int) -> Callable[[str], int]:

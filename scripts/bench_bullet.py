@@ -145,7 +145,7 @@ def measure(cfg: EnvConfig, steps: int = 300, repeats: int = 3, seed: int = 0,
 
 
 def main() -> None:
-    ap = script_parser(__doc__.splitlines()[0], epilog=__doc__,
+    ap = script_parser(__doc__, epilog=__doc__,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--steps", type=int, default=300, help="env steps per run (default 300)")
     ap.add_argument("--repeats", type=int, default=3, help="runs of each, median (default 3)")

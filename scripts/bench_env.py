@@ -108,7 +108,7 @@ def _sizes(text: str) -> list[int]:
 
 
 def main() -> None:
-    ap = script_parser(__doc__.splitlines()[0])
+    ap = script_parser(__doc__)
     count = int_at_least(1)
     ap.add_argument("--bullet-steps", type=count, default=300, help="PyBullet env steps per run")
     ap.add_argument("--kinematic-steps", type=count, default=3000,

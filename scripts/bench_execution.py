@@ -79,7 +79,7 @@ def batch(backend: str, jobs: int, runs: int, time_limit: float, out: Path
 
 
 def main() -> None:
-    ap = script_parser(__doc__.splitlines()[0])
+    ap = script_parser(__doc__)
     count = int_at_least(1)
     ap.add_argument("--runs", type=count, default=200, help="scenarios of the batch")
     ap.add_argument("--time-limit", type=float_in(0.0, lo_open=True), default=1.0,

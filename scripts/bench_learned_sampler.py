@@ -101,7 +101,7 @@ def table(name: str, entries: list[dict]) -> str:
 
 
 def main() -> None:
-    ap = script_parser(__doc__.splitlines()[0])
+    ap = script_parser(__doc__)
     ap.add_argument("--model", type=Path, required=True,
                     help="a saved learned-sampler model, e.g. checkpoints/sampler_flow.pt")
     ap.add_argument("--preset", default="paper", choices=sorted(PRESETS),

@@ -62,7 +62,7 @@ def _margins(bases, P, robot, limits, obstacles, cutoff):
 
 
 def main() -> None:
-    ap = script_parser(__doc__.splitlines()[0])
+    ap = script_parser(__doc__)
     count = int_at_least(1)
     ap.add_argument("--cells", type=count, default=100_000, help="grid cells per evaluation")
     ap.add_argument("--repeats", type=count, default=7, help="repetitions (median reported)")

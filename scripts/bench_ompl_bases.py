@@ -67,7 +67,7 @@ def our_search(seed: int, time_limit: float) -> tuple[bool, float]:
 
 
 def main() -> None:
-    ap = script_parser(__doc__.splitlines()[0])
+    ap = script_parser(__doc__)
     ap.add_argument("--seeds", default="60000-60099", help="scenario seeds")
     ap.add_argument("--time-limit", type=float_in(0.0, lo_open=True), default=10.0,
                     help="per search [s]")

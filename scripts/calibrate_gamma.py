@@ -59,7 +59,7 @@ def mean_gamma_along_path(seed: int, preset) -> float:
 
 
 def main() -> None:
-    ap = script_parser(__doc__.splitlines()[0])
+    ap = script_parser(__doc__)
     ap.add_argument("--seeds", type=int_at_least(1), default=10,
                     help="paper scenarios 0..N-1 (default 10)")
     args = ap.parse_args()

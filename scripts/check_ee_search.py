@@ -37,7 +37,7 @@ def exhaustive_best(checker: Checker, bases: np.ndarray, step: float) -> float:
 
 
 def main() -> None:
-    ap = script_parser(__doc__.splitlines()[0])
+    ap = script_parser(__doc__)
     ap.add_argument("--seeds", type=int_at_least(1), default=5, help="paper scenarios 0..N-1")
     ap.add_argument("--every", type=int_at_least(1), default=6,
                     help="take every k-th waypoint")

@@ -53,7 +53,7 @@ def run(env_id: str, seed: int, planner: str, margins: dict | None = None) -> di
 
 
 def main() -> None:
-    ap = script_parser(__doc__.splitlines()[0])
+    ap = script_parser(__doc__)
     ap.add_argument("--seeds", default="0-4", help="scenario seeds, '0-9' or '1,4,7'")
     ap.add_argument("--backend", choices=sorted(IDS), default="bullet")
     ap.add_argument("--planner", default="adaptive-rrt", choices=list(PLANNERS))

@@ -31,7 +31,7 @@ def median_coverage(path: np.ndarray, pool: np.ndarray) -> float:
 
 
 def main() -> None:
-    ap = script_parser(__doc__.splitlines()[0])
+    ap = script_parser(__doc__)
     ap.add_argument("--model", type=Path, default=Path("checkpoints/sampler_flow.pt"),
                     help="a saved learned-sampler model")
     ap.add_argument("--seeds", default="100000-100003", help="scenario seeds")

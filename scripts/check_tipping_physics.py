@@ -21,7 +21,7 @@ from mcdpr_gym.sim.tipping_check import TIP_ANGLE, predicted_moments, random_cas
 
 
 def main() -> None:
-    ap = script_parser(__doc__.splitlines()[0])
+    ap = script_parser(__doc__)
     ap.add_argument("--cases", type=int_at_least(1), default=500, help="random cases")
     ap.add_argument("--seed", type=int_at_least(0), default=0, help="seed of the cases")
     ap.add_argument("--duration", type=float_in(0.0, 60.0, lo_open=True), default=1.0,

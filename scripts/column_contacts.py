@@ -24,7 +24,7 @@ from mcdpr_gym.model.constraints import column_clearance_margin
 
 
 def main() -> None:
-    ap = script_parser(__doc__.splitlines()[0])
+    ap = script_parser(__doc__)
     ap.add_argument("work", help="replay_batch's folder (runs.jsonl)")
     ap.add_argument("--plans", default=None, help="folder of the plans (default: WORK/plans)")
     args = ap.parse_args()

@@ -38,7 +38,7 @@ def run(task: tuple[int, float, float]) -> dict:
 
 
 def main() -> None:
-    ap = script_parser(__doc__.splitlines()[0])
+    ap = script_parser(__doc__)
     ap.add_argument("--seeds", required=True, help="scenario seeds, e.g. 21000-21199")
     ap.add_argument("--weights", type=numbers_of(float_in(0.0)), default="0,5",
                     help="step weights [1/m²], comma-separated")

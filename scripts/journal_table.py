@@ -15,7 +15,7 @@ from planners import batch
 
 
 def main() -> None:
-    ap = script_parser(__doc__.splitlines()[0])
+    ap = script_parser(__doc__)
     ap.add_argument("journal", help="a batch's runs.jsonl")
     args = ap.parse_args()
     from mcdpr_gym.execution import Journal

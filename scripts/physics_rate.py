@@ -91,7 +91,7 @@ def summary(rows: list[dict[str, Any]], rates: list[float]) -> str:
 
 
 def main() -> None:
-    ap = script_parser(__doc__.splitlines()[0])
+    ap = script_parser(__doc__)
     ap.add_argument("--seeds", default="21000-21007", help="scenario seeds, '0-9' or '1,4,7'")
     ap.add_argument("--rates", type=numbers_of(float_in(0.0, 10_000.0, lo_open=True)),
                     default="120,60,40,30", help="physics rates [Hz], comma-separated")

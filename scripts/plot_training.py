@@ -95,7 +95,7 @@ def plot(series: dict[str, np.ndarray], title: str, path: Path) -> Path:
 
 
 def main() -> None:
-    ap = script_parser(__doc__.splitlines()[0])
+    ap = script_parser(__doc__)
     ap.add_argument("run", type=Path, help="an mcdpr train run folder (with tb/)")
     ap.add_argument("--out", type=Path, required=True, help="PNG file to write")
     ap.add_argument("--title", default=None, help="figure title (default: the run's name)")

@@ -20,7 +20,7 @@ from planners.registry import PLANNERS
 
 
 def main() -> None:
-    ap = script_parser(__doc__.splitlines()[0])
+    ap = script_parser(__doc__)
     ap.add_argument("--seed", type=int_at_least(0), default=2, help="scenario and planner seed")
     ap.add_argument("--planner", default="adaptive-rrt", choices=list(PLANNERS),
                     help="planner name")

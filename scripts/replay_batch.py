@@ -109,7 +109,7 @@ def summarise(rows: list[dict[str, Any]]) -> str:
 
 
 def main() -> None:
-    ap = script_parser(__doc__.splitlines()[0])
+    ap = script_parser(__doc__)
     ap.add_argument("--seeds", required=True, help="scenario seeds, e.g. 21000-21199 or 1,4,7")
     ap.add_argument("--work", required=True, help="output folder (plans/, runs.jsonl, ...)")
     ap.add_argument("--planner", default="adaptive-rrt", choices=list(PLANNERS))

@@ -58,7 +58,7 @@ def episode(policy: str, scenario_seed: int, goal: bool = False) -> dict[str, An
 
 
 def main(argv: list[str] | None = None) -> None:
-    ap = script_parser(__doc__.split("\n\n")[0])
+    ap = script_parser(__doc__)
     ap.add_argument("--scenario-seed", type=int_at_least(0), default=0)
     ap.add_argument("--goal", action="store_true", help="the goal-conditioned (sparse) reward")
     args = ap.parse_args(argv)

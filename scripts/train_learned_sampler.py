@@ -81,7 +81,7 @@ def searches(model, data, scenes: np.ndarray, lam: float) -> dict[str, float]:
 
 
 def main() -> None:
-    ap = script_parser(__doc__.splitlines()[0])
+    ap = script_parser(__doc__)
     ap.add_argument("--dataset", type=Path, required=True, help="dataset.npz of sampler_data")
     ap.add_argument("--models", default="flow,cvae", help=f"candidates, of {', '.join(MODELS)}")
     ap.add_argument("--epochs", type=int_at_least(1), default=30)

@@ -4,6 +4,7 @@ usage on top of the error)."""
 
 from __future__ import annotations
 
+import ast
 import importlib.util
 import subprocess
 import sys
@@ -120,3 +121,14 @@ def test_plot_training_draws_a_real_runs_curves_and_refuses_a_folder_without_one
     lines = r.stderr.strip().splitlines()
     assert r.returncode == 2 and len(lines) == 1 and "no TensorBoard events" in lines[0]
     assert not (tmp_path / "none.png").exists()
+
+
+@pytest.mark.parametrize("name", ["bench_ompl_bases.py", "journal_table.py", "replay_batch.py"])
+def test_a_scripts_help_gives_the_whole_first_paragraph_of_its_docstring(name):
+    # it gave the docstring's first line, cut mid-sentence ("… and our full plan, on")
+    out = _script(name, "--help")
+    assert out.returncode == 0
+    doc = ast.get_docstring(ast.parse((ROOT / "scripts" / name).read_text()))
+    first = " ".join(doc.split("\n\n")[0].split())
+    assert first.endswith((".", "?", ":"))
+    assert first in " ".join(out.stdout.split())
