@@ -435,7 +435,7 @@ def add_commands(sub: Any) -> None:
     p.add_argument("--inference", choices=INFERENCE, default="lean",
                    help="how the SB3 models act: 'lean' (default), their weights as NumPy "
                    "matrix products where the policy is a plain MLP (the same actions as "
-                   "SB3's predict to float32 rounding, without its ~0.1 ms of overhead a "
+                   "SB3's predict to float32 rounding, without its 0.1–0.5 ms of overhead a "
                    "call; agents.inference), or 'sb3', SB3's predict for every model")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     add_execution_args(p)

@@ -1,6 +1,6 @@
 """Lean inference: an SB3 MLP policy's deterministic action as NumPy matrix products.
 
-``model.predict(obs, deterministic=True)`` of stable-baselines3 costs about 0.1–0.2 ms a call on
+``model.predict(obs, deterministic=True)`` of stable-baselines3 costs about 0.1–0.5 ms a call on
 this project's machine: most of it converts the observation to a torch tensor, checks its
 shape and runs torch's dispatch for a net of two 128-unit layers, whose arithmetic is a few
 microseconds. A deployed policy runs only that arithmetic, so the benchmark does too
