@@ -136,14 +136,14 @@ def _actor(model: Any, spec: AgentSpec) -> Callable[[Any], np.ndarray]:
 def inference_used(spec: AgentSpec) -> str:
     """How ``spec``'s policy acts (as :func:`_actor` decides): ``"lean"``, ``"sb3"`` (SB3's
     ``predict``), or ``""`` for agents without an SB3 model."""
-    from agents.inference import lean_policy
+    from agents.inference import LeanPolicy
 
     if spec.kind not in SB3_KINDS:
         return ""
-    if spec.inference == "sb3" or spec.kind == "her" or spec.arg is None:  # her: dict obs
+    if spec.kind == "her" or spec.arg is None:  # her: a dict observation, loaded with its env
         return "sb3"
     model = _load_sb3(spec.arg)
-    return "lean" if model is not None and lean_policy(model) is not None else "sb3"
+    return "lean" if model is not None and isinstance(_actor(model, spec), LeanPolicy) else "sb3"
 
 
 def _scene_policy(spec: AgentSpec, env: Any) -> Callable[[Any], np.ndarray]:

@@ -87,6 +87,12 @@ def check_plan_args(scenario: Any, seed: Any, time_limit: Any, max_iterations: A
     if isinstance(time_limit, bool) or not isinstance(time_limit, (int, float, np.number)) \
             or not time_limit > 0:
         raise ValueError(f"time_limit = {time_limit!r}: expected a positive number of seconds")
+    check_max_iterations(max_iterations)
+
+
+def check_max_iterations(max_iterations: Any) -> None:
+    """``ValueError`` unless ``max_iterations`` (a work budget of RRT iterations) is None or an
+    integer ≥ 1."""
     if max_iterations is not None and (not _is_int(max_iterations) or max_iterations < 1):
         raise ValueError(f"max_iterations = {max_iterations!r}: expected None or an integer ≥ 1")
 

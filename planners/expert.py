@@ -25,7 +25,7 @@ from mcdpr_gym.envs.core import ACTION_DIM, EnvConfig
 from mcdpr_gym.envs.experts import register_expert
 from mcdpr_gym.plan import Plan
 from mcdpr_gym.scenario import Scenario
-from planners.collaborative import PlanOptions, plan_scenario
+from planners.collaborative import PlanOptions, check_max_iterations, plan_scenario
 from planners.registry import PLANNERS
 from planners.validity import ROBUST_SLACK
 
@@ -120,9 +120,7 @@ class PlannerExpert:
             if isinstance(value, bool) or not (isinstance(value, (int, float))
                                                and np.isfinite(value) and value >= 0):
                 raise ValueError(f"{name} = {value!r}: expected a non-negative number")
-        if max_iterations is not None and (isinstance(max_iterations, bool) or not isinstance(
-                max_iterations, (int, np.integer)) or max_iterations < 1):
-            raise ValueError(f"max_iterations = {max_iterations!r}: expected an integer >= 1")
+        check_max_iterations(max_iterations)
         self.planner, self.time_limit = planner, float(time_limit)
         self.max_iterations = None if max_iterations is None else int(max_iterations)
         self.clearance, self.tip_margin = clearance, tip_margin

@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from mcdpr_gym.config import RobotConfig
+from mcdpr_gym.model.geometry import cable_vectors, exit_points
 
 
 def first_differences(t: np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -30,10 +31,8 @@ def second_differences(t: np.ndarray, x: np.ndarray) -> np.ndarray:
 def cable_lengths(bases: np.ndarray, ee: np.ndarray, robot: RobotConfig) -> np.ndarray:
     """Cable lengths ``(N, 8)`` [m] of base poses ``(N, 4, ≥2)`` and end-effector positions
     ``(N, 3)`` [m] (exit points on the columns' axes, eq. 1)."""
-    a = np.repeat(bases[..., :2], 2, axis=1)
-    a = np.concatenate([a, np.broadcast_to(robot.heights[None, :, None], a.shape[:2] + (1,))],
-                       axis=-1)
-    return np.linalg.norm(ee[:, None, :] + robot.anchors[None] - a, axis=-1)
+    l = cable_vectors(exit_points(bases, robot.heights), ee, robot.anchors)
+    return np.linalg.norm(l, axis=-1)
 
 
 def difference_rates(t: np.ndarray, bases: np.ndarray, ee: np.ndarray,
