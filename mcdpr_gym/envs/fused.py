@@ -110,7 +110,7 @@ class FusedKinematic:
         from mcdpr_gym.envs import step_kernels as sk
 
         self._sk = sk
-        self.n, self.threads = int(n), min(int(threads), max_threads())  # NUMBA_NUM_THREADS
+        self.n, self.threads = int(n), resolve_threads(int(threads))  # capped: NUMBA_NUM_THREADS
         self.params = sk.Params(
             dt=float(cfg.control_dt), axle=axle_offset(robot),
             max_base_speed=float(robot.max_base_speed), max_turn_rate=float(robot.max_turn_rate),
