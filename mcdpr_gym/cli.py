@@ -30,7 +30,7 @@ PARAM_UNITS = {
     "ee_anchors": "m", "base_mass": "kg", "com_offset": "m", "wheel_contacts": "m",
     "gravity": "m/s²", "eta": "m", "r_c": "m", "r_gc": "m", "dt": "s", "goal_bias": "-",
     "grid_step": "m", "tip_margin": "N·m", "clearance": "m", "edge_room": "m",
-    "partial_steps": "-", "wheel_radius": "m",
+    "partial_steps": "-", "restart_after": "iterations", "wheel_radius": "m",
     "column_radius": "m",
     "max_base_speed": "m/s", "max_base_accel": "m/s²", "max_turn_rate": "rad/s",
     "max_turn_accel": "rad/s²", "max_wheel_speed": "rad/s", "max_ee_speed": "m/s",

@@ -225,6 +225,9 @@ MIN_GRID_STEP = 0.05  # finest end-effector grid [m]: finer, a waypoint's grid o
 MAX_DT = 2.0  # longest time per path segment ΔT [s]: the timing grid grows with the duration
 
 
+MAX_RESTART_AFTER = 10**9  # PlannerConfig.restart_after's upper bound [iterations]
+
+
 @dataclass(frozen=True)
 class PlannerConfig:
     """Parameters of the collaborative planner (Table 1 and the paper's text)."""
@@ -245,6 +248,10 @@ class PlannerConfig:
     # move check (eq. 2-4, arena) flags some bases' step, the RRT retries the step once with
     # those bases kept where they are (docs/planner.md "Partial steps (option)") [-]
     partial_steps: int = 0
+    # restarts (ours; 0 is the paper's Algorithm 1, one tree): a base search that adds no vertex
+    # in this many iterations gives up its tree, and the plan starts a new one from the start
+    # formation (docs/planner.md "Restarts") [iterations]
+    restart_after: int = 10_000
 
     def __post_init__(self) -> None:
         owner = "PlannerConfig"
@@ -252,6 +259,11 @@ class PlannerConfig:
         if isinstance(flag, bool) or not isinstance(flag, int) or flag not in (0, 1):
             raise ValueError(f"{owner}.partial_steps = {self.partial_steps!r}: expected 0 (off) "
                              "or 1 (on)")
+        after = self.restart_after
+        if isinstance(after, bool) or not isinstance(after, int) \
+                or not 0 <= after <= MAX_RESTART_AFTER:
+            raise ValueError(f"{owner}.restart_after = {after!r}: expected an integer number of "
+                             f"iterations in [0, {MAX_RESTART_AFTER}] (0: no restarts)")
         for name in ("eta", "r_c", "r_gc"):
             _check_range(owner, name, getattr(self, name), 0.0, lo_open=True)
         _check_range(owner, "dt", self.dt, 0.0, MAX_DT, lo_open=True)
@@ -320,6 +332,7 @@ PARAM_FIELDS: dict[str, tuple[str, str]] = {
     "clearance": ("planner", "clearance"),
     "edge_room": ("planner", "edge_room"),
     "partial_steps": ("planner", "partial_steps"),
+    "restart_after": ("planner", "restart_after"),
     "wheel_radius": ("robot", "wheel_radius"),
     "column_radius": ("robot", "column_radius"),
     **{name: ("robot", name) for name in MOTION_LIMIT_BOUNDS},
@@ -395,10 +408,10 @@ def _inside_triangle(p: np.ndarray, tri: np.ndarray) -> bool:
 PRESETS: dict[str, Preset] = {
     "paper": Preset(name="paper"),
     # the paper's strict feasibility: no tipping margin, no clearance, no room (its Table 2), and
-    # its Algorithm 1 (no partial steps)
+    # its Algorithm 1 (no partial steps, one tree)
     "paper-exact": Preset(name="paper-exact",
                           planner=PlannerConfig(tip_margin=0.0, clearance=0.0, edge_room=0.0,
-                                                partial_steps=0)),
+                                                partial_steps=0, restart_after=0)),
     # harder scene families of the paper's robot and planner (docs/learning.md, the learned
     # sampler's held-out families): more obstacles; more obstacles with narrow gaps between them
     "paper-dense": Preset(name="paper-dense", scene=SceneConfig(n_obstacles=16)),

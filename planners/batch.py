@@ -42,6 +42,10 @@ FLOAT_COLUMNS = ("planning_time_s", "wall_time_s", "gamma_avg", "path_length", "
 NAN = float("nan")
 
 
+# RunSpec fields a journal key leaves out when unset (as before they existed)
+OPTIONAL_KEYS = ("max_iterations", "tip_margin", "clearance", "restart_after")
+
+
 @dataclass(frozen=True)
 class RunSpec:
     """One run of the batch: ``planner`` on the paper scenario of ``seed``."""
@@ -53,12 +57,15 @@ class RunSpec:
     max_iterations: int | None = None  # work budget: RRT iterations (None: the time limit only)
     tip_margin: float | None = None  # planning margin [N·m] (None: the preset's)
     clearance: float | None = None  # planning clearance of the bases [m] (None: the preset's)
+    restart_after: int | None = None  # iterations without a vertex before a new tree (None: the
+    # preset's PlannerConfig.restart_after)
 
     def __post_init__(self) -> None:  # one journal key for 10 and 10.0
         object.__setattr__(self, "seed", int(self.seed))
         object.__setattr__(self, "time_limit", float(self.time_limit))
-        if self.max_iterations is not None:
-            object.__setattr__(self, "max_iterations", int(self.max_iterations))
+        for name in ("max_iterations", "restart_after"):
+            if getattr(self, name) is not None:
+                object.__setattr__(self, name, int(getattr(self, name)))
         for name in ("tip_margin", "clearance"):
             if getattr(self, name) is not None:
                 object.__setattr__(self, name, float(getattr(self, name)))
@@ -67,7 +74,7 @@ class RunSpec:
         """The run's identity in a journal (without the unset options, as before they
         existed)."""
         return {k: v for k, v in self.__dict__.items()
-                if not (k in ("max_iterations", "tip_margin", "clearance") and v is None)}
+                if not (k in OPTIONAL_KEYS and v is None)}
 
 
 # -- running ------------------------------------------------------------------------------
@@ -109,7 +116,8 @@ def run_one(spec: RunSpec) -> dict[str, Any]:
         from planners.collaborative import PlanOptions, plan_scenario
 
         scenario = scenario_from_seed(spec.seed, spec.preset)
-        options = PlanOptions(tip_margin=spec.tip_margin, clearance=spec.clearance)
+        options = PlanOptions(tip_margin=spec.tip_margin, clearance=spec.clearance,
+                              restart_after=spec.restart_after)
         cpu0, wall0 = time.process_time(), time.perf_counter()
         plan = plan_scenario(scenario, spec.planner, seed=spec.seed, time_limit=spec.time_limit,
                              max_iterations=spec.max_iterations, options=options)

@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from mcdpr_gym.cli import UserError, user_input
+from mcdpr_gym.config import MAX_RESTART_AFTER
 from mcdpr_gym.io import check_output_file, check_writable_dir, write_text_atomic
 
 DEFAULT_PLANNER = "adaptive-rrt"
@@ -54,17 +55,27 @@ def check_margin(value: float | None, flag: str, hi: float) -> float | None:
 
 
 def add_margin_args(p: argparse.ArgumentParser) -> None:
-    """``--tip-margin`` and ``--clearance`` (docs/planner.md, "Robust margins")."""
+    """``--tip-margin`` and ``--clearance`` (docs/planner.md, "Robust margins"), and
+    ``--restart-after`` ("Restarts")."""
     p.add_argument("--tip-margin", type=float, default=None, metavar="NM",
                    help="keep every base this far from tipping [N·m] (default: the preset's, "
                    "paper 17, paper-exact 0)")
     p.add_argument("--clearance", type=float, default=None, metavar="M",
                    help="plan the bases this much beyond eq. 2 and 3 [m] (default: the "
                    "preset's, paper 0.03, paper-exact 0)")
+    p.add_argument("--restart-after", type=int, default=None, metavar="N",
+                   help="give up a base-search tree that adds no vertex in N iterations and "
+                   "start a new one; 0: one tree, the paper's (default: the preset's, paper "
+                   "10000, paper-exact 0)")
 
 
 def check_margin_args(args: argparse.Namespace) -> tuple[float | None, float | None]:
-    """The validated ``--tip-margin`` [N·m] and ``--clearance`` [m]."""
+    """The validated ``--tip-margin`` [N·m] and ``--clearance`` [m] (and ``--restart-after``,
+    checked only)."""
+    after = args.restart_after
+    if after is not None and not 0 <= after <= MAX_RESTART_AFTER:
+        raise UserError(f"--restart-after = {after}: expected an integer number of iterations "
+                        f"in [0, {MAX_RESTART_AFTER}] (0: no restarts)")
     return (check_margin(args.tip_margin, "--tip-margin", 100.0),
             check_margin(args.clearance, "--clearance", 0.5))
 
@@ -194,7 +205,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     plan = plan_scenario(scenario, args.planner, seed=seed, time_limit=time_limit,
                          options=PlanOptions(ee_mode=args.ee_mode, tip_margin=tip_margin,
-                                             clearance=clearance),
+                                             clearance=clearance,
+                                             restart_after=args.restart_after),
                          max_iterations=max_iterations)
     wall_s = time.perf_counter() - t0
     if not plan.success and not plan.message.strip():  # say why, in the file too
@@ -341,7 +353,7 @@ def cmd_batch(args: argparse.Namespace) -> int:
     seeds = range(args.first_seed, args.first_seed + args.runs)
     # seed-major: a batch stopped early still has every planner on the same seeds
     specs = [batch.RunSpec(p, s, args.time_limit, args.preset, args.max_iterations,
-                           args.tip_margin, args.clearance)
+                           args.tip_margin, args.clearance, args.restart_after)
              for s in seeds for p in planners]
     out = Path(args.out)
     with contextlib.ExitStack() as stack:

@@ -59,6 +59,9 @@ class PlanOptions:
     # beyond eq. 2 and 3 [m]; None: the preset's PlannerConfig.tip_margin / .clearance
     tip_margin: float | None = None
     clearance: float | None = None
+    # a new tree after this many iterations without a vertex (0: one tree); None: the preset's
+    # PlannerConfig.restart_after
+    restart_after: int | None = None
 
     def __post_init__(self) -> None:
         if self.ee_mode not in ("dp", "greedy"):
@@ -136,6 +139,7 @@ class Attempt:
     waypoints: dict[str, np.ndarray] | None = None
     trajectory: TimedTrajectory | None = None
     stats: dict[str, int] = field(default_factory=dict)  # waypoints, repair_rounds, dense_samples
+    restarts: int = 0  # trees the base search gave up (``PlannerConfig.restart_after``)
 
     @property
     def success(self) -> bool:
@@ -143,9 +147,11 @@ class Attempt:
 
 
 def with_margins(preset: Preset, options: PlanOptions) -> Preset:
-    """``preset`` with the margins ``options`` overrides (validated by ``PlannerConfig``)."""
+    """``preset`` with the margins and the restarts ``options`` overrides (validated by
+    ``PlannerConfig``)."""
     over = {k: v for k, v in (("tip_margin", options.tip_margin),
-                              ("clearance", options.clearance)) if v is not None}
+                              ("clearance", options.clearance),
+                              ("restart_after", options.restart_after)) if v is not None}
     return preset.with_params(over) if over else preset
 
 
@@ -364,7 +370,7 @@ def plan_scenario(scenario: Scenario, planner: str = "adaptive-rrt", seed: int =
     planning = checker.preset
     rrt_planner = make_base_planner(planner, checker, planning, sampler)
     stats: dict[str, Any] = {"sampler": rrt_planner.sampler.name, "attempts": 0,
-                             "iterations": 0, "nodes": 0,
+                             "iterations": 0, "nodes": 0, "restarts": 0,
                              "clearance_used": round(planning.robot.base_radius
                                                      - preset.robot.base_radius, 12),
                              "base_separation_used": round(planning.constraints.L_m, 12)}
@@ -382,6 +388,7 @@ def plan_scenario(scenario: Scenario, planner: str = "adaptive-rrt", seed: int =
         last = _attempt(checker, rrt_planner, rng, options, deadline)
         stats["iterations"] += last.iterations
         stats["nodes"] += last.nodes
+        stats["restarts"] += last.restarts
         for key, seconds in last.timing.items():
             timing[key] = timing.get(key, 0.0) + seconds
         if last.waypoints is not None and last.trajectory is not None:
@@ -419,7 +426,7 @@ def _attempt(checker: Checker, rrt_planner: BaseRRT, rng: np.random.Generator,
     rrt = rrt_planner.solve(rng, deadline.remaining())
     tree = rrt.tree
     done = Attempt(iterations=rrt.iterations, nodes=tree.n if rrt.nodes is None else rrt.nodes,
-                   timing={"rrt_s": rrt.time_s}, stage="rrt")
+                   timing={"rrt_s": rrt.time_s}, stage="rrt", restarts=rrt.restarts)
     if not rrt.success:
         done.final = True
         done.message = (deadline.ran_out(rrt.message)

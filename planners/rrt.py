@@ -40,6 +40,14 @@ def _witness_grid(bases: np.ndarray) -> np.ndarray:
     return np.stack([mesh[1], mesh[2], mesh[0]], axis=-1).reshape(-1, 3)
 
 
+def restarted(restarts: int, after: int) -> str:
+    """What a result's message adds for the trees a search gave up (``restart_after``)."""
+    if not restarts:
+        return ""
+    return (f" ({restarts} restart{'s' if restarts > 1 else ''}: a tree that added no vertex in "
+            f"{after} iterations was given up)")
+
+
 def edge_cost(M0: np.ndarray, M1: np.ndarray) -> np.ndarray:
     """Eq. 15 for one edge: summed distance [m] the four bases travel, batched over leading axes."""
     return np.sum(np.linalg.norm(M1 - M0, axis=-1), axis=-1)
@@ -113,6 +121,7 @@ class RRTResult:
     iterations: int
     time_s: float
     nodes: int | None = None  # vertices the search built, when not ``tree.n`` (e.g. OMPL's graph)
+    restarts: int = 0  # trees given up by ``PlannerConfig.restart_after`` (``tree`` is the last)
 
 
 @dataclass
@@ -253,6 +262,10 @@ class BaseRRT:
     def solve(self, rng: np.random.Generator, time_limit: float) -> RRTResult:
         """Grow the tree until all bases arrive, the time limit [s] or the iteration cap.
 
+        A tree that gains no vertex in ``PlannerConfig.restart_after`` iterations (> 0) is
+        given up: the search starts a new tree at the start formation, with the same generator
+        and the iterations counted on (docs/planner.md, "Restarts").
+
         The built-in samplers run the compiled loop of :mod:`planners.rrt_kernels` (unless
         ``MCDPR_KERNELS=numpy``); any other sampler, the Python loop below. Both give the same
         tree for the same generator state.
@@ -268,13 +281,25 @@ class BaseRRT:
                               goal_extended=tree.goal_extended, tries=tree.tries,
                               fails=tree.fails, active_from=0)
         partial = bool(self.preset.planner.partial_steps)
-        it = 0
+        restart = int(self.preset.planner.restart_after)
+        it = grown = 0  # iterations; the iteration that added the latest vertex
+        built, restarts = 0, 0  # vertices of the trees given up, and their number
+
+        def result(success: bool, message: str, path: list[int], iterations: int) -> RRTResult:
+            if not success:
+                message += restarted(restarts, restart)
+            return RRTResult(success, message, tree, path, iterations,
+                             time.perf_counter() - t0, nodes=built + tree.n, restarts=restarts)
+
         while it < self.max_iterations:
+            if restart and it - grown >= restart:  # a new tree
+                built, restarts = built + tree.n, restarts + 1
+                tree, goal = self._root()
+                frontier, lo, grown = 0, 0, it
             it += 1
             if time.perf_counter() - t0 > time_limit:
-                return RRTResult(False, f"base search stopped by the time limit after {it - 1} "
-                                 f"iterations, {tree.n} vertices", tree, [], it - 1,
-                                 time.perf_counter() - t0)
+                return result(False, f"base search stopped by the time limit after {it - 1} "
+                              f"iterations, {tree.n} vertices", [], it - 1)
             ctx.parent, ctx.active_from = frontier, lo
             ctx.positions, ctx.goal_extended = tree.pos, tree.goal_extended
             ctx.tries, ctx.fails = tree.tries, tree.fails
@@ -299,13 +324,12 @@ class BaseRRT:
             k = self._add_candidate(tree, near, parent, M1, arrived)
             if k is None:
                 continue
-            frontier = k
+            frontier, grown = k, it
             if np.any(arrived & ~tree.arrived[parent]):
                 lo = k  # Nearest now searches the descendants of this vertex only
             if arrived.all():
-                return RRTResult(True, "", tree, tree.path(k), it, time.perf_counter() - t0)
-        return RRTResult(False, f"no plan within {self.max_iterations} iterations", tree, [], it,
-                         time.perf_counter() - t0)
+                return result(True, "", tree.path(k), it)
+        return result(False, f"no plan within {self.max_iterations} iterations", [], it)
 
     def _solve_compiled(self, rng: np.random.Generator, time_limit: float, kind: int
                         ) -> RRTResult:
@@ -322,23 +346,35 @@ class BaseRRT:
                  chk._obs_xy, chk._clear, float(self.preset.constraints.L_m),
                  float(np.cos(self.preset.constraints.beta_max)), M1, arrived)
         partial = bool(pl.partial_steps)
+        restart = int(pl.restart_after)
+        grown = 0  # the iteration that added the latest vertex
+        built, restarts = 0, 0  # vertices of the trees given up, and their number
         p_goal = float(getattr(self.sampler, "p", 0.0))
         pool, lam = K.sampler_pool(self.sampler)
 
         def result(success: bool, message: str, path: list[int]) -> RRTResult:
             chk.collision_checks += 2 * int(st[K.CHECKS])
+            if not success:
+                message += restarted(restarts, restart)
             return RRTResult(success, message, tree, path, int(st[K.IT]),
-                             time.perf_counter() - t0)
+                             time.perf_counter() - t0, nodes=built + tree.n, restarts=restarts)
 
         while True:
             if time.perf_counter() - t0 > time_limit:
                 return result(False, f"base search stopped by the time limit after "
                                      f"{st[K.IT]} iterations, {tree.n} vertices", [])
+            cap = (self.max_iterations if not restart
+                   else min(self.max_iterations, grown + restart))
             out = K.grow(rng, kind, p_goal, pool, lam, tree.pos, tree.direction, tree.cost,
                          tree.arrived, tree.goal_extended, tree.tries, tree.fails, st,
-                         self.max_iterations, K.CHUNK, partial, *fixed)
-            if out == K.ITERATIONS_DONE:
+                         cap, K.CHUNK, partial, *fixed)
+            if out == K.ITERATIONS_DONE and st[K.IT] >= self.max_iterations:
                 return result(False, f"no plan within {self.max_iterations} iterations", [])
+            if out == K.ITERATIONS_DONE:  # restart_after iterations without a vertex: a new tree
+                built, restarts = built + tree.n, restarts + 1
+                tree, goal = self._root()
+                st[K.FRONTIER], st[K.LO], st[K.N], grown = 0, 0, tree.n, int(st[K.IT])
+                continue
             if out == K.CHUNK_DONE:
                 continue
             parent = int(st[K.PARENT])
@@ -346,6 +382,7 @@ class BaseRRT:
             if k is None:
                 continue
             st[K.FRONTIER], st[K.N] = k, tree.n
+            grown = int(st[K.IT])
             if np.any(arrived & ~tree.arrived[parent]):
                 st[K.LO] = k  # Nearest now searches the descendants of this vertex only
             if arrived.all():

@@ -120,6 +120,8 @@ def test_list_planners():
     (("plan", "--tip-margin", "-1", "--out", "p.json"), "--tip-margin"),
     (("plan", "--tip-margin", "nan", "--out", "p.json"), "--tip-margin"),
     (("plan", "--clearance", "0.6", "--out", "p.json"), "--clearance"),
+    (("plan", "--restart-after", "-1", "--out", "p.json"), "--restart-after"),
+    (("plan", "--restart-after", "2.5", "--out", "p.json"), "--restart-after"),
     (("plot", "missing.json", "--out", "figs"), "missing.json: cannot read"),
 ])
 def test_bad_input_exits_2_with_one_line(tmp_path, args, needle):
@@ -205,6 +207,8 @@ def test_batch_writes_runs_in_order_and_the_table(tmp_path):
     (("--runs", "1", "--planners", "adaptive-rrt", "--time-limit", "-1"), "--time-limit"),
     (("--runs", "1", "--planners", "adaptive-rrt", "--tip-margin", "-2"), "--tip-margin"),
     (("--runs", "1", "--planners", "adaptive-rrt", "--clearance", "inf"), "--clearance"),
+    (("--runs", "1", "--planners", "adaptive-rrt", "--restart-after", str(10**10)),
+     "--restart-after"),
 ])
 def test_batch_bad_input_exits_2(tmp_path, args, needle):
     line = one_line_error(mcdpr("batch", *args, "--out", str(tmp_path / "b")))
