@@ -122,13 +122,15 @@ def _add_force_at(force, torque, b, com, fx, fy, fz, p):
 @_jit
 def cable_wrenches(A, B, com_poses, t, u, force, torque):
     """Net cable force ``(5, 3)`` [N] and torque about each body's centre of mass ``(5, 3)``
-    [N·m]: cable ``c`` pulls the cube at ``B_c`` with ``t_c u_c`` and its base at ``A_c`` with
-    ``−t_c u_c`` (the same wrenches as the 16 point forces)."""
+    [N·m]: cable ``c`` pulls its base at ``A_c`` with ``−t_c u_c`` and the cube with
+    ``t_c u_c`` through the cube's centre (the model's end-effector is a point that does not
+    turn, :mod:`mcdpr_gym.sim.mcdpr`; the cable's direction is that of its anchor ``B_c``). The
+    same wrenches as the 8 point forces on the bases and the 8 forces at the cube's centre."""
     force[:] = 0.0
     torque[:] = 0.0
     for c in range(8):
         fx, fy, fz = t[c] * u[c, 0], t[c] * u[c, 1], t[c] * u[c, 2]
-        _add_force_at(force, torque, EE, com_poses[EE], fx, fy, fz, B[c])
+        _add_force_at(force, torque, EE, com_poses[EE], fx, fy, fz, com_poses[EE])
         _add_force_at(force, torque, c // 2, com_poses[c // 2], -fx, -fy, -fz, A[c])
 
 

@@ -2,8 +2,8 @@
 as unilateral forces.
 
 Cables are never rigid constraints (that would hide tipping): before every physics step each
-cable pulls its exit point ``A_ij`` (on the base's column) and its anchor ``B_ij`` (a corner of
-the cube, which may rotate in the physics) towards each other with tension
+cable pulls its exit point ``A_ij`` (on the base's column) towards its anchor ``B_ij`` (a corner
+of the cube), and the cube along the same line, with tension
 
 ``t = clip(t_ff + clip(K_LENGTH·e + D_LENGTH·de/dt, ±FB_LIMIT), t_min, t_max)``,
 ``e = l − l_cmd``,
@@ -13,7 +13,12 @@ the bases' current poses (:meth:`MCDPRSim.feedforward`: the closed-form tensions
 to them that keep every base :data:`FF_MARGIN` from tipping), ``l_cmd`` the lengths from the
 actual exit points to the anchors at ``P_cmd`` (a loaded base leans a little on its contacts),
 and ``l`` the simulated lengths. The length feedback is bounded by :data:`FB_LIMIT`.
-Units: metres, seconds, newtons, radians.
+
+The end-effector is the model's: a point that translates and does not turn (eq. 1's wrench has
+the three force rows only; docs/model.md). The cables' forces on the cube act through its
+centre, so they give it no moment. Applied at the corners, their unbalanced moments turned the
+cube: 178° in 68 s of a narrow scenario's plan (515008, docs/env.md "The cube does not turn"),
+which crossed the cables and lost the end-effector. Units: metres, seconds, newtons, radians.
 
 Both the per-step cable forces and the feed-forward run as compiled kernels
 (:mod:`mcdpr_gym.sim.force_kernels`: each physics step reads the five bodies' poses once, calls
@@ -44,8 +49,8 @@ FB_LIMIT = 8.0  # the length feedback adds at most this to a cable's feed-forwar
 FF_MARGIN = 16.0  # the feed-forward keeps every base this far from tipping where the state
 # allows [N·m]: the closed form when it does, else the tensions closest to it that do (two LPs,
 # :func:`mcdpr_gym.model.statics.upright_tensions`); measured in docs/env.md
-EE_INERTIA = 1.0e3  # rotational inertia of the cube [kg·m²]: the model's translation-only
-# end-effector (its cable moments are not balanced, so a light cube would spin)
+EE_INERTIA = 1.0e3  # rotational inertia of the cube [kg·m²]: large, so that a contact hardly
+# turns it either (the cables give it no moment: the module's docstring)
 
 
 OBSTACLE_COLOR = (0.55, 0.55, 0.55, 1.0)
@@ -329,10 +334,10 @@ class MCDPRSim:
         self._has_prev = True
         f = (t[:, None] * u).tolist()
         fb = (-t[:, None] * u).tolist()
-        A, B = A.tolist(), B.tolist()
+        A, centre = A.tolist(), P.tolist()
         apply = self.world.apply_force
         for k in range(8):
-            apply("ee", f[k], B[k])
+            apply("ee", f[k], centre)  # through the cube's centre: no moment
             apply(self._names[k], fb[k], A[k])
         self.tensions = t
         return t

@@ -98,12 +98,12 @@ def test_cable_tensions_and_wrenches_match_numpy_on_random_states():
         assert np.allclose(t, t_ref, atol=1e-9) and np.allclose(u, u_ref, atol=1e-12)
         assert np.allclose(e, e_ref, atol=1e-12)
         clipped += np.any((t == ROBOT.t_min) | (t == ROBOT.t_max))
-        # net wrenches: the 16 point forces' resultants and moments about the centres of mass
+        # net wrenches: the point forces' resultants and moments about the centres of mass; the
+        # cube's act through its centre (no moment: the model's end-effector does not turn)
         force, torque = np.empty((5, 3)), np.empty((5, 3))
         fk.cable_wrenches(A, B, poses, t, u, force, torque)
         f = t[:, None] * u
-        assert np.allclose(force[4], f.sum(axis=0)) and np.allclose(
-            torque[4], np.cross(B - poses[4, :3], f).sum(axis=0))
+        assert np.allclose(force[4], f.sum(axis=0)) and np.array_equal(torque[4], np.zeros(3))
         for j in range(4):
             c = [2 * j, 2 * j + 1]
             assert np.allclose(force[j], -f[c].sum(axis=0))

@@ -43,6 +43,25 @@ def test_end_effector_follows_a_commanded_step():
         assert np.all(sim.tilts() < np.radians(1.0))
 
 
+@pytest.mark.parametrize("kernels", ["numba", "numpy"])
+def test_the_cube_does_not_turn_under_unbalanced_cable_moments(monkeypatch, kernels):
+    """The model's end-effector translates only (eq. 1 balances forces, not moments): the
+    cables pull the cube through its centre. Pulled at its corners, the cube turned by 178° in
+    68 s of a plan's replay (docs/env.md, "The cube does not turn")."""
+    monkeypatch.setenv("MCDPR_KERNELS", kernels)
+    scn = scenario_from_seed(0)
+    robot = scn.resolve().robot
+    P = np.asarray(scn.ee_start, dtype=float)
+    with MCDPRSim(scn, robot) as sim:
+        for k in range(40):  # 10 s of commands off the centre, where the moments are unbalanced
+            sim.step(P + 0.15 * np.array([np.cos(k / 3), np.sin(k / 3), 0.3 * np.sin(k / 5)]), 60)
+        _, quat = sim.world.frame("ee")
+        turned = 2.0 * np.degrees(np.arccos(min(1.0, abs(float(np.asarray(quat)[3])))))
+        assert turned < 1e-3, turned
+        assert np.linalg.norm(sim.ee_position() - (P + 0.15 * np.array(
+            [np.cos(39 / 3), np.sin(39 / 3), 0.3 * np.sin(39 / 5)]))) < 0.02
+
+
 def test_bases_drive_through_their_wheels():
     scn = scenario_from_seed(0)
     robot = scn.resolve().robot
