@@ -165,6 +165,19 @@ def _problem(args: argparse.Namespace) -> Any:  # in user_input
     return scn
 
 
+def _search_line(stats: dict[str, Any]) -> str:
+    """``"5236 iterations, 1 attempt, 0 restarts"`` from a plan's ``stats`` ("n/a" without
+    the counts: a baseline planner's plan may not give them)."""
+    if not all(isinstance(stats.get(k), int) for k in ("iterations", "attempts")):
+        return "n/a"
+
+    def count(n: int, word: str) -> str:
+        return f"{n} {word}{'' if n == 1 else 's'}"
+
+    return ", ".join([count(stats["iterations"], "iteration"), count(stats["attempts"], "attempt"),
+                      count(int(stats.get("restarts", 0)), "restart")])
+
+
 def plan_summary(plan: Any, wall_s: float, out: str) -> list[str]:
     """The lines ``mcdpr plan`` prints: planner, outcome, time [s], tree and path figures."""
     stats = plan.stats
@@ -173,6 +186,7 @@ def plan_summary(plan: Any, wall_s: float, out: str) -> list[str]:
         ("success", "true" if plan.success else "false"),
         ("planning time", f"{wall_s:.3f} s (wall clock)"),
         ("nodes", _fmt(stats.get("nodes"), "d")),
+        ("search", _search_line(stats)),
         ("waypoints", str(len(plan.waypoints["t"]))),
         ("duration", _fmt(plan.duration if len(plan.trajectory["t"]) else None, ".2f", "s")),
         ("path length", _fmt(plan.path_length if len(plan.waypoints["t"]) else None, ".3f",

@@ -92,3 +92,16 @@ def test_a_plan_after_a_restart_passes_the_independent_recheck(tmp_path):
     plan.write(path)
     problems = recheck_plan(json.loads(path.read_text()))
     assert problems == [], problems[:5]
+
+
+def test_mcdpr_plan_takes_restart_after_and_prints_the_restarts(tmp_path, capsys):
+    from mcdpr_gym.cli import main
+
+    common = ["plan", "--seed", str(STALLED), "--max-iterations", "100000", "--time-limit", "600"]
+    assert main([*common, "--restart-after", "0", "--out", str(tmp_path / "one.json")]) == 1
+    one = json.loads((tmp_path / "one.json").read_text())
+    assert one["params"]["restart_after"] == 0 and one["stats"]["restarts"] == 0
+    capsys.readouterr()
+    assert main([*common, "--out", str(tmp_path / "new.json")]) == 0
+    assert "1 restart" in capsys.readouterr().out
+    assert json.loads((tmp_path / "new.json").read_text())["stats"]["restarts"] == 1
