@@ -48,6 +48,7 @@ class Task:
     work: str
     tip_margin: float | None = None  # [N·m]; None: the preset's
     clearance: float | None = None  # [m]; None: the preset's
+    max_iterations: int | None = None  # work budget of RRT iterations; None: the time limit only
 
 
 def run(task: Task) -> dict[str, Any]:
@@ -60,7 +61,7 @@ def run(task: Task) -> dict[str, Any]:
     cpu0 = time.process_time()
     options = PlanOptions(tip_margin=task.tip_margin, clearance=task.clearance)
     plan = plan_scenario(scenario, task.planner, seed=task.seed, time_limit=task.time_limit,
-                         options=options)
+                         options=options, max_iterations=task.max_iterations)
     row: dict[str, Any] = {"seed": task.seed, "planned": plan.success, "message": plan.message,
                            "plan_cpu_s": time.process_time() - cpu0}
     plan.write(Path(task.work) / "plans" / f"{task.seed}.json")
@@ -120,6 +121,9 @@ def main() -> None:
                     help="planning tipping margin [N·m] (default: the preset's)")
     ap.add_argument("--clearance", type=float_in(0.0, 0.5), default=None, metavar="M",
                     help="planning clearance of the bases [m] (default: the preset's)")
+    ap.add_argument("--max-iterations", type=int_at_least(1), default=None, metavar="N",
+                    help="work budget: RRT iterations per plan, besides the time limit (default: "
+                    "none); with a generous --time-limit the plans do not depend on the load")
     ap.add_argument("--jobs", type=int_at_least(1), default=1, help="worker processes")
     args = ap.parse_args()
     seeds = seeds_of_flag(args.seeds, "replay_batch")
@@ -131,9 +135,10 @@ def main() -> None:
     except ValueError as exc:
         ap.error(str(exc))
     tasks = [Task(s, args.planner, args.time_limit, args.preset, os.fspath(work),
-                  args.tip_margin, args.clearance) for s in seeds]
+                  args.tip_margin, args.clearance, args.max_iterations) for s in seeds]
     specs = [{"seed": t.seed, "planner": t.planner, "time_limit": t.time_limit,
-              "preset": t.preset, "tip_margin": t.tip_margin, "clearance": t.clearance}
+              "preset": t.preset, "tip_margin": t.tip_margin, "clearance": t.clearance,
+              **({} if t.max_iterations is None else {"max_iterations": t.max_iterations})}
              for t in tasks]
     rows = run_journaled(run, tasks, specs,
                          lambda i, msg: {"seed": tasks[i].seed, "planned": False,
