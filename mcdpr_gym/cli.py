@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import errno
 import importlib
 import math
 import sys
@@ -36,6 +37,10 @@ PARAM_UNITS = {
     "max_turn_accel": "rad/s²", "max_wheel_speed": "rad/s", "max_ee_speed": "m/s",
     "max_ee_accel": "m/s²", "max_cable_speed": "m/s", "max_wheel_accel": "rad/s²",
 }
+
+
+# write errors that say where the output goes, not what the program does (exit 2, one line)
+WRITE_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EFBIG})
 
 
 class UserError(ValueError):
@@ -248,6 +253,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     except BrokenPipeError:  # the reader of stdout left (mcdpr plan | head): stop quietly
         _silence_stdout()
         return 1
+    except OSError as exc:  # the output's disk is full or read-only: the place the user gave
+        if exc.errno not in WRITE_ERRNOS:
+            raise
+        where = f" {exc.filename}" if exc.filename else " the output"
+        print(f"mcdpr {args.command}: error: cannot write{where}: {exc.strerror}",
+              file=sys.stderr)
+        return 2
 
 
 def _silence_stdout() -> None:

@@ -226,6 +226,9 @@ MAX_DT = 2.0  # longest time per path segment ΔT [s]: the timing grid grows wit
 
 
 MAX_RESTART_AFTER = 10**9  # PlannerConfig.restart_after's upper bound [iterations]
+# a work budget's upper bound [iterations]: far beyond any plan (10⁵ take seconds), and within
+# the compiled loop's 64-bit counters
+MAX_ITERATIONS = 10**12
 
 
 @dataclass(frozen=True)

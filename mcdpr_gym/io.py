@@ -58,12 +58,33 @@ def _real_target(path: Path, flag: str) -> Path:
     return real
 
 
+def _check_file_name(path: str | os.PathLike[str], flag: str) -> None:
+    """``ValueError`` (naming ``flag``) for a name that ends with a separator: it names a
+    folder, and ``pathlib`` would drop the slash and write a file of that name."""
+    text = os.fspath(path)
+    if text.endswith(("/", os.sep)):
+        raise ValueError(f"{flag + ' ' if flag else ''}{text}: ends with '/', so it names a "
+                         "folder; expected a file name")
+
+
+def check_distinct(out: str | os.PathLike[str], source: str | os.PathLike[str] | None,
+                   flag: str) -> None:
+    """``ValueError`` (naming ``flag``) when the output ``out`` is the input file ``source``
+    (the same file, links followed): writing it would destroy the input."""
+    if source is None or not os.path.exists(out) or not os.path.exists(source):
+        return
+    if os.path.samefile(out, source):
+        raise ValueError(f"{flag} {out}: is the input file {source}; writing it would destroy "
+                         "the input, give another name")
+
+
 def check_output_file(path: str | os.PathLike[str], flag: str) -> Path:
     """``path`` as a file that can be written, checked before any long run: not a folder, in a
     folder that exists (created if needed) and is writable, or an existing device or pipe that
     is writable (written in place, see :func:`atomic_target`). Symbolic links are followed;
     a dangling one is refused. ``ValueError`` naming ``flag`` otherwise."""
     out = Path(path)
+    _check_file_name(path, flag)
     real = _real_target(out, flag)
     if real.is_dir():
         raise ValueError(f"{flag} {path}: is a folder, expected a file name")
@@ -89,6 +110,7 @@ def atomic_target(path: str | os.PathLike[str]) -> Iterator[Path]:
     (``/dev/null``, ``/dev/stdout``) is written in place, since it cannot be replaced; a folder
     raises ``ValueError``.
     """
+    _check_file_name(path, "")
     real = _real_target(Path(path), "")
     if real.is_dir():
         raise ValueError(f"{path}: is a folder, expected a file name")

@@ -35,8 +35,9 @@ from mcdpr_gym.execution import Journal, one_line, run_journaled
 
 COLUMNS = ("planner", "seed", "success", "planning_time_s", "wall_time_s", "gamma_avg",
            "path_length", "nodes", "collision_checks", "iterations", "max_iterations",
-           "waypoints", "duration_s", "message")
-INT_COLUMNS = ("seed", "nodes", "collision_checks", "iterations", "max_iterations", "waypoints")
+           "restarts", "waypoints", "duration_s", "message")
+INT_COLUMNS = ("seed", "nodes", "collision_checks", "iterations", "max_iterations", "restarts",
+               "waypoints")
 FLOAT_COLUMNS = ("planning_time_s", "wall_time_s", "gamma_avg", "path_length", "duration_s")
 
 NAN = float("nan")
@@ -101,7 +102,7 @@ def plan_row(spec: RunSpec, plan: Any, cpu_s: float, wall_s: float) -> dict[str,
         "path_length": plan.path_length if n_way else NAN,
         "nodes": stats.get("nodes"), "collision_checks": stats.get("collision_checks"),
         "iterations": stats.get("iterations"), "max_iterations": stats.get("max_iterations"),
-        "waypoints": n_way,
+        "restarts": stats.get("restarts"), "waypoints": n_way,
         "duration_s": plan.duration if len(plan.trajectory["t"]) else NAN,
         "message": one_line(plan.message),
     }
@@ -352,6 +353,21 @@ def machine_line(runs: int, time_limit: float, first_seed: int = 0,
     return (f"Machine: {cpu}, {os.cpu_count()} CPUs (os.cpu_count()). N = {runs} scenarios per "
             f"planner (seeds {first_seed}–{first_seed + runs - 1}), time limit {time_limit:g} s, "
             f"{workers}; CPU time from time.process_time() (every thread of the run).")
+
+
+def settings_line(preset: str, max_iterations: int | None, tip_margin: float | None,
+                  clearance: float | None, restart_after: int | None) -> str:
+    """The batch's planning settings, for the line under the tables (what two batches with
+    different flags would otherwise hide): the preset, the work budget, and the overrides of
+    the preset's margins and restarts."""
+    parts = [f"preset {preset}",
+             "no work budget" if max_iterations is None else
+             f"work budget {max_iterations} iterations"]
+    for name, value, unit in (("tip margin", tip_margin, " N·m"), ("clearance", clearance, " m"),
+                              ("restart after", restart_after, " iterations")):
+        if value is not None:
+            parts.append(f"{name} {value:g}{unit}")
+    return " Settings: " + ", ".join(parts) + " (else the preset's)."
 
 
 def table_markdown(summaries: Sequence[PlannerSummary], ratios: Sequence[PairRatio],

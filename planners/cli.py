@@ -20,8 +20,14 @@ from pathlib import Path
 from typing import Any
 
 from mcdpr_gym.cli import UserError, user_input
-from mcdpr_gym.config import MAX_RESTART_AFTER
-from mcdpr_gym.io import check_output_file, check_writable_dir, write_text_atomic
+from mcdpr_gym.config import MAX_ITERATIONS, MAX_RESTART_AFTER
+from mcdpr_gym.envs.render import MAX_EVERY
+from mcdpr_gym.io import (
+    check_distinct,
+    check_output_file,
+    check_writable_dir,
+    write_text_atomic,
+)
 
 DEFAULT_PLANNER = "adaptive-rrt"
 DEFAULT_TIME_LIMIT = 10.0  # planner budget per plan [s]
@@ -41,9 +47,11 @@ def check_time_limit(value: float) -> float:
 
 
 def check_max_iterations(value: int | None) -> int | None:
-    """``value`` (RRT iterations) if it is None or an integer ≥ 1; ``UserError`` otherwise."""
-    if value is not None and value < 1:
-        raise UserError(f"--max-iterations = {value}: expected an integer ≥ 1")
+    """``value`` (RRT iterations) if it is None or an integer in [1, ``MAX_ITERATIONS``];
+    ``UserError`` otherwise."""
+    if value is not None and not 1 <= value <= MAX_ITERATIONS:
+        raise UserError(f"--max-iterations = {value}: expected an integer in "
+                        f"[1, {MAX_ITERATIONS:.0e}]")
     return value
 
 
@@ -66,7 +74,9 @@ def add_margin_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--restart-after", type=int, default=None, metavar="N",
                    help="give up a base-search tree that adds no vertex in N iterations and "
                    "start a new one; 0: one tree, the paper's (default: the preset's, paper "
-                   "10000, paper-exact 0)")
+                   "10000, paper-exact 0). For the RRTs of adaptive-rrt, goal-bias-rrt and "
+                   "direct-transcription's first guess; the other planners search their own "
+                   "way and ignore it")
 
 
 def check_margin_args(args: argparse.Namespace) -> tuple[float | None, float | None]:
@@ -213,6 +223,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
         time_limit = check_time_limit(args.time_limit)
         seed = check_seed(args.seed)
         check_output_file(args.out, "--out")
+        check_distinct(args.out, args.scenario, "--out")
         scenario = _problem(args)
         tip_margin, clearance = check_margin_args(args)
         max_iterations = check_max_iterations(args.max_iterations)
@@ -380,7 +391,8 @@ def cmd_batch(args: argparse.Namespace) -> int:
     csv_path = write_text_atomic(out / "runs.csv", batch.rows_to_csv(rows))
     summaries = batch.summarize(rows, planners)
     footer = batch.machine_line(args.runs, args.time_limit, args.first_seed,
-                                execution_label(args))
+                                execution_label(args)) + batch.settings_line(
+        args.preset, args.max_iterations, args.tip_margin, args.clearance, args.restart_after)
     ratios = [r for r in batch.pair_ratios(summaries) if r.a == planners[0]]
     common = batch.common_success_ratios(rows, planners[0], planners[1:])
     table = batch.table_markdown(summaries, ratios, footer, common)
@@ -475,6 +487,7 @@ def cmd_arena(args: argparse.Namespace) -> int:
     check_time_limit(args.time_limit)
     with user_input():
         check_output_file(args.out, "--out")
+        check_distinct(args.out, args.runs_csv, "--out")
         rows = batch.read_runs_csv(args.runs_csv)
     if not rows or "planner" not in rows[0]:
         raise UserError(f"{args.runs_csv}: expected the runs.csv of mcdpr batch "
@@ -524,8 +537,8 @@ def cmd_replay(args: argparse.Namespace) -> int:
                 raise UserError(f"--video {args.video}: expected a "
                                 f"{' or '.join(VIDEO_SUFFIXES)} file")
             check_video_writer(args.video)
-        if args.every < 1:
-            raise UserError(f"--every = {args.every}: expected an integer ≥ 1")
+        if not 1 <= args.every <= MAX_EVERY:
+            raise UserError(f"--every = {args.every}: expected an integer in [1, {MAX_EVERY}]")
         check_frame_size(args.width, args.height, prefix="--")
     res = replay_plan(plan, backend=args.backend, video=args.video, every=args.every,
                       width=args.width, height=args.height, progress=not args.quiet)
@@ -553,7 +566,7 @@ def _add_replay(sub: Any) -> None:
     p.add_argument("--backend", choices=("bullet", "kinematic"), default="bullet",
                    help="PyBullet physics (default) or the kinematic model")
     p.add_argument("--every", type=int, default=3, metavar="K",
-                   help="film every K-th env step (default 3: 0.3 s)")
+                   help=f"film every K-th env step, 1 to {MAX_EVERY} (default 3: 0.3 s)")
     p.add_argument("--width", type=int, default=320, help="video width [px] (16 to 1920)")
     p.add_argument("--height", type=int, default=240, help="video height [px] (16 to 1080)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")

@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from mcdpr_gym.config import Preset
+from mcdpr_gym.config import MAX_ITERATIONS, Preset
 from mcdpr_gym.model.constraints import CONSTRAINTS, arena_margin, base_separation_margin
 from mcdpr_gym.model.indices import cable_state, performance
 from mcdpr_gym.model.statics import tension_distribution
@@ -95,9 +95,11 @@ def check_plan_args(scenario: Any, seed: Any, time_limit: Any, max_iterations: A
 
 def check_max_iterations(max_iterations: Any) -> None:
     """``ValueError`` unless ``max_iterations`` (a work budget of RRT iterations) is None or an
-    integer ≥ 1."""
-    if max_iterations is not None and (not _is_int(max_iterations) or max_iterations < 1):
-        raise ValueError(f"max_iterations = {max_iterations!r}: expected None or an integer ≥ 1")
+    integer in [1, ``MAX_ITERATIONS``]."""
+    if max_iterations is not None and (not _is_int(max_iterations)
+                                       or not 1 <= max_iterations <= MAX_ITERATIONS):
+        raise ValueError(f"max_iterations = {max_iterations!r}: expected None or an integer in "
+                         f"[1, {MAX_ITERATIONS:.0e}]")
 
 
 @dataclass(frozen=True)

@@ -16,7 +16,7 @@ import numpy as np
 from tqdm import tqdm
 
 from mcdpr_gym.envs.mcdpr_v0 import MCDPREnv
-from mcdpr_gym.envs.render import FRAME_LIMITS, check_frame_size  # noqa: F401
+from mcdpr_gym.envs.render import FRAME_LIMITS, MAX_EVERY, check_frame_size  # noqa: F401
 from mcdpr_gym.io import atomic_target
 from mcdpr_gym.plan import Plan
 from mcdpr_gym.scenario import Scenario
@@ -82,8 +82,8 @@ def replay_plan(plan: Plan, backend: str = "bullet", video: str | Path | None = 
         raise ValueError("plan: not a successful plan (success = false); nothing to replay")
     if video is not None and Path(video).suffix.lower() not in VIDEO_SUFFIXES:
         raise ValueError(f"--video {video}: expected a {' or '.join(VIDEO_SUFFIXES)} file")
-    if not (isinstance(every, int) and every >= 1):
-        raise ValueError(f"every = {every!r}: expected an integer >= 1")
+    if not (isinstance(every, int) and 1 <= every <= MAX_EVERY):
+        raise ValueError(f"every = {every!r}: expected an integer in [1, {MAX_EVERY}]")
     check_frame_size(width, height)
     if video is not None:
         check_video_writer(video)

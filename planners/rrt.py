@@ -45,7 +45,8 @@ def restarted(restarts: int, after: int) -> str:
     if not restarts:
         return ""
     return (f" ({restarts} restart{'s' if restarts > 1 else ''}: a tree that added no vertex in "
-            f"{after} iterations was given up)")
+            f"{after} iteration{'s' if after > 1 else ''} was given up; the vertices counted "
+            "are the last tree's)")
 
 
 def edge_cost(M0: np.ndarray, M1: np.ndarray) -> np.ndarray:

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from mcdpr_gym.io import (
+    check_distinct,
     check_output_file,
     check_writable_dir,
     write_json_atomic,
@@ -81,6 +82,28 @@ def test_output_checks_name_the_flag_and_the_problem(tmp_path):
         check_writable_dir(tmp_path / "f", "--out")
     assert check_output_file(tmp_path / "new" / "plan.json", "--out")  # the parent is made
     assert (tmp_path / "new").is_dir()
+
+
+def test_a_name_ending_in_a_slash_is_a_folder_and_nothing_is_written(tmp_path):
+    """``pathlib`` drops a trailing slash: ``plan/`` would have become a file ``plan``."""
+    name = f"{tmp_path / 'plan'}/"
+    with pytest.raises(ValueError, match=r"^--out .*plan/: ends with '/', so it names a folder"):
+        check_output_file(name, "--out")
+    with pytest.raises(ValueError, match="ends with '/'"):
+        write_text_atomic(name, "x")
+    assert not (tmp_path / "plan").exists()
+
+
+def test_an_output_that_is_the_input_is_refused(tmp_path):
+    src = tmp_path / "scenario.json"
+    src.write_text("{}")
+    os.symlink(src, tmp_path / "link.json")
+    for out in (src, tmp_path / "link.json", tmp_path / "." / "scenario.json"):
+        with pytest.raises(ValueError, match=r"^--out .*: is the input file"):
+            check_distinct(out, src, "--out")
+    check_distinct(tmp_path / "other.json", src, "--out")  # a new file
+    check_distinct(src, None, "--out")  # no input file
+    assert src.read_text() == "{}"
 
 
 @pytest.mark.skipif(os.geteuid() == 0, reason="root writes into read-only folders")

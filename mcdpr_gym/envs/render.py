@@ -11,6 +11,8 @@ GOAL = (60, 170, 80)
 BASE = (50, 115, 205)
 CABLE = (90, 90, 90)
 EE = (240, 190, 25)
+MAX_EVERY = 1000  # a replay's video films at least every this many env steps (GIF frame times
+# are 16-bit milliseconds: one frame per 6554 steps at 100 Hz overflowed them)
 FRAME_LIMITS = {"width": (16, 1920), "height": (16, 1080)}  # frame size [px]; a replay's video
 # keeps its frames in memory until it is written (~6 MB each at the largest)
 

@@ -122,6 +122,8 @@ def test_list_planners():
     (("plan", "--clearance", "0.6", "--out", "p.json"), "--clearance"),
     (("plan", "--restart-after", "-1", "--out", "p.json"), "--restart-after"),
     (("plan", "--restart-after", "2.5", "--out", "p.json"), "--restart-after"),
+    (("plan", "--max-iterations", str(2**63), "--out", "p.json"), "--max-iterations"),
+    (("plan", "--out", "p.json/"), "ends with '/'"),
     (("plot", "missing.json", "--out", "figs"), "missing.json: cannot read"),
 ])
 def test_bad_input_exits_2_with_one_line(tmp_path, args, needle):
@@ -190,8 +192,10 @@ def test_batch_writes_runs_in_order_and_the_table(tmp_path):
     for row in rows:
         assert row["success"] in ("true", "false")
         assert float(row["planning_time_s"]) > 0 and float(row["wall_time_s"]) > 0
+        assert int(row["restarts"]) >= 0
     table = (out / "table.md").read_text()
     assert "| adaptive-rrt |" in table and "| goal-bias-rrt |" in table
+    assert "Settings: preset paper, no work budget (else the preset's)." in table
     assert "adaptive-rrt / goal-bias-rrt" in table and "Machine:" in table
     assert not list(out.glob(".*.tmp"))
 
@@ -382,3 +386,27 @@ def test_margins_reach_the_plan_file_and_the_batch(tmp_path):
     assert row["success"] is False  # too little time, but it ran with the margins
     assert RunSpec("adaptive-rrt", 3, 10, tip_margin=3).key()["tip_margin"] == 3.0
     assert "tip_margin" not in RunSpec("adaptive-rrt", 3, 10).key()  # old journals still match
+
+
+@pytest.mark.skipif(not os.path.exists("/dev/full"), reason="needs /dev/full")
+def test_a_full_disk_is_one_line_and_exit_2(tmp_path):
+    """A write that fails for want of room (``/dev/full``: every write is ENOSPC) is one line
+    naming the problem, not a traceback."""
+    line = one_line_error(mcdpr("scenario", "--seed", "3", "--out", "/dev/full"))
+    assert "cannot write" in line and "No space left on device" in line
+
+
+def test_plan_refuses_to_write_over_its_scenario_file(tmp_path):
+    src = tmp_path / "s.json"
+    assert mcdpr("scenario", "--seed", "3", "--out", str(src)).returncode == 0
+    before = src.read_bytes()
+    line = one_line_error(mcdpr("plan", "--scenario", str(src), "--out", str(src)))
+    assert "is the input file" in line
+    assert src.read_bytes() == before
+
+
+def test_replay_refuses_a_frame_interval_its_video_cannot_hold(tmp_path, plan_run):
+    line = one_line_error(mcdpr("replay", str(plan_run[1]), "--every", "6554", "--video",
+                                str(tmp_path / "v.gif")))
+    assert "--every = 6554" in line
+    assert not (tmp_path / "v.gif").exists()
