@@ -222,11 +222,11 @@ def cmd_plan(args: argparse.Namespace) -> int:
         check_planner_extra(args.planner)
         time_limit = check_time_limit(args.time_limit)
         seed = check_seed(args.seed)
-        check_output_file(args.out, "--out")
-        check_distinct(args.out, args.scenario, "--out")
         scenario = _problem(args)
         tip_margin, clearance = check_margin_args(args)
         max_iterations = check_max_iterations(args.max_iterations)
+        check_output_file(args.out, "--out")  # last: a bad input leaves no --out folder behind
+        check_distinct(args.out, args.scenario, "--out")
     t0 = time.perf_counter()
     plan = plan_scenario(scenario, args.planner, seed=seed, time_limit=time_limit,
                          options=PlanOptions(ee_mode=args.ee_mode, tip_margin=tip_margin,
@@ -260,15 +260,15 @@ def cmd_plot(args: argparse.Namespace) -> int:
             raise UserError("plot: matplotlib is not installed (a dependency of mcdpr-gym); "
                             "pip install matplotlib") from None
         raise
-    with user_input():
-        out = check_writable_dir(args.out, "--out")
-        for name in FIGURES:  # a folder in a figure's place: refused before any drawing
-            check_output_file(out / name, "--out")
+    with user_input():  # the input first: a bad one leaves no --out folder behind
         plan = read_plan(args.plan, verify=not args.no_verify)
         try:
             check_waypoint(plan, args.waypoint)
         except ValueError as exc:
             raise ValueError(f"--waypoint: {exc}") from None
+        out = check_writable_dir(args.out, "--out")
+        for name in FIGURES:  # a folder in a figure's place: refused before any drawing
+            check_output_file(out / name, "--out")
     for path in plot_plan(plan, args.out, waypoint=args.waypoint):
         print(path)
     return 0

@@ -410,3 +410,14 @@ def test_replay_refuses_a_frame_interval_its_video_cannot_hold(tmp_path, plan_ru
                                 str(tmp_path / "v.gif")))
     assert "--every = 6554" in line
     assert not (tmp_path / "v.gif").exists()
+
+
+@pytest.mark.parametrize("args", [
+    ("plan", "--scenario", "bad.json", "--out", "new/deeper/p.json"),
+    ("plan", "--seed", "2", "--tip-margin", "-1", "--out", "new/deeper/p.json"),
+    ("plot", "bad.json", "--out", "new/deeper"),
+])
+def test_bad_input_leaves_no_output_folder_behind(tmp_path, args):
+    (tmp_path / "bad.json").write_text("{")
+    one_line_error(mcdpr(*args, cwd=tmp_path))
+    assert not (tmp_path / "new").exists()
