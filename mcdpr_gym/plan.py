@@ -284,14 +284,30 @@ def plan_problems(plan: Plan, trajectory: bool | None = None) -> list[str]:
     if out:
         return [f"scenario: {p}" for p in out]
     wp = plan.waypoints
+    if plan.success and len(wp["t"]) < 2:
+        return [f"waypoints: {len(wp['t'])} in a successful plan; expected at least 2 (the "
+                "start and the goal)"]
     for k in range(len(wp["t"])):
         out += state_problems(f"waypoints[{k}]", wp["bases"][k], wp["ee"][k], plan.scenario,
                               preset)
+        out += _tension_problems(f"waypoints[{k}]", wp["tensions"][k], preset)
         if out:
             return out
     if plan.success if trajectory is None else trajectory:
         out += trajectory_problems(plan, preset)
     return out
+
+
+def _tension_problems(label: str, tensions: np.ndarray, preset: Preset) -> list[str]:
+    """The waypoint's tensions ``(8,)`` [N] outside ``[t_min, t_max]`` (docs/planner.md, the
+    plan file), as one message."""
+    r = preset.robot
+    bad = np.flatnonzero((tensions < r.t_min - 1e-6) | (tensions > r.t_max + 1e-6))
+    if not bad.size:
+        return []
+    c = int(bad[0])
+    return [f"{label}.tensions[{c}] = {tensions[c]:.6g} N: expected within [t_min, t_max] = "
+            f"[{r.t_min:g}, {r.t_max:g}] N"]
 
 
 END_TOLERANCE = 1e-6  # how far [m, rad] the trajectory's ends may lie from the scenario's

@@ -110,6 +110,22 @@ def test_verify_finds_a_waypoint_in_an_obstacle_and_an_invalid_scenario(tmp_path
         read_plan(_write(tmp_path, doc), verify=True)
 
 
+def test_verify_checks_the_waypoints_tensions_and_their_count(tmp_path):
+    doc = standing_plan()
+    doc["waypoints"]["tensions"][1][3] = -100.0
+    with pytest.raises(ValueError, match=r"waypoints\[1\]\.tensions\[3\] = -100 N: expected "
+                                         r"within \[t_min, t_max\] = \[5, 60\] N"):
+        read_plan(_write(tmp_path, doc), verify=True)
+    doc = standing_plan()
+    for key in doc["waypoints"]:
+        doc["waypoints"][key] = doc["waypoints"][key][:1]
+    with pytest.raises(ValueError, match=r"waypoints: 1 in a successful plan; expected at "
+                                         r"least 2"):
+        read_plan(_write(tmp_path, doc), verify=True)
+    doc["success"] = False  # a failed plan may stop anywhere
+    read_plan(_write(tmp_path, doc), verify=True)
+
+
 def test_verify_checks_the_bases_of_a_successful_plans_trajectory(tmp_path):
     doc = standing_plan()
     doc["trajectory"]["bases"][1][2][:2] = doc["scenario"]["obstacles"][0][:2]
