@@ -21,6 +21,17 @@ from planners.cli import (
 )
 
 
+class DefaultsHelpFormatter(argparse.HelpFormatter):
+    """argparse's help with "(default: X)" added to a flag that does not give its default
+    itself and has one to show (not None, not False, not a required flag's)."""
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        text = action.help or ""
+        if ("default" in text or action.required or action.default is None
+                or action.default is False or action.default is argparse.SUPPRESS):
+            return text
+        return text + " (default: %(default)s)"
+
 def _check_episodes(args: argparse.Namespace) -> range:
     """The scenario seeds of ``--episodes`` and ``--first-seed``; ``ValueError`` when bad."""
     if args.episodes < 1:
@@ -338,7 +349,7 @@ def add_commands(sub: Any) -> None:
 
     p = sub.add_parser(
         "dagger", help="DAgger with the planner expert into an SB3 policy",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        formatter_class=DefaultsHelpFormatter,
         description="DAgger (Ross et al. 2011): each round rolls the learner out with the "
         "beta-mixture (the expert's action with probability beta0 * beta_decay^round, the "
         "learner's otherwise; round 0 with beta0 = 1 is the expert alone), labels every visited "

@@ -119,11 +119,14 @@ def float_in(lo: float, hi: float = math.inf, lo_open: bool = False) -> Callable
     return parse
 
 
-def _check_seed(seed: int) -> int:
-    """``--seed`` if it is a non-negative integer; :class:`UserError` naming the flag."""
-    if seed < 0:
-        raise UserError(f"--seed = {seed}: expected a non-negative integer")
-    return seed
+def check_seed(value: int, flag: str = "--seed") -> int:
+    """``value`` if it is an integer in [0, 2^64 - 1] (what a scenario or plan file keeps, the
+    same bound for every command); :class:`UserError` naming ``flag`` otherwise."""
+    from mcdpr_gym.scenario import MAX_SEED
+
+    if not 0 <= value <= MAX_SEED:
+        raise UserError(f"{flag} = {value}: expected an integer in [0, 2^64 - 1]")
+    return int(value)
 
 
 def _fmt(value: Any) -> str:
@@ -144,7 +147,7 @@ def cmd_info(args: argparse.Namespace) -> int:
 
     with user_input():
         preset = get_preset(args.preset)
-        scn = scenario_from_seed(_check_seed(args.seed), preset)
+        scn = scenario_from_seed(check_seed(args.seed), preset)
     print(f"mcdpr-gym preset '{preset.name}': 4 differential-drive bases, 8 cables, "
           "translational end-effector")
     print("\nparameters (docs/model.md explains each):")
@@ -195,7 +198,7 @@ def cmd_scenario(args: argparse.Namespace) -> int:
         if not args.out:
             raise UserError("scenario: give --out FILE to write a scenario, or --check FILE")
         check_output_file(args.out, "--out")
-        scn = scenario_from_seed(_check_seed(args.seed), args.preset)
+        scn = scenario_from_seed(check_seed(args.seed), args.preset)
     save_scenario(args.out, scn)
     print(f"wrote {args.out} (preset {args.preset}, seed {args.seed})")
     return 0

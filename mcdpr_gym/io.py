@@ -31,12 +31,23 @@ def _sync(fd: int) -> None:
         os.fsync(fd)
 
 
-def check_writable_dir(path: str | os.PathLike[str], flag: str) -> Path:
-    """``path`` as a folder that exists (created if needed) and can be written to, checked
-    before any long run; ``ValueError`` naming ``flag`` otherwise."""
+def check_folder_name(path: str | os.PathLike[str], flag: str) -> Path:
+    """``path`` as a folder name that :func:`check_writable_dir` could make, checked without
+    creating anything: not an existing file, not a link to nothing; ``ValueError`` naming
+    ``flag`` otherwise."""
     out = Path(path)
     if out.exists() and not out.is_dir():
         raise ValueError(f"{flag} {path}: exists and is not a folder")
+    if out.is_symlink() and not out.exists():
+        raise ValueError(f"{flag} {path}: is a symbolic link to a missing folder "
+                         f"({os.readlink(out)}); remove the link or give another name")
+    return out
+
+
+def check_writable_dir(path: str | os.PathLike[str], flag: str) -> Path:
+    """``path`` as a folder that exists (created if needed) and can be written to, checked
+    before any long run; ``ValueError`` naming ``flag`` otherwise."""
+    out = check_folder_name(path, flag)
     try:
         out.mkdir(parents=True, exist_ok=True)
         probe = out / f".mcdpr-write-test-{os.getpid()}"

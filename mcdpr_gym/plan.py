@@ -26,6 +26,7 @@ from mcdpr_gym.model.constraints import CONSTRAINTS, state_margins
 from mcdpr_gym.model.motion import difference_excess, first_differences
 from mcdpr_gym.scenario import (
     MAX_ABS,
+    MAX_SEED,
     Scenario,
     only_numbers,
     scenario_problems,
@@ -42,7 +43,6 @@ TRAJECTORY_SHAPES: dict[str, tuple[int, ...]] = {
 }
 TRAJECTORY_REQUIRED = ("t", "bases", "ee")
 MAX_DURATION_S = 3600.0  # longest plan a file may hold [s] (docs/model.md, "Limits")
-MAX_SEED = 2**64 - 1  # largest seed a plan file holds (NumPy takes any; a file keeps 64 bits)
 
 
 def _block(name: str, data: Any, shapes: dict[str, tuple[int, ...]],

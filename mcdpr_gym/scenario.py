@@ -29,6 +29,10 @@ MAX_ABS = 1.0e4  # largest magnitude of any coordinate or size [m]
 MAX_OBSTACLES = 500  # obstacles per scenario (the overlap check is quadratic)
 
 
+MAX_SEED = 2**64 - 1  # largest seed a scenario or plan file holds (NumPy takes any; a file keeps
+# 64 bits), the same for every command
+
+
 def only_numbers(value: Any, depth: int = 3) -> bool:
     """Whether ``value`` is a number or nested lists of numbers (at most ``depth`` levels);
     booleans and strings are not numbers, although NumPy would convert them, and neither are
@@ -150,8 +154,10 @@ class Scenario:
         if unknown:
             raise ValueError(f"scenario: unknown field(s) {', '.join(unknown)}")
         seed = doc.get("seed")
-        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int)):
-            raise ValueError(f"scenario.seed = {seed!r}: expected an integer or null")
+        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int)
+                                 or not 0 <= seed <= MAX_SEED):
+            raise ValueError(f"scenario.seed = {seed!r}: expected an integer in [0, 2^64 - 1] "
+                             "or null")
         scn = cls(arena=doc["arena"], obstacles=doc["obstacles"],
                   target_obstacle=doc["target_obstacle"], bases_start=doc["bases_start"],
                   bases_goal=doc["bases_goal"], ee_start=doc["ee_start"],
@@ -296,8 +302,9 @@ def scenario_from_seed(seed: int, preset: Preset | str = "paper",
                        difficulty: int | None = None) -> Scenario:
     """The paper-style scenario of integer ``seed`` (same seed, same scenario), at
     ``difficulty`` (:func:`generate_scenario`)."""
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise ValueError(f"seed = {seed!r}: expected a non-negative integer")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) \
+            or not 0 <= seed <= MAX_SEED:
+        raise ValueError(f"seed = {seed!r}: expected an integer in [0, 2^64 - 1]")
     scn = generate_scenario(np.random.default_rng(int(seed)), preset, difficulty=difficulty)
     return Scenario(**{**scn.__dict__, "seed": int(seed)})
 

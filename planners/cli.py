@@ -19,11 +19,12 @@ import time
 from pathlib import Path
 from typing import Any
 
-from mcdpr_gym.cli import UserError, user_input
+from mcdpr_gym.cli import UserError, check_seed, user_input
 from mcdpr_gym.config import MAX_ITERATIONS, MAX_RESTART_AFTER
 from mcdpr_gym.envs.render import MAX_EVERY
 from mcdpr_gym.io import (
     check_distinct,
+    check_folder_name,
     check_output_file,
     check_writable_dir,
     write_text_atomic,
@@ -88,16 +89,6 @@ def check_margin_args(args: argparse.Namespace) -> tuple[float | None, float | N
                         f"in [0, {MAX_RESTART_AFTER}] (0: no restarts)")
     return (check_margin(args.tip_margin, "--tip-margin", 100.0),
             check_margin(args.clearance, "--clearance", 0.5))
-
-
-def check_seed(value: int, flag: str = "--seed") -> int:
-    """``value`` if it is an integer in [0, 2^64 - 1] (what a plan file keeps); ``UserError``
-    otherwise."""
-    from mcdpr_gym.plan import MAX_SEED
-
-    if not 0 <= value <= MAX_SEED:
-        raise UserError(f"{flag} = {value}: expected an integer in [0, 2^64 - 1]")
-    return int(value)
 
 
 def parse_seeds(text: str) -> list[int]:
@@ -260,7 +251,8 @@ def cmd_plot(args: argparse.Namespace) -> int:
             raise UserError("plot: matplotlib is not installed (a dependency of mcdpr-gym); "
                             "pip install matplotlib") from None
         raise
-    with user_input():  # the input first: a bad one leaves no --out folder behind
+    with user_input():  # --out's name, the plan, then --out made: a bad plan leaves no folder
+        check_folder_name(args.out, "--out")
         plan = read_plan(args.plan, verify=not args.no_verify)
         try:
             check_waypoint(plan, args.waypoint)

@@ -94,6 +94,14 @@ def test_a_name_ending_in_a_slash_is_a_folder_and_nothing_is_written(tmp_path):
     assert not (tmp_path / "plan").exists()
 
 
+def test_a_dangling_symlink_as_a_folder_is_named_as_such(tmp_path):
+    os.symlink(tmp_path / "nowhere", tmp_path / "figs")
+    with pytest.raises(ValueError, match=r"^--out .*figs: is a symbolic link to a missing "
+                                         r"folder \(.*nowhere\)"):
+        check_writable_dir(tmp_path / "figs", "--out")
+    assert not (tmp_path / "nowhere").exists()
+
+
 def test_an_output_that_is_the_input_is_refused(tmp_path):
     src = tmp_path / "scenario.json"
     src.write_text("{}")

@@ -42,6 +42,8 @@ def test_scenario_writes_a_valid_file(tmp_path):
     (("info", "--seed", "abc"), "invalid int value"),
     (("scenario", "--seed", "-3", "--out", "x.json"), "--seed = -3"),  # the flag, by name
     (("info", "--seed", "-1"), "--seed = -1"),
+    (("info", "--seed", str(2**64)), "expected an integer in [0, 2^64 - 1]"),  # as plan's bound
+    (("scenario", "--seed", str(10**30), "--out", "x.json"), "--seed = 1" + "0" * 30),
     (("scenario", "--check", "missing.json"), "missing.json: cannot read"),
     (("scenario",), "give --out FILE"),
     (("frobnicate",), "invalid choice"),

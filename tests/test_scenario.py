@@ -152,3 +152,13 @@ def test_missing_fields_and_bad_files(tmp_path):
 def test_seed_must_be_non_negative_integer():
     with pytest.raises(ValueError, match="seed = -1"):
         scenario_from_seed(-1)
+    with pytest.raises(ValueError, match=r"seed = 18446744073709551616: expected an integer in"):
+        scenario_from_seed(2**64)  # what a file keeps: 64 bits
+
+
+@pytest.mark.parametrize("seed", [-5, 2**64])
+def test_a_scenario_files_seed_is_within_what_a_file_keeps(seed):
+    doc = scenario_from_seed(3).to_dict()
+    doc["seed"] = seed
+    with pytest.raises(ValueError, match=rf"scenario\.seed = {seed}: expected an integer in "):
+        Scenario.from_dict(doc)
