@@ -19,6 +19,22 @@ def test_help_lists_commands():
     assert r.returncode == 0 and "info" in r.stdout and "scenario" in r.stdout
 
 
+def test_no_help_shows_a_default_twice_or_a_default_of_none(capsys):
+    """Every subcommand's ``--help``: no "(default: None)" / "(default: False)", and no flag
+    with two "(default: …)" (``mcdpr dagger`` had both)."""
+    import re
+
+    from mcdpr_gym.cli import build_parser
+
+    parser = build_parser()
+    commands = parser._subparsers._group_actions[0].choices  # type: ignore[union-attr]
+    for name, sub in commands.items():
+        text = re.sub(r"\s+", " ", sub.format_help())
+        assert "(default: None)" not in text and "(default: False)" not in text, name
+        for flag in re.split(r" (?=--[a-z])", text):
+            assert flag.count("(default:") <= 1, (name, flag[:120])
+
+
 def test_info_prints_robot_scenario_and_gamma():
     r = mcdpr("info", "--preset", "paper")
     assert r.returncode == 0, r.stderr
