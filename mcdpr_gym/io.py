@@ -89,16 +89,25 @@ def check_distinct(out: str | os.PathLike[str], source: str | os.PathLike[str] |
                          "the input, give another name")
 
 
+def check_output_name(path: str | os.PathLike[str], flag: str) -> Path:
+    """The file that writing ``path`` would write (links followed), checked without creating
+    anything: a file name (no trailing ``/``), not a folder, not a link to nothing;
+    ``ValueError`` naming ``flag`` otherwise (:func:`check_output_file` checks the folder
+    too)."""
+    _check_file_name(path, flag)
+    real = _real_target(Path(path), flag)
+    if real.is_dir():
+        raise ValueError(f"{flag} {path}: is a folder, expected a file name")
+    return real
+
+
 def check_output_file(path: str | os.PathLike[str], flag: str) -> Path:
     """``path`` as a file that can be written, checked before any long run: not a folder, in a
     folder that exists (created if needed) and is writable, or an existing device or pipe that
     is writable (written in place, see :func:`atomic_target`). Symbolic links are followed;
     a dangling one is refused. ``ValueError`` naming ``flag`` otherwise."""
     out = Path(path)
-    _check_file_name(path, flag)
-    real = _real_target(out, flag)
-    if real.is_dir():
-        raise ValueError(f"{flag} {path}: is a folder, expected a file name")
+    real = check_output_name(path, flag)
     if real.exists() and not real.is_file():
         if not os.access(real, os.W_OK):
             raise ValueError(f"{flag} {path}: cannot write there (permission denied)")

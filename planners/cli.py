@@ -26,6 +26,7 @@ from mcdpr_gym.io import (
     check_distinct,
     check_folder_name,
     check_output_file,
+    check_output_name,
     check_writable_dir,
     write_text_atomic,
 )
@@ -251,15 +252,17 @@ def cmd_plot(args: argparse.Namespace) -> int:
             raise UserError("plot: matplotlib is not installed (a dependency of mcdpr-gym); "
                             "pip install matplotlib") from None
         raise
-    with user_input():  # --out's name, the plan, then --out made: a bad plan leaves no folder
+    with user_input():  # --out's names, the plan, then --out made: a bad plan leaves no folder
         check_folder_name(args.out, "--out")
+        for name in FIGURES:  # a folder in a figure's place: refused before any drawing
+            check_output_name(Path(args.out) / name, "--out")
         plan = read_plan(args.plan, verify=not args.no_verify)
         try:
             check_waypoint(plan, args.waypoint)
         except ValueError as exc:
             raise ValueError(f"--waypoint: {exc}") from None
         out = check_writable_dir(args.out, "--out")
-        for name in FIGURES:  # a folder in a figure's place: refused before any drawing
+        for name in FIGURES:
             check_output_file(out / name, "--out")
     for path in plot_plan(plan, args.out, waypoint=args.waypoint):
         print(path)
