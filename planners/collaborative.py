@@ -437,6 +437,10 @@ def _attempt(checker: Checker, rrt_planner: BaseRRT, rng: np.random.Generator,
     path = np.array(rrt.path)
     theta0 = np.asarray(scenario.bases_start)[:, 2]
     pos, witness = tree.pos[path], tree.ee[path]
+    if deadline.passed():  # the search ended at the limit: no time for the stages after it
+        done.final = True
+        done.message = deadline.ran_out("the base search ended at the time limit")
+        return done
     if options.shortcut:
         pos, witness = shortcut_path(rrt_planner, pos, witness, theta0)
     t_way = np.arange(len(pos)) * preset.planner.dt

@@ -85,6 +85,8 @@ def best_feasible_many(checker: Checker, bases: np.ndarray, cells: list[np.ndarr
     """
     Q = len(cells)
     slack = checker.slack if slack is None else slack
+    if time.perf_counter() > deadline:  # before γ of every cell, the search's first big cost
+        return None
     gam = _gammas(checker, bases, cells, slack)
     flat = np.concatenate(cells) if Q else np.zeros((0, 3))
     first = np.concatenate([[0], np.cumsum([len(P) for P in cells])[:-1]]).astype(int)
