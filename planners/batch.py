@@ -366,7 +366,7 @@ def settings_line(preset: str, max_iterations: int | None, tip_margin: float | N
     for name, value, unit in (("tip margin", tip_margin, " N·m"), ("clearance", clearance, " m"),
                               ("restart after", restart_after, " iterations")):
         if value is not None:
-            parts.append(f"{name} {value:g}{unit}")
+            parts.append(f"{name} {value if isinstance(value, int) else format(value, 'g')}{unit}")
     return " Settings: " + ", ".join(parts) + " (else the preset's)."
 
 
