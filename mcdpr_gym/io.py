@@ -97,7 +97,7 @@ def check_output_name(path: str | os.PathLike[str], flag: str) -> Path:
     _check_file_name(path, flag)
     real = _real_target(Path(path), flag)
     if real.is_dir():
-        raise ValueError(f"{flag} {path}: is a folder, expected a file name")
+        raise ValueError(f"{flag + ' ' if flag else ''}{path}: is a folder, expected a file name")
     return real
 
 
@@ -130,10 +130,7 @@ def atomic_target(path: str | os.PathLike[str]) -> Iterator[Path]:
     (``/dev/null``, ``/dev/stdout``) is written in place, since it cannot be replaced; a folder
     raises ``ValueError``.
     """
-    _check_file_name(path, "")
-    real = _real_target(Path(path), "")
-    if real.is_dir():
-        raise ValueError(f"{path}: is a folder, expected a file name")
+    real = check_output_name(path, "")
     if real.exists() and not real.is_file():
         yield real
         return

@@ -261,9 +261,7 @@ def cmd_plot(args: argparse.Namespace) -> int:
             check_waypoint(plan, args.waypoint)
         except ValueError as exc:
             raise ValueError(f"--waypoint: {exc}") from None
-        out = check_writable_dir(args.out, "--out")
-        for name in FIGURES:
-            check_output_file(out / name, "--out")
+        check_writable_dir(args.out, "--out")
     for path in plot_plan(plan, args.out, waypoint=args.waypoint):
         print(path)
     return 0

@@ -373,7 +373,7 @@ class BaseRRT:
                 return result(False, f"no plan within {self.max_iterations} iterations", [])
             if out == K.ITERATIONS_DONE:  # restart_after iterations without a vertex: a new tree
                 built, restarts = built + tree.n, restarts + 1
-                tree, goal = self._root()
+                tree, _ = self._root()
                 st[K.FRONTIER], st[K.LO], st[K.N], grown = 0, 0, tree.n, int(st[K.IT])
                 continue
             if out == K.CHUNK_DONE:
