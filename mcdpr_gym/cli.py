@@ -191,6 +191,11 @@ def cmd_scenario(args: argparse.Namespace) -> int:
 
     with user_input():
         if args.check:
+            given = [flag for flag, value in (("--out", args.out), ("--seed", args.seed),
+                                              ("--preset", args.preset)) if value is not None]
+            if given:
+                raise UserError(f"--check FILE only reads a file; {', '.join(given)} "
+                                "would be ignored (write a scenario without --check)")
             scn = load_scenario(args.check)
             n = len(scn.obstacles)
             print(f"{args.check}: valid scenario ({n} obstacle{'' if n == 1 else 's'})")
@@ -198,9 +203,11 @@ def cmd_scenario(args: argparse.Namespace) -> int:
         if not args.out:
             raise UserError("scenario: give --out FILE to write a scenario, or --check FILE")
         check_output_file(args.out, "--out")
-        scn = scenario_from_seed(check_seed(args.seed), args.preset)
+        seed = 0 if args.seed is None else args.seed
+        preset = "paper" if args.preset is None else args.preset
+        scn = scenario_from_seed(check_seed(seed), preset)
     save_scenario(args.out, scn)
-    print(f"wrote {args.out} (preset {args.preset}, seed {args.seed})")
+    print(f"wrote {args.out} (preset {preset}, seed {seed})")
     return 0
 
 
@@ -214,10 +221,11 @@ def add_commands(sub: Any) -> None:
     p = sub.add_parser("scenario", help="write a generated scenario or check a scenario file",
                        description="Write the paper-style scenario of a seed as mcdpr-scenario/1 "
                        "JSON, or check a scenario file (exit 2 with the first problem).")
-    p.add_argument("--seed", type=int, default=0, help="scenario seed (default: 0)")
-    p.add_argument("--preset", default="paper", help="parameter preset (default: paper)")
+    p.add_argument("--seed", type=int, help="scenario seed (default: 0)")
+    p.add_argument("--preset", help="parameter preset (default: paper)")
     p.add_argument("--out", help="output file (JSON)")
-    p.add_argument("--check", metavar="FILE", help="validate this scenario file instead")
+    p.add_argument("--check", metavar="FILE",
+                   help="validate this scenario file instead (with none of the other options)")
     p.set_defaults(func=cmd_scenario)
 
 

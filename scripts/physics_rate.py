@@ -1,8 +1,10 @@
 """How low can the PyBullet physics rate go? The expert's plans replayed at several rates.
 
-Each scenario seed is planned once, as ``mcdpr batch`` plans it (adaptive RRT, ``--time-limit``
-seconds; the plan goes to ``WORK/plans/SEED.json`` and is reused by a later run), and replayed
-with ``mcdpr replay``'s tracker (:class:`planners.expert.PlanTracker`) in ``MCDPR-v0`` at each
+Each scenario seed of ``--preset`` is planned once, as ``mcdpr batch`` plans it (adaptive RRT,
+``--time-limit`` seconds; the plan goes to ``WORK/plans/SEED.json`` and is reused by a later run,
+as are the plans that ``scripts/replay_batch.py --work WORK`` wrote), and replayed as
+``mcdpr replay`` replays it (its tracker, :class:`planners.expert.PlanTracker`, on
+:func:`planners.replay.replay_scenario`) in ``MCDPR-v0`` at each
 physics rate of ``--rates`` (``EnvConfig.physics_hz``; each a multiple of the 10 Hz control
 rate). Prints, per rate, the outcome of every replay, the worst base and end-effector tracking
 errors [cm] (the paper's CoppeliaSim figures: 2.8 and 4.1) and the wall time; the rows also go
@@ -10,6 +12,8 @@ to ``WORK/rates.csv``. The tipping agreement per rate is ``scripts/check_tipping
 --physics-hz``.
 
     python scripts/physics_rate.py --seeds 21000-21007 --rates 120,60,40,30 --work runs/rate
+    python scripts/physics_rate.py --seeds 515000-515019 --preset paper-narrow --rates 80,120 \
+        --work runs/narrow
 """
 
 from __future__ import annotations
@@ -23,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from mcdpr_gym.cli import float_in, numbers_of, script_parser
+from mcdpr_gym.config import PRESETS
 from mcdpr_gym.io import check_writable_dir, write_text_atomic
 from mcdpr_gym.plan import Plan, read_plan
 from planners.cli import seeds_of_flag
@@ -32,16 +37,22 @@ COLUMNS = ("seed", "physics_hz", "end", "sim_s", "wall_s", "base_max_cm", "base_
 SETTLE_S = 10.0  # as planners.replay.SETTLE_S: time after the reference to reach the goal [s]
 
 
-def plan_for(seed: int, work: Path, time_limit: float) -> Plan:
-    """The plan of scenario ``seed``: read from ``work/plans`` when there, else planned."""
+def plan_for(seed: int, work: Path, time_limit: float, preset: str = "paper") -> Plan:
+    """The plan of scenario ``seed`` of ``preset``: read from ``work/plans`` when there (it must
+    be that scenario's: ``ValueError`` otherwise), else planned."""
+    from mcdpr_gym.scenario import scenario_from_seed
+
+    scenario = scenario_from_seed(seed, preset)
     path = work / "plans" / f"{seed}.json"
     if path.exists():
-        return read_plan(path)
-    from mcdpr_gym.scenario import scenario_from_seed
+        plan = read_plan(path)
+        if plan.scenario.block() != scenario.block():  # the file keeps the scene, not the name
+            raise ValueError(f"{path}: a plan of another scenario than seed {seed} of preset "
+                             f"{preset!r}; use another --work or --preset")
+        return plan
     from planners.collaborative import plan_scenario
 
-    plan = plan_scenario(scenario_from_seed(seed), "adaptive-rrt", seed=seed,
-                         time_limit=time_limit)
+    plan = plan_scenario(scenario, "adaptive-rrt", seed=seed, time_limit=time_limit)
     plan.write(path)
     return plan
 
@@ -51,11 +62,12 @@ def replay(plan: Plan, physics_hz: float) -> dict[str, Any]:
     :func:`planners.replay.replay_plan`, with the env's physics rate as a parameter)."""
     from mcdpr_gym.envs.mcdpr_v0 import MCDPREnv
     from planners.expert import PlanTracker
+    from planners.replay import replay_scenario
 
     env = MCDPREnv(backend="bullet", config={"physics_hz": physics_hz})
     t0 = time.perf_counter()
     try:
-        env.reset(seed=0, options={"scenario": plan.scenario})
+        env.reset(seed=0, options={"scenario": replay_scenario(plan)})
         tracker = PlanTracker(plan, env.active_preset, env.config)
         base, ee, end = [], [], "time limit"
         for _ in range(int(np.ceil((tracker.duration + SETTLE_S) / env.config.control_dt))):
@@ -98,6 +110,8 @@ def main() -> None:
     ap.add_argument("--work", default="runs/physics-rate", help="folder for plans and rates.csv")
     ap.add_argument("--time-limit", type=float_in(0.0, lo_open=True), default=10.0,
                     help="planning time limit [s]")
+    ap.add_argument("--preset", default="paper", choices=list(PRESETS),
+                    help="the scenarios' preset")
     args = ap.parse_args()
     rates = args.rates
     try:
@@ -109,7 +123,10 @@ def main() -> None:
         ap.exit(2)
     rows = []
     for seed in seeds:
-        plan = plan_for(seed, work, args.time_limit)
+        try:
+            plan = plan_for(seed, work, args.time_limit, args.preset)
+        except ValueError as exc:
+            ap.error(str(exc))
         if not plan.success:
             print(f"{seed}: no plan ({plan.message})")
             continue

@@ -62,6 +62,9 @@ def test_scenario_writes_a_valid_file(tmp_path):
     (("scenario", "--seed", str(10**30), "--out", "x.json"), "--seed = 1" + "0" * 30),
     (("scenario", "--check", "missing.json"), "missing.json: cannot read"),
     (("scenario",), "give --out FILE"),
+    (("scenario", "--check", "s.json", "--out", "t.json"), "--out would be ignored"),
+    (("scenario", "--check", "s.json", "--seed", "0", "--preset", "paper"),
+     "--seed, --preset would be ignored"),
     (("frobnicate",), "invalid choice"),
 ])
 def test_user_errors_exit_2_with_one_line(tmp_path, args, needle):

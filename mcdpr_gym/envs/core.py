@@ -52,7 +52,8 @@ class EnvConfig:
     """
 
     control_dt: float = 0.1  # time per env step [s]
-    physics_hz: float = 80.0  # PyBullet rate [Hz]; a multiple of 1 / control_dt (docs/env.md)
+    physics_hz: float = 120.0  # PyBullet rate [Hz]; a multiple of 1 / control_dt; above 100 Hz the
+    # cube's cable loop is stable in every geometry (docs/env.md, "The cable loop's stability")
     goal_tolerance: float = 0.3  # a base is at its goal within this distance [m] (r_gc)
     ee_goal_tolerance: float = 0.1  # the end-effector is at its goal within this [m]
     tip_angle_deg: float = 10.0  # PyBullet: a base tilted more than this has tipped [deg]

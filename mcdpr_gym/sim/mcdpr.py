@@ -53,6 +53,29 @@ EE_INERTIA = 1.0e3  # rotational inertia of the cube [kg·m²]: large, so that a
 # turns it either (the cables give it no moment: the module's docstring)
 
 
+def cable_loop_number(timestep: float, ee_mass: float, stiffest: float = 8.0) -> float:
+    """``λ (K_LENGTH·dt² + 2·D_LENGTH·dt) / m`` [-]: the cube's cable loop is stable at the
+    physics step ``dt = timestep`` [s] iff this is below 4 (docs/env.md, "The cable loop's
+    stability"). ``m = ee_mass`` [kg]; ``λ = stiffest`` [-] is the largest eigenvalue of
+    ``Σ_i u_i u_iᵀ`` over the cables' unit vectors: at most 8, for all eight cables along one
+    line (a flat formation with the cube low comes close: 7.06 in narrow scenario 515009).
+
+    The loop closes once per physics step, with the length-error rate from differences. Along
+    that eigenvector, semi-implicit Euler maps ``(x, dt·v)`` by ``[[1 − b, 1 − a], [−b, 1 − a]]``
+    with ``a = λ D dt / m`` and ``b = λ K dt² / m``. Its eigenvalues lie inside the unit circle
+    iff ``a < 2`` and ``b + 2a < 4`` (Jury's test); the second implies the first."""
+    return stiffest * (K_LENGTH * timestep**2 + 2.0 * D_LENGTH * timestep) / ee_mass
+
+
+def cable_loop_stable(timestep: float, ee_mass: float) -> bool:
+    """Whether the cable loop is stable at the physics step ``timestep`` [s] for a cube of
+    ``ee_mass`` [kg] in every geometry (:func:`cable_loop_number` below 4 at ``λ = 8``): above
+    100 Hz for the 0.4 kg cube. At 80 Hz a flat formation chattered (the feedback at
+    ±FB_LIMIT, the cube at 0.8 m/s while held still) and the end-effector left its reference
+    by 5 cm."""
+    return cable_loop_number(timestep, ee_mass) < 4.0
+
+
 OBSTACLE_COLOR = (0.55, 0.55, 0.55, 1.0)
 TARGET_COLOR = (0.85, 0.35, 0.2, 1.0)
 EE_COLOR = (0.95, 0.75, 0.1, 1.0)

@@ -5,11 +5,18 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from mcdpr_gym.envs.core import EnvConfig
 from mcdpr_gym.model.indices import cable_state
 from mcdpr_gym.model.statics import closed_form_upright, upright_tensions
 from mcdpr_gym.model.tipping import tipping_moments
-from mcdpr_gym.scenario import scenario_from_seed
-from mcdpr_gym.sim.mcdpr import FF_MARGIN, MCDPRSim
+from mcdpr_gym.scenario import Scenario, scenario_from_seed
+from mcdpr_gym.sim.mcdpr import (
+    FB_LIMIT,
+    FF_MARGIN,
+    MCDPRSim,
+    cable_loop_number,
+    cable_loop_stable,
+)
 
 
 def test_end_effector_hangs_at_the_commanded_position_with_the_models_tensions():
@@ -60,6 +67,54 @@ def test_the_cube_does_not_turn_under_unbalanced_cable_moments(monkeypatch, kern
         assert turned < 1e-3, turned
         assert np.linalg.norm(sim.ee_position() - (P + 0.15 * np.array(
             [np.cos(39 / 3), np.sin(39 / 3), 0.3 * np.sin(39 / 5)]))) < 0.02
+
+
+# A flat formation of narrow scenario 515009 (its plan at t = 80 s): the bases nearly in a line,
+# the cube low, so that most cables pull along x (λ_max of Σ u uᵀ is 7.06 of at most 8)
+FLAT_BASES = [[2.547, 3.564, 5.495], [6.151, 3.558, 2.703], [8.235, 3.289, -0.935],
+              [3.465, 3.278, -0.219]]
+FLAT_EE = [4.826, 3.433, 0.62]
+
+
+def _held_still(physics_hz: float) -> tuple[float, float]:
+    """The cube held at its command for 2 s in the flat formation at ``physics_hz`` [Hz]: its
+    largest speed [m/s] and largest length feedback [N] over the second second."""
+    base = scenario_from_seed(515009, "paper-narrow")
+    scn = Scenario.from_dict({**base.to_dict(), "bases_start": FLAT_BASES, "ee_start": FLAT_EE})
+    P = np.asarray(FLAT_EE)
+    speed, feedback = [], []
+    with MCDPRSim(scn, scn.resolve().robot, timestep=1.0 / physics_hz) as sim:
+        for _ in range(round(2 * physics_hz)):
+            sim.step(P, 1)
+            speed.append(float(np.linalg.norm(sim.ee_velocity())))
+            feedback.append(float(np.abs(sim.tensions - sim.feedforward_tensions).max()))
+    n = round(physics_hz)
+    return max(speed[n:]), max(feedback[n:])
+
+
+def test_the_cable_loop_is_quiet_at_the_default_physics_rate():
+    """At the default rate the cube held still stays still in a flat formation; at 80 Hz (the
+    default until 2026-12-21) it chattered: the feedback at its limit, the cube at 0.8 m/s, and
+    a replay of the same scenario's plan left its reference by 5.3 cm (docs/env.md, "The cable
+    loop's stability")."""
+    robot = scenario_from_seed(515009, "paper-narrow").resolve().robot
+    hz = EnvConfig().physics_hz
+    assert cable_loop_stable(1.0 / hz, robot.ee_mass)
+    speed, feedback = _held_still(hz)
+    assert speed < 1e-3 and feedback < 0.01, (speed, feedback)
+    speed, feedback = _held_still(80.0)
+    assert speed > 0.3 and feedback > 0.9 * FB_LIMIT, (speed, feedback)  # what the test guards
+
+
+def test_the_cable_loop_number_bounds_the_stable_rates():
+    """The bound of :func:`cable_loop_number`: marginal (= 4) at 100 Hz for the 0.4 kg cube in
+    the worst geometry (all cables along one line), stable above, unstable below; 80 Hz is
+    unstable in the flat formation (λ = 7.06) and 120 Hz is stable in every geometry."""
+    assert cable_loop_number(1.0 / 100.0, 0.4) == pytest.approx(4.0)
+    assert cable_loop_stable(1.0 / 120.0, 0.4) and cable_loop_stable(1.0 / 110.0, 0.4)
+    assert not cable_loop_stable(1.0 / 100.0, 0.4) and not cable_loop_stable(1.0 / 80.0, 0.4)
+    assert cable_loop_number(1.0 / 80.0, 0.4, stiffest=7.06) > 4.0
+    assert cable_loop_number(1.0 / 80.0, 0.4, stiffest=3.0) < 4.0  # most formations were fine
 
 
 def test_bases_drive_through_their_wheels():
