@@ -23,6 +23,8 @@ from typing import Any, NoReturn
 
 import numpy as np
 
+from mcdpr_gym.config import PRESETS
+
 COMMAND_MODULES = ("mcdpr_gym.cli", "planners.cli", "agents.cli")
 
 PARAM_UNITS = {
@@ -37,6 +39,8 @@ PARAM_UNITS = {
     "max_turn_accel": "rad/s²", "max_wheel_speed": "rad/s", "max_ee_speed": "m/s",
     "max_ee_accel": "m/s²", "max_cable_speed": "m/s", "max_wheel_accel": "rad/s²",
 }
+
+PRESET_HELP = f"parameter preset, one of {', '.join(PRESETS)}"  # the --preset flags' help
 
 
 # write errors that say where the output goes, not what the program does (exit 2, one line)
@@ -215,14 +219,14 @@ def add_commands(sub: Any) -> None:
     """The model layer's commands: ``info`` and ``scenario``."""
     p = sub.add_parser("info", help="print the robot, a scenario and γ at its start",
                        description=cmd_info.__doc__)
-    p.add_argument("--preset", default="paper", help="parameter preset (default: paper)")
+    p.add_argument("--preset", default="paper", help=f"{PRESET_HELP} (default: paper)")
     p.add_argument("--seed", type=int, default=0, help="scenario seed (default: 0)")
     p.set_defaults(func=cmd_info)
     p = sub.add_parser("scenario", help="write a generated scenario or check a scenario file",
                        description="Write the paper-style scenario of a seed as mcdpr-scenario/1 "
                        "JSON, or check a scenario file (exit 2 with the first problem).")
     p.add_argument("--seed", type=int, help="scenario seed (default: 0)")
-    p.add_argument("--preset", help="parameter preset (default: paper)")
+    p.add_argument("--preset", help=f"{PRESET_HELP} (default: paper)")
     p.add_argument("--out", help="output file (JSON)")
     p.add_argument("--check", metavar="FILE",
                    help="validate this scenario file instead (with none of the other options)")

@@ -19,7 +19,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from mcdpr_gym.cli import UserError, check_seed, user_input
+from mcdpr_gym.cli import PRESET_HELP, UserError, check_seed, user_input
 from mcdpr_gym.config import MAX_ITERATIONS, MAX_RESTART_AFTER
 from mcdpr_gym.envs.render import MAX_EVERY
 from mcdpr_gym.io import (
@@ -37,6 +37,7 @@ MAX_RUNS = 100_000  # scenarios per planner of one batch (its runs are listed be
 MAX_ITERATIONS_HELP = ("work budget: RRT iterations per plan, besides the time limit (default: "
                        "none); with a generous --time-limit the plan does not depend on the "
                        "machine's load")
+
 
 
 # -- checks of user input -----------------------------------------------------------------
@@ -409,7 +410,7 @@ def _add_plan(sub: Any) -> None:
                        "of --seed, or a --scenario file, and write the plan file. Exit 0 on "
                        "success, 1 when no plan was found (the file is still written), 2 on "
                        "bad input.")
-    p.add_argument("--preset", default=None, help="parameter preset (default: paper, or the "
+    p.add_argument("--preset", default=None, help=f"{PRESET_HELP} (default: paper, or the "
                    "scenario file's)")
     p.add_argument("--seed", type=int, default=0, help="scenario seed, and the planner's RNG "
                    "seed (with --scenario, only the latter); default 0")
@@ -464,7 +465,7 @@ def _add_batch(sub: Any) -> None:
     add_margin_args(p)
     p.add_argument("--first-seed", type=int, default=0, metavar="S0",
                    help="first scenario seed (default: 0)")
-    p.add_argument("--preset", default="paper", help="parameter preset (default: paper)")
+    p.add_argument("--preset", default="paper", help=f"{PRESET_HELP} (default: paper)")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
     p.add_argument("--arena-db", metavar="FILE.db", help="also write the runs as a Planner Arena "
                    "(OMPL benchmark) database")
