@@ -121,11 +121,32 @@ def save_sb3(model: Any, path: str | Path) -> Path:
     (:func:`mcdpr_gym.io.atomic_target`); the path written."""
     from mcdpr_gym.io import atomic_target
 
-    path = Path(path)
-    path = path if path.suffix == ".zip" else path.with_name(path.name + ".zip")
+    path = model_path(path)
     with atomic_target(path) as tmp, open(tmp, "wb") as f:
         model.save(f)
     return path
+
+
+def load_ppo(path: str | Path, env: Any = None, flag: str = "init") -> Any:
+    """The PPO model (a bc or dagger zip) in ``path``; ``ValueError`` naming ``flag`` when the
+    file is not one that ``env`` can run (SB3 raises several kinds of error for a wrong file)."""
+    from stable_baselines3 import PPO
+
+    try:
+        return PPO.load(path, env=env, device="cpu")
+    except (ValueError, TypeError, AssertionError, KeyError, AttributeError) as exc:
+        raise ValueError(f"{flag} {path}: not a PPO model for this env ({type(exc).__name__}: "
+                         f"{exc})") from None
+
+
+def model_path(path: str | Path) -> Path:
+    """The file :func:`save_sb3` writes for ``path``: ``path`` itself when it ends in ``.zip``
+    or is an existing device or pipe (``/dev/null``: written in place), else ``path + ".zip"``
+    (SB3's own rule)."""
+    path = Path(path)
+    if path.suffix == ".zip" or (path.exists() and not path.is_file() and not path.is_dir()):
+        return path
+    return path.with_name(path.name + ".zip")
 
 
 def save_bc(result: BCResult, path: str | Path) -> Path:

@@ -100,8 +100,8 @@ def _load_sb3(path: str, env: Any = None) -> Any | None:
     for cls in (PPO, SAC):
         try:
             return cls.load(path, env=env, device="cpu")
-        except (ValueError, KeyError, TypeError, AttributeError):
-            continue
+        except (ValueError, KeyError, TypeError, AttributeError, AssertionError):
+            continue  # AssertionError: SB3's "No data found in the saved file"
     return None
 
 
@@ -212,13 +212,30 @@ def _make(spec: AgentSpec, env_id: str, max_steps: int | None = None,
 
 def check_agents(agents: Sequence[AgentSpec], env_id: str, max_steps: int | None = None,
                  difficulty: int = MAX_DIFFICULTY) -> None:
-    """Load every policy agent's model once, before any episode: ``ValueError`` naming the
-    agent when its file is not a model it can run (a benchmark would otherwise record every
-    episode of it as an error and exit 0)."""
+    """Make every agent's env and load every policy agent's model once, before any episode:
+    ``ValueError`` naming the flag or the agent when ``env_id`` is not a registered env,
+    ``max_steps`` is not a positive integer, an expert is unknown, or a file is not a model it
+    can run (a benchmark would otherwise record every episode of it as an error and exit 0)."""
+    import gymnasium as gym
+
+    import mcdpr_gym  # noqa: F401
+
+    if max_steps is not None and (isinstance(max_steps, bool) or not isinstance(max_steps, int)
+                                  or max_steps < 1):
+        raise ValueError(f"--max-episode-steps = {max_steps!r}: expected an integer >= 1")
+    try:
+        gym.spec(env_id)
+    except gym.error.Error:
+        raise ValueError(f"--env {env_id!r}: not a registered env id, e.g. "
+                         "mcdpr_gym/MCDPRKinematic-v0") from None
     for spec in agents:
-        if spec.kind in FILE_KINDS:
+        try:
             env, _ = _make(spec, env_id, max_steps, difficulty)
-            env.close()
+        except ValueError as exc:
+            msg = str(exc)
+            raise ValueError(msg if msg.startswith("--") else f"--agents {spec.name}: {msg}"
+                             ) from None
+        env.close()
 
 
 def run_episode(env: Any, policy: Callable[[Any], np.ndarray] | None, seed: int

@@ -6,11 +6,13 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import math
 from pathlib import Path
 from typing import Any
 
 from mcdpr_gym.cli import user_input
-from mcdpr_gym.scenario import MAX_DIFFICULTY, check_difficulty
+from mcdpr_gym.io import check_folder_name
+from mcdpr_gym.scenario import MAX_DIFFICULTY, MAX_SEED, check_difficulty
 from planners.cli import (
     add_execution_args,
     check_execution_args,
@@ -37,6 +39,9 @@ def _check_episodes(args: argparse.Namespace) -> range:
     if args.episodes < 1:
         raise ValueError(f"--episodes = {args.episodes}: expected an integer >= 1")
     first = check_seed(args.first_seed, "--first-seed")
+    if first + args.episodes - 1 > MAX_SEED:
+        raise ValueError(f"--first-seed {first} with --episodes {args.episodes}: the last "
+                         "scenario seed would pass 2^64 - 1")
     return range(first, first + args.episodes)
 
 
@@ -54,16 +59,23 @@ def cmd_demos(args: argparse.Namespace) -> int:
     """Collect expert demonstrations into a Minari dataset."""
     with user_input():
         seeds = _check_episodes(args)
-        if "/" not in args.out or "-v" not in args.out.rsplit("/", 1)[-1]:
-            raise ValueError(f"--out {args.out!r}: expected a Minari dataset id with a "
-                             "version, e.g. mcdpr/paper/expert-v0")
         check_execution_args(args)
         check_difficulty(args.difficulty, "--difficulty")
         _need_learn_extra("minari", "h5py")
-        from agents.demos import collect_demos, default_work_dir
+        from agents.demos import check_new_dataset, default_work_dir
+        from planners.registry import PLANNERS
 
+        check_new_dataset(args.out, "--out")
+        if args.planner not in PLANNERS:
+            raise ValueError(f"--planner {args.planner!r}: unknown; expected one of "
+                             f"{', '.join(PLANNERS)}")
+        if not (math.isfinite(args.time_limit) and args.time_limit > 0.0):
+            raise ValueError(f"--time-limit = {args.time_limit}: expected a positive number "
+                             "of seconds")
+        _check_flat_env(args.env).close()
         work = check_writable_dir(args.work or str(default_work_dir(args.out)), "--work")
-        # collect_demos checks the dataset id, the env and the planner before it runs
+        from agents.demos import collect_demos
+
         st = collect_demos(args.out, seeds, env_id=args.env, planner=args.planner,
                            expert_options={"time_limit": args.time_limit},
                            progress=not args.quiet, work_dir=work, difficulty=args.difficulty,
@@ -90,13 +102,14 @@ def cmd_train(args: argparse.Namespace) -> int:
     """Train an SB3 agent; print the run folder."""
     with user_input():
         _need_learn_extra()
-        from agents.train import TrainConfig, load_hyperparams, train
+        from agents.train import TrainConfig, load_hyperparams, prepare, train
 
         load_hyperparams(args.algo, args.env)  # bad --algo / --env: exit 2 before any work
         if args.init is not None and not any(
                 p.is_file() for p in (Path(args.init), Path(f"{args.init}.zip"))):
             raise ValueError(f"--init {args.init}: no such model file")
         overrides = dict(_key_value(text) for text in args.hp)
+        check_folder_name(args.runs_dir, "--runs-dir")
         cfg = TrainConfig(algo=args.algo, env_id=args.env, steps=args.steps, seed=args.seed,
                           eval_freq=args.eval_freq, eval_episodes=args.eval_episodes,
                           checkpoint_freq=args.checkpoint_freq,
@@ -104,7 +117,9 @@ def cmd_train(args: argparse.Namespace) -> int:
                           progress_bar=not args.quiet, init=args.init, overrides=overrides,
                           num_envs=args.num_envs, difficulty=args.difficulty,
                           curriculum=args.curriculum, curriculum_window=args.curriculum_window)
-    out = train(cfg)
+        run = prepare(cfg)  # the envs and the model: bad --hp or --init exit 2 here
+        check_writable_dir(args.runs_dir, "--runs-dir")
+    out = train(cfg, run)
     print(f"mcdpr train: {args.algo} on {args.env} for {args.steps} steps; run folder {out}")
     print(f"  model {out / 'model.zip'}; TensorBoard: tensorboard --logdir {out / 'tb'}")
     return 0
@@ -114,9 +129,6 @@ def cmd_bc(args: argparse.Namespace) -> int:
     """Behaviour cloning from a Minari dataset into an SB3 policy."""
     with user_input():
         _need_learn_extra()
-        import gymnasium as gym
-
-        import mcdpr_gym  # noqa: F401
         from agents.bc import load_demos, save_bc, train_bc
 
         for flag, value in (("--epochs", args.epochs), ("--batch-size", args.batch_size)):
@@ -125,16 +137,74 @@ def cmd_bc(args: argparse.Namespace) -> int:
         net = _net(args.net)
         if any(n < 1 for n in net):
             raise ValueError(f"--net {args.net!r}: expected layer widths >= 1")
+        check_seed(args.seed, "--seed")
+        out = _check_model_out(args.out, "--out")
         obs, actions = load_demos(args.dataset)
-        env = gym.make(args.env)
+        env = _check_env_for(args.env, obs.shape[1:], actions.shape[1:])
     kwargs = {"policy_kwargs": {"net_arch": list(net)}}
     res = train_bc(obs, actions, env, algo=args.algo, epochs=args.epochs, seed=args.seed,
                    batch_size=args.batch_size, model_kwargs=kwargs)
-    path = save_bc(res, args.out)
+    path = save_bc(res, out)
     print(f"mcdpr bc: {len(obs)} expert steps, loss {res.losses[0]:.4f} -> {res.losses[-1]:.4f} "
           f"over {args.epochs} epochs; wrote {path}")
     print(f"  warm-start RL with: mcdpr train --algo {args.algo} --env {args.env} --init {path}")
     return 0
+
+
+def _check_model_out(out: str, flag: str, source: str | None = None) -> Path:
+    """The model file that ``--out`` ``out`` writes (:func:`agents.bc.model_path`: ``.zip``
+    added), checked before any training: a file name in a writable folder, not a folder, not a
+    link to nothing, not the input model ``source``; ``ValueError`` naming ``flag``."""
+    from agents.bc import model_path
+    from mcdpr_gym.io import check_distinct, check_output_file, check_output_name
+
+    check_output_name(out, flag)  # a trailing '/' or a folder, before the suffix hides it
+    real = model_path(out)
+    check_output_file(real, flag)
+    if source is not None:
+        for src in (source, f"{source}.zip"):
+            check_distinct(real, src, flag)
+    return real
+
+
+def _check_flat_env(env_id: str) -> Any:
+    """The env ``env_id`` made: a registered env with a flat (Box) observation, what a dataset
+    of demonstrations stores; ``ValueError`` naming ``--env`` otherwise."""
+    import gymnasium as gym
+
+    import mcdpr_gym  # noqa: F401
+
+    try:
+        gym.spec(env_id)
+    except gym.error.Error:
+        raise ValueError(f"--env {env_id!r}: not a registered env id, e.g. "
+                         "mcdpr_gym/MCDPRKinematic-v0") from None
+    env = gym.make(env_id)
+    if not isinstance(env.observation_space, gym.spaces.Box):
+        env.close()
+        raise ValueError(f"--env {env_id!r}: its observation space is a "
+                         f"{type(env.observation_space).__name__}; expected a flat (Box) "
+                         "observation, e.g. mcdpr_gym/MCDPRKinematic-v0")
+    return env
+
+
+def _check_env_for(env_id: str, obs_shape: tuple[int, ...], act_shape: tuple[int, ...]) -> Any:
+    """The env ``env_id`` made, for a policy of observations ``obs_shape`` and actions
+    ``act_shape``: a registered id with flat (Box) spaces of those shapes; ``ValueError``
+    naming ``--env`` otherwise."""
+    import gymnasium as gym
+
+    env = _check_flat_env(env_id)
+    spaces = (("observation", env.observation_space, obs_shape),
+              ("action", env.action_space, act_shape))
+    for what, space, shape in spaces:
+        if not isinstance(space, gym.spaces.Box) or space.shape != shape:
+            env.close()
+            got = f"{type(space).__name__} of shape {getattr(space, 'shape', None)}"
+            raise ValueError(f"--env {env_id!r}: its {what} space is a {got}; the dataset's "
+                             f"{what}s are Box of shape {shape} (a flat-observation env, e.g. "
+                             "mcdpr_gym/MCDPRKinematic-v0)")
+    return env
 
 
 def _net(text: str) -> tuple[int, ...]:
@@ -153,7 +223,6 @@ def cmd_dagger(args: argparse.Namespace) -> int:
     with user_input():
         _need_learn_extra()
         from agents.dagger import DAggerConfig, run_dagger, save_dagger
-        from mcdpr_gym.io import check_output_file
 
         fields = {"env_id": args.env, "difficulty": args.difficulty, "rounds": args.rounds,
                   "episodes_per_round": args.episodes_per_round, "beta0": args.beta0,
@@ -178,9 +247,15 @@ def cmd_dagger(args: argparse.Namespace) -> int:
                     flag = "--" + ("env" if name == "env_id" else name.replace("_", "-"))
                     msg = flag + msg[len(name):]
             raise ValueError(msg) from None
-        check_output_file(args.out, "--out")
-        work = check_writable_dir(args.work or str(Path(args.out).with_suffix("")) + "-work",
-                                  "--work")
+        out = _check_model_out(args.out, "--out", source=args.init)
+        if args.init is not None:
+            from agents.bc import load_ppo
+
+            load_ppo(args.init, flag="--init")  # a wrong file: exit 2 before any round
+        if args.work is None and not out.is_file() and out.exists():
+            raise ValueError(f"--out {args.out}: not a regular file, so there is no default "
+                             "--work next to it; give --work DIR")
+        work = check_writable_dir(args.work or str(out.with_suffix("")) + "-work", "--work")
         import gymnasium as gym
 
         import mcdpr_gym  # noqa: F401
@@ -200,7 +275,7 @@ def cmd_dagger(args: argparse.Namespace) -> int:
                   f"plans in {row['expert_label_time_s']:.1f} s", flush=True)
 
     res = run_dagger(cfg, progress=not args.quiet, on_round=report)
-    paths = save_dagger(res, args.out, work)
+    paths = save_dagger(res, out, work)
     last = res.history[-1]
     spent = {k: sum(h[f"expert_{k}"] for h in res.history) for k in
              ("labels", "plans", "failed_plans", "label_time_s")}
@@ -235,8 +310,9 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
         check_difficulty(args.difficulty, "--difficulty")
         if any(a.kind in bm.SB3_KINDS for a in agents):
             _need_learn_extra()
-        out = check_writable_dir(args.out, "--out")
+        check_folder_name(args.out, "--out")  # made only once the agents pass their checks
         bm.check_agents(agents, args.env, args.max_episode_steps, args.difficulty)
+        out = check_writable_dir(args.out, "--out")
     try:
         rows = bm.run_benchmark(agents, seeds, args.env, progress=not args.quiet,
                                 max_steps=args.max_episode_steps, difficulty=args.difficulty,

@@ -472,9 +472,8 @@ def run_dagger(cfg: DAggerConfig, progress: bool = True,
                on_round: Callable[[dict[str, Any]], None] | None = None) -> DAggerResult:
     """Run ``cfg.rounds`` rounds of DAgger; ``on_round`` gets each round's history row."""
     import torch
-    from stable_baselines3 import PPO
 
-    from agents.bc import make_model, standardizer_kwargs, train_bc
+    from agents.bc import load_ppo, make_model, standardizer_kwargs, train_bc
 
     torch.manual_seed(cfg.seed)
     env = _make_env(cfg)
@@ -484,7 +483,7 @@ def run_dagger(cfg: DAggerConfig, progress: bool = True,
                             cable_slack=cfg.cable_slack, lookahead=cfg.lookahead,
                             candidates=cfg.candidates)
     policy_kwargs: dict[str, Any] = {"net_arch": list(cfg.net)}
-    model = PPO.load(cfg.init, env=env, device="cpu") if cfg.init else None
+    model = load_ppo(cfg.init, env) if cfg.init else None
     dataset = empty_dataset(int(env.observation_space.shape[0]))
     history: list[dict[str, Any]] = []
     best: tuple[float, int, Any] = (-1.0, -1, None)  # eval success, round, policy weights

@@ -21,10 +21,13 @@ reported (and recorded) with its error; the dataset is written without it.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import json
+import os
+import shutil
 import warnings
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -151,6 +154,37 @@ def load_episode(path: str | Path, seed: int) -> Any:
                              truncations=z["truncations"].tolist(), infos=infos)
 
 
+def check_new_dataset(dataset_id: str, flag: str) -> Path:
+    """The folder of a new Minari dataset ``dataset_id``, checked before any episode: an id of
+    the form ``namespace/name-vN`` (Minari's own pattern, with the version and a namespace) that
+    no dataset, whole or broken, has yet; ``ValueError`` naming ``flag`` otherwise."""
+    from minari.dataset.minari_dataset import DATASET_ID_RE
+    from minari.storage import get_dataset_path
+
+    match = DATASET_ID_RE.fullmatch(dataset_id) if isinstance(dataset_id, str) else None
+    if match is None or match.group("version") is None or not match.group("namespace"):
+        raise ValueError(f"{flag} {dataset_id!r}: expected a Minari dataset id "
+                         "namespace/name-vN, e.g. mcdpr/paper/expert-v0")
+    path = get_dataset_path(dataset_id)
+    if os.path.lexists(path):
+        raise ValueError(f"{flag} {dataset_id!r}: already exists ({path}); delete it first "
+                         f"(minari.delete_dataset({dataset_id!r}), or the folder if it is "
+                         "broken)")
+    return path
+
+
+@contextlib.contextmanager
+def _removed_on_error(folder: Path) -> Iterator[None]:
+    """Remove ``folder`` (a dataset being written, new) when the block raises: a failed write
+    leaves no half dataset, which would make every later ``minari.list_local_datasets()``
+    fail."""
+    try:
+        yield
+    except BaseException:
+        shutil.rmtree(folder, ignore_errors=True)
+        raise
+
+
 def default_work_dir(dataset_id: str) -> Path:
     """``runs/demos/<dataset id with / as __>``."""
     return Path("runs") / "demos" / dataset_id.replace("/", "__")
@@ -170,9 +204,7 @@ def collect_demos(dataset_id: str, seeds: Iterable[int], env_id: str = DEFAULT_E
     import minari
 
     difficulty = check_difficulty(difficulty, "difficulty")
-    if dataset_id in minari.list_local_datasets():
-        raise ValueError(f"dataset {dataset_id!r}: already exists; delete it first "
-                         f"(minari.delete_dataset({dataset_id!r}))")
+    target = check_new_dataset(dataset_id, "dataset")
     seeds = [int(s) for s in seeds]
     if not seeds:
         raise ValueError("seeds: expected at least one scenario seed")
@@ -191,7 +223,7 @@ def collect_demos(dataset_id: str, seeds: Iterable[int], env_id: str = DEFAULT_E
                          f"{rows[0]['error']}")
     level = "paper" if difficulty == MAX_DIFFICULTY else f"difficulty-{difficulty}"
     buffers = [load_episode(episode_path(work, t), t.seed) for t, _ in ok]
-    with warnings.catch_warnings():
+    with warnings.catch_warnings(), _removed_on_error(target):
         warnings.filterwarnings("ignore", message=".*author_email.*")
         minari.create_dataset_from_buffers(
             dataset_id=dataset_id, buffer=buffers, env=env_id, eval_env=env_id,

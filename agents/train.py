@@ -99,6 +99,9 @@ class TrainConfig:
             if getattr(self, name) < 0:
                 raise ValueError(f"--{name.replace('_', '-')} = {getattr(self, name)}: "
                                  "expected a non-negative integer")
+        if self.max_episode_steps is not None and self.max_episode_steps < 1:
+            raise ValueError(f"--max-episode-steps = {self.max_episode_steps}: expected an "
+                             "integer >= 1")
 
 
 @dataclass
@@ -153,6 +156,57 @@ def _algorithm(algo: str, hp: dict[str, Any]) -> tuple[Any, dict[str, Any]]:
     return (PPO if algo == "ppo" else SAC), hp
 
 
+def _plain(value: Any) -> Any:
+    """``value`` for ``hyperparams.yml``: classes (an activation, a replay buffer) by name,
+    tuples as lists, inside mappings and lists too."""
+    if isinstance(value, type):
+        return value.__name__
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    return value
+
+
+def check_hyperparams(cls: Any, hp: dict[str, Any], overrides: dict[str, Any]) -> None:
+    """``ValueError`` naming ``--hp KEY`` for an override that the algorithm ``cls`` (PPO or
+    SAC) has no parameter for."""
+    import inspect
+
+    ours = {"self", "policy", "env", "device", "seed", "tensorboard_log", "verbose"}
+    known = {p for p in inspect.signature(cls.__init__).parameters if not p.startswith("_")}
+    for key in overrides:
+        if key in ("n_envs", "n_timesteps", "policy"):  # the YAML's keys besides the algorithm's
+            continue
+        if key in ours or key not in known:
+            raise ValueError(f"--hp {key}: not a {cls.__name__} hyperparameter that --hp sets "
+                             f"(expected one of {', '.join(sorted(known - ours))})")
+
+
+def _model(cfg: TrainConfig, cls: Any, policy: str, hp: dict[str, Any], env: Any,
+           tb: str) -> Any:
+    """The model to train: a new one with ``hp``, or ``cfg.init`` loaded with ``hp`` applied
+    (all but ``policy_kwargs``: the network is the loaded one's). ``ValueError`` naming
+    ``--init`` or ``--hp`` when the file or the values are refused (SB3 raises several kinds)."""
+    refused = (ValueError, TypeError, AssertionError, KeyError, AttributeError)
+    if cfg.init:
+        settings = {k: v for k, v in hp.items() if k != "policy_kwargs"}
+        try:
+            return cls.load(cfg.init, env=env, device="cpu", seed=cfg.seed, tensorboard_log=tb,
+                            **settings)
+        except refused as exc:
+            raise ValueError(f"--init {cfg.init}: not a {cls.__name__} model this env and these "
+                             f"settings can train ({type(exc).__name__}: {exc})") from None
+    try:
+        return cls(policy, env, seed=cfg.seed, device="cpu", verbose=0, tensorboard_log=tb, **hp)
+    except refused as exc:
+        if not cfg.overrides:
+            raise  # the YAML's own values: a bug, not the user's input
+        keys = ", ".join(f"{k}={v!r}" for k, v in cfg.overrides.items())
+        raise ValueError(f"--hp {keys}: refused by {cls.__name__} ({type(exc).__name__}: "
+                         f"{exc})") from None
+
+
 def _make_env(cfg: TrainConfig, n_envs: int, seed: int) -> Any:
     """The training (or evaluation) ``VecEnv`` of ``n_envs`` monitored envs: the native vector
     env behind :class:`agents.sb3_vec.NativeVecEnv` when ``cfg.num_envs`` is set and the env has
@@ -197,14 +251,24 @@ def run_dir(cfg: TrainConfig) -> Path:
     return Path(cfg.runs_dir) / f"{name}__{cfg.algo}__{cfg.seed}__{int(time.time())}"
 
 
-def train(cfg: TrainConfig) -> Path:
-    """Train and return the run folder (``model.zip`` inside)."""
-    import yaml
-    from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback, EvalCallback
+@dataclass
+class Run:
+    """What :func:`prepare` builds for :func:`train`: the model and its envs, and what
+    ``hyperparams.yml`` records (the network of an ``--init`` model, the settings applied)."""
 
-    from agents.bc import save_sb3
-    from mcdpr_gym.io import write_text_atomic
+    out: Path
+    model: Any
+    env: Any
+    eval_env: Any
+    n_envs: int
+    policy: str
+    hp: dict[str, Any]
 
+
+def prepare(cfg: TrainConfig) -> Run:
+    """The envs and the model of ``cfg``, built before any training and before the run folder
+    exists: ``ValueError`` naming the flag for hyperparameters, or an ``--init`` file, that
+    SB3 refuses."""
     hp = {**load_hyperparams(cfg.algo, cfg.env_id), **(cfg.overrides or {})}
     n_envs = int(hp.pop("n_envs", 1))
     if cfg.num_envs is not None:
@@ -212,22 +276,39 @@ def train(cfg: TrainConfig) -> Path:
     hp.pop("n_timesteps", None)
     policy = hp.pop("policy", "MlpPolicy")
     cls, hp = _algorithm(cfg.algo, hp)
+    check_hyperparams(cls, hp, cfg.overrides or {})
     out = run_dir(cfg)
+    env = _make_env(cfg, n_envs, cfg.seed)
+    eval_env = _make_env(cfg, 1, cfg.seed + 10_000)  # other scenarios than training's
+    try:
+        model = _model(cfg, cls, policy, hp, env, str(out / "tb"))
+    except ValueError:
+        env.close()
+        eval_env.close()
+        raise
+    if cfg.init:  # the network is the initial model's; the algorithm's settings are hp's
+        policy, hp = type(model.policy).__name__, {**hp, "policy_kwargs": model.policy_kwargs}
+    return Run(out, model, env, eval_env, n_envs, policy, hp)
+
+
+def train(cfg: TrainConfig, run: Run | None = None) -> Path:
+    """Train (``run``: what :func:`prepare` built for ``cfg``; default: built here) and
+    return the run folder (``model.zip`` inside)."""
+    import yaml
+    from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback, EvalCallback
+
+    from agents.bc import save_sb3
+    from mcdpr_gym.io import write_text_atomic
+
+    run = prepare(cfg) if run is None else run
+    out, model, env, eval_env, n_envs = run.out, run.model, run.env, run.eval_env, run.n_envs
     out.mkdir(parents=True, exist_ok=False)
     write_text_atomic(out / "hyperparams.yml", yaml.safe_dump(
         {"algo": cfg.algo, "env": cfg.env_id, "steps": cfg.steps, "seed": cfg.seed,
          "n_envs": n_envs, "vec_env": "native" if uses_native_vec_env(cfg) else "dummy",
          "difficulty": cfg.start_difficulty, "curriculum": cfg.curriculum,
-         "curriculum_window": cfg.curriculum_window, "policy": policy,
-         **{k: (v.__name__ if isinstance(v, type) else v) for k, v in hp.items()}}))
-    env = _make_env(cfg, n_envs, cfg.seed)
-    eval_env = _make_env(cfg, 1, cfg.seed + 10_000)  # other scenarios than training's
-    if cfg.init:
-        model = cls.load(cfg.init, env=env, device="cpu", seed=cfg.seed,
-                         tensorboard_log=str(out / "tb"))
-    else:
-        model = cls(policy, env, seed=cfg.seed, device="cpu", verbose=0,
-                    tensorboard_log=str(out / "tb"), **hp)
+         "curriculum_window": cfg.curriculum_window, "init": cfg.init, "policy": run.policy,
+         **{k: _plain(v) for k, v in run.hp.items()}}))
     callbacks: list[BaseCallback] = []
     if cfg.curriculum is not None:
         callbacks.append(curriculum_callback(

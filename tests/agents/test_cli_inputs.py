@@ -75,3 +75,156 @@ def test_a_saved_bc_model_loads_and_gets_its_zip_suffix(tmp_path):
     again = PPO.load(path, device="cpu")
     obs, _ = env.reset(seed=0)
     assert again.predict(obs, deterministic=True)[0].shape == (11,)
+
+
+# -- found by a new-user trial (2026-12-21): each case failed before its fix ------------------
+
+PPO_TRAIN = ("train", "--algo", "ppo", "--env", "mcdpr_gym/MCDPRKinematic-v0", "--steps", "10",
+             "--eval-freq", "0", "--checkpoint-freq", "0", "--quiet")
+
+
+@pytest.mark.parametrize("extra,needle", [
+    (("--hp", "foo=3"), "--hp foo: not a PPO hyperparameter"),
+    (("--hp", "n_steps=abc"), "--hp n_steps='abc'"),
+    (("--hp", "learning_rate=nan"), "--hp learning_rate='nan'"),
+    (("--hp", "policy=Foo"), "--hp policy='Foo'"),
+    (("--init", "README.md"), "--init README.md: not a PPO model"),
+    (("--init", "checkpoints/sac.zip"), "--init checkpoints/sac.zip: not a PPO model"),
+    (("--max-episode-steps", "0"), "--max-episode-steps = 0"),
+])
+def test_train_refuses_bad_settings_before_any_run_folder(tmp_path, extra, needle):
+    runs = tmp_path / "runs"
+    line = _one_line_exit_2(_mcdpr(*PPO_TRAIN, "--runs-dir", str(runs), *extra))
+    assert needle in line
+    assert not runs.exists()
+
+
+def test_train_init_applies_the_hyperparameters_and_records_the_network(tmp_path):
+    import yaml
+    from stable_baselines3 import PPO
+
+    r = _mcdpr("train", "--algo", "ppo", "--env", "mcdpr_gym/MCDPRKinematic-v0", "--steps", "32",
+               "--num-envs", "2", "--hp", "n_steps=16", "--hp", "batch_size=16",
+               "--eval-freq", "0", "--checkpoint-freq", "0", "--quiet", "--init",
+               "checkpoints/bc.zip", "--runs-dir", str(tmp_path))
+    assert r.returncode == 0, r.stderr
+    (run,) = tmp_path.iterdir()
+    model = PPO.load(run / "model.zip", device="cpu")
+    assert (model.n_steps, model.batch_size) == (16, 16)  # SB3's defaults were 2048, 64
+    hp = yaml.safe_load((run / "hyperparams.yml").read_text())
+    assert (hp["n_steps"], hp["batch_size"], hp["init"]) == (16, 16, "checkpoints/bc.zip")
+    assert hp["policy_kwargs"] == model.policy_kwargs  # the network of --init, not the YAML's
+
+
+@pytest.mark.parametrize("extra,needle", [
+    (("--agents", "planner", "--env", "nope"), "--env 'nope': not a registered env id"),
+    (("--agents", "planner=nope"), "--agents planner=nope: expert 'nope': unknown"),
+    (("--agents", "zero", "--max-episode-steps", "0"), "--max-episode-steps = 0"),
+    (("--agents", "ppo=checkpoints/sampler_flow.pt"), "not a PPO or SAC model file"),
+    (("--agents", "random", "--first-seed", str(2**64 - 1), "--episodes", "2"),
+     "would pass 2^64 - 1"),
+])
+def test_benchmark_refuses_bad_settings_before_any_episode_or_folder(tmp_path, extra, needle):
+    out = tmp_path / "bench"
+    args = ("benchmark", *extra) + (() if "--episodes" in extra else ("--episodes", "1"))
+    line = _one_line_exit_2(_mcdpr(*args, "--quiet", "--out", str(out)))
+    assert needle in line
+    assert not out.exists()
+
+
+DAGGER = ("dagger", "--difficulty", "0", "--rounds", "1", "--episodes-per-round", "1",
+          "--eval-episodes", "0", "--epochs", "1", "--max-episode-steps", "20", "--quiet")
+
+
+def test_dagger_refuses_to_overwrite_its_init_model(tmp_path):
+    init = tmp_path / "init.zip"
+    init.write_bytes(Path("checkpoints/dagger_level0.zip").read_bytes())
+    for out in (init, tmp_path / "init"):  # ".zip" is added to the second
+        line = _one_line_exit_2(_mcdpr(*DAGGER, "--init", str(init), "--out", str(out)))
+        assert "is the input file" in line
+    assert init.read_bytes() == Path("checkpoints/dagger_level0.zip").read_bytes()
+
+
+@pytest.mark.parametrize("case", ["folder", "dangling", "device", "not-a-model"])
+def test_dagger_checks_the_file_it_writes_before_any_round(tmp_path, case):
+    args: tuple[str, ...] = ("--out", str(tmp_path / "m"))
+    if case == "folder":
+        (tmp_path / "m.zip").mkdir()  # --out m writes m.zip
+    elif case == "dangling":
+        (tmp_path / "m.zip").symlink_to(tmp_path / "missing.zip")
+    elif case == "device":
+        args = ("--out", "/dev/null")  # written in place; no default --work next to it
+    else:
+        args += ("--init", "README.md")
+    line = _one_line_exit_2(_mcdpr(*DAGGER, *args))
+    assert ("--init" if case == "not-a-model" else "--out") in line
+    assert not (tmp_path / "m-work").exists() and not Path("/dev/null-work").exists()
+
+
+def test_bc_checks_out_and_env_before_training(tmp_path, monkeypatch):
+    """``--out`` as a folder, a name ending in '/' or a dangling link, and an ``--env`` the
+    dataset does not fit, are refused before the dataset is even read; ``/dev/null`` is
+    written in place, not next to it."""
+    from agents.bc import model_path
+
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "datasets"))
+    (tmp_path / "adir").mkdir()
+    (tmp_path / "dangl.zip").symlink_to(tmp_path / "missing.zip")
+    for out, needle in ((tmp_path / "adir", "is a folder"), (f"{tmp_path}/new/", "ends with '/'"),
+                        (tmp_path / "dangl.zip", "symbolic link to a missing file")):
+        line = _one_line_exit_2(_mcdpr("bc", "--dataset", "nope/none-v0", "--out", str(out)))
+        assert needle in line and "--out" in line
+    assert model_path("/dev/null") == Path("/dev/null")
+    assert model_path(tmp_path / "m") == tmp_path / "m.zip"
+
+
+def test_bc_refuses_an_env_the_dataset_does_not_fit():
+    from agents.cli import _check_env_for
+
+    with pytest.raises(ValueError, match="--env 'CartPole-v1': its observation space"):
+        _check_env_for("CartPole-v1", (75,), (11,))
+    with pytest.raises(ValueError, match="Dict; expected a flat"):
+        _check_env_for("mcdpr_gym/MCDPRGoalKinematic-v0", (75,), (11,))
+    with pytest.raises(ValueError, match="not a registered env id"):
+        _check_env_for("nope", (75,), (11,))
+
+
+@pytest.mark.parametrize("extra,needle", [
+    (("--out", "mcdpr/t/expert-vX"), "expected a Minari dataset id namespace/name-vN"),
+    (("--out", "../../e-v1"), "expected a Minari dataset id"),
+    (("--out", "mcdpr/t/n-v1", "--env", "mcdpr_gym/MCDPRGoalKinematic-v0"), "Dict"),
+    (("--out", "mcdpr/t/n-v1", "--planner", "nope"), "--planner 'nope': unknown"),
+    (("--out", "mcdpr/t/n-v1", "--time-limit", "0"), "--time-limit = 0.0"),
+    (("--out", "mcdpr/t/n-v1", "--time-limit", "nan"), "--time-limit = nan"),
+])
+def test_demos_refuses_bad_settings_before_any_episode(tmp_path, monkeypatch, extra, needle):
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "datasets"))
+    work = tmp_path / "work"
+    line = _one_line_exit_2(_mcdpr("demos", "--episodes", "1", "--difficulty", "0", "--jobs",
+                                   "1", "--work", str(work), *extra))
+    assert needle in line
+    assert not work.exists()
+
+
+def test_a_failed_dataset_write_leaves_no_broken_dataset(tmp_path, monkeypatch):
+    """Minari's writer failing half-way (a bad id did, before the id was checked first) must
+    not leave a dataset folder: a broken one makes every later ``list_local_datasets`` fail."""
+    import minari
+
+    from agents import demos
+
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "datasets"))
+    folder = demos.check_new_dataset("mcdpr/t/x-v0", "--out")
+
+    def half_written(**kwargs) -> None:
+        (folder / "data").mkdir(parents=True)
+        raise TypeError("the writer failed")
+
+    monkeypatch.setattr(minari, "create_dataset_from_buffers", half_written)
+    monkeypatch.setattr(demos, "run_journaled", lambda *a, **k: [
+        {"seed": 0, "expert_success": True, "reached": True, "steps": 1, "error": ""}])
+    monkeypatch.setattr(demos, "load_episode", lambda path, seed: None)
+    with pytest.raises(TypeError, match="the writer failed"):
+        demos.collect_demos("mcdpr/t/x-v0", [0], work_dir=tmp_path / "w", progress=False)
+    assert not folder.exists()
+    assert minari.list_local_datasets() == {}
