@@ -10,7 +10,7 @@ import math
 from pathlib import Path
 from typing import Any
 
-from mcdpr_gym.cli import user_input
+from mcdpr_gym.cli import DefaultsHelpFormatter, user_input
 from mcdpr_gym.io import check_folder_name
 from mcdpr_gym.scenario import MAX_DIFFICULTY, MAX_SEED, check_difficulty
 from planners.cli import (
@@ -22,17 +22,6 @@ from planners.cli import (
     execution_label,
 )
 
-
-class DefaultsHelpFormatter(argparse.HelpFormatter):
-    """argparse's help with "(default: X)" added to a flag that does not give its default
-    itself and has one to show (not None, not False, not a required flag's)."""
-
-    def _get_help_string(self, action: argparse.Action) -> str | None:
-        text = action.help or ""
-        if ("default" in text or action.required or action.default is None
-                or action.default is False or action.default is argparse.SUPPRESS):
-            return text
-        return text + " (default: %(default)s)"
 
 def _check_episodes(args: argparse.Namespace) -> range:
     """The scenario seeds of ``--episodes`` and ``--first-seed``; ``ValueError`` when bad."""
@@ -343,6 +332,7 @@ def add_commands(sub: Any) -> None:
     from agents.benchmark import INFERENCE
 
     p = sub.add_parser("demos", help="roll the planner expert and store a Minari dataset",
+                       formatter_class=DefaultsHelpFormatter,
                        description="Roll the planner expert in an env on the paper scenarios of "
                        "seeds S..S+N-1 and store the episodes as a Minari dataset (offline, under "
                        "$MINARI_DATASETS_PATH). Episodes whose planner found no plan are kept "
@@ -367,6 +357,7 @@ def add_commands(sub: Any) -> None:
     p.set_defaults(func=cmd_demos)
 
     p = sub.add_parser("train", help="train PPO, SAC or SAC+HER (stable-baselines3)",
+                       formatter_class=DefaultsHelpFormatter,
                        description="Train an SB3 agent with the hyperparameters of "
                        "agents/hyperparams/ALGO.yml for --env; the run folder "
                        "runs/ENV__ALGO__SEED__TIME gets the model, EvalCallback's best model and "
@@ -375,10 +366,13 @@ def add_commands(sub: Any) -> None:
                    help="ppo, sac, or her (SAC with HER on a goal-conditioned env)")
     p.add_argument("--env", required=True, help="env id, e.g. mcdpr_gym/MCDPRKinematic-v0")
     p.add_argument("--steps", type=int, required=True, metavar="N", help="env steps")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int, default=0, help="seed of the model, the envs and their "
+                   "scenarios")
     p.add_argument("--eval-freq", type=int, default=5000, metavar="N",
                    help="env steps between evaluations (0: none)")
-    p.add_argument("--eval-episodes", type=int, default=5, metavar="K")
+    p.add_argument("--eval-episodes", type=int, default=5, metavar="K",
+                   help="episodes per evaluation (EvalCallback, on other scenarios than "
+                   "training's)")
     p.add_argument("--checkpoint-freq", type=int, default=10000, metavar="N",
                    help="env steps between checkpoints (0: none)")
     p.add_argument("--max-episode-steps", type=int, default=None, metavar="T",
@@ -409,17 +403,19 @@ def add_commands(sub: Any) -> None:
     p.set_defaults(func=cmd_train)
 
     p = sub.add_parser("bc", help="behaviour cloning from a Minari dataset into an SB3 policy",
+                       formatter_class=DefaultsHelpFormatter,
                        description="Fit the policy of a new PPO or SAC model to the expert "
                        "actions of a Minari dataset (mean squared error); the saved model "
                        "warm-starts 'mcdpr train --init'.")
     p.add_argument("--dataset", required=True, help="Minari dataset id (from mcdpr demos)")
     p.add_argument("--env", default="mcdpr_gym/MCDPRKinematic-v0", help="env id of the policy")
-    p.add_argument("--algo", choices=("ppo", "sac"), default="ppo")
-    p.add_argument("--epochs", type=int, default=50)
+    p.add_argument("--algo", choices=("ppo", "sac"), default="ppo",
+                   help="the SB3 model whose policy is fitted (what mcdpr train --init takes)")
+    p.add_argument("--epochs", type=int, default=50, help="passes over the dataset")
     p.add_argument("--net", default="64,64",
-                   help="hidden layer widths of the policy, comma-separated (default 64,64)")
-    p.add_argument("--batch-size", type=int, default=64, help="minibatch size (default 64)")
-    p.add_argument("--seed", type=int, default=0)
+                   help="hidden layer widths of the policy, comma-separated")
+    p.add_argument("--batch-size", type=int, default=64, help="minibatch size")
+    p.add_argument("--seed", type=int, default=0, help="seed of the weights and the batches")
     p.add_argument("--out", required=True, metavar="MODEL.zip", help="output model")
     p.set_defaults(func=cmd_bc)
 
@@ -449,7 +445,7 @@ def add_commands(sub: Any) -> None:
                    help="the expert share's factor per round")
     p.add_argument("--epochs", type=int, default=10,
                    help="BC epochs over the whole dataset after each round")
-    p.add_argument("--batch-size", type=int, default=256)
+    p.add_argument("--batch-size", type=int, default=256, help="BC minibatch size")
     p.add_argument("--lr", type=float, default=1e-3, help="Adam's learning rate")
     p.add_argument("--net", default="128,128", help="hidden layer widths of the policy")
     p.add_argument("--seed", type=int, default=0,
@@ -502,15 +498,18 @@ def add_commands(sub: Any) -> None:
     p.set_defaults(func=cmd_dagger)
 
     p = sub.add_parser("benchmark", help="planner vs policies on the same held-out scenarios",
+                       formatter_class=DefaultsHelpFormatter,
                        description="Run every agent on the paper scenarios of seeds S..S+N-1 in "
                        "the env and write DIR/table.md, DIR/episodes.csv and two plots (success "
                        "vs compute, per-scenario outcomes). Agents: planner[=NAME], random, zero, "
                        "ppo=ZIP, sac=ZIP, bc=ZIP, her=ZIP (her runs on the goal-conditioned twin "
-                       "of the env), dagger=ZIP.")
+                       "of the env), dagger=ZIP, scene=ZIP (a policy of mcdpr dagger "
+                       "--scene-obs), mdn=FILE.pt (a mixture-density policy, agents/mdn.py).")
     p.add_argument("--agents", required=True, metavar="A,B,...", help="agents, comma-separated")
     p.add_argument("--episodes", type=int, required=True, metavar="N", help="scenarios")
     p.add_argument("--first-seed", type=int, default=100000, metavar="S",
-                   help="first scenario seed (default 100000: never used for demos or training)")
+                   help="first scenario seed (default: 100000, never used for demos or "
+                   "training)")
     p.add_argument("--env", default="mcdpr_gym/MCDPRKinematic-v0", help="env id")
     p.add_argument("--max-episode-steps", type=int, default=None, metavar="T",
                    help="override the registered time limit")

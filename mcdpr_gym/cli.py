@@ -68,12 +68,27 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message}\n")
 
 
+class DefaultsHelpFormatter(argparse.HelpFormatter):
+    """argparse's help with "(default: X)" added to a flag that does not give its default
+    itself and has one to show (not None, not False, not an empty list, not a required
+    flag's)."""
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        text = action.help or ""
+        if ("default" in text or action.required or action.default is None
+                or action.default is False or action.default is argparse.SUPPRESS
+                or action.default == []):  # a repeatable flag given no times
+            return text
+        return text + " (default: %(default)s)"
+
+
 def script_parser(doc: str | None, **kwargs: Any) -> argparse.ArgumentParser:
     """The argument parser of a script under ``scripts/`` (``kwargs``: those of
     ``ArgumentParser``): its description is the first paragraph of the script's docstring
     ``doc``; a bad flag is one line on stderr, ``"<script>: error: argument --flag: ..."``, and
     exit code 2 (argparse's usage is left out, as in ``mcdpr``)."""
     first = (doc or "").strip().split("\n\n")[0]
+    kwargs.setdefault("formatter_class", DefaultsHelpFormatter)
     return _Parser(description=" ".join(first.split()), **kwargs)
 
 

@@ -124,7 +124,8 @@ def main() -> None:
                     help="a planner parameter override by its plan-file name (repeatable), "
                          "e.g. --param edge_room=0; see mcdpr info")
     ap.add_argument("--work", type=Path, required=True, help="journal and outputs")
-    ap.add_argument("--backend", choices=("local", "ray"), default="local")
+    ap.add_argument("--backend", choices=("local", "ray"), default="local",
+                    help="where the searches run: local processes or a Ray cluster")
     ap.add_argument("--jobs", type=int_at_least(1), default=None,
                     help="workers (default: all CPUs)")
     args = ap.parse_args()

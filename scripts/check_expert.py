@@ -55,8 +55,10 @@ def run(env_id: str, seed: int, planner: str, margins: dict | None = None) -> di
 def main() -> None:
     ap = script_parser(__doc__)
     ap.add_argument("--seeds", default="0-4", help="scenario seeds, '0-9' or '1,4,7'")
-    ap.add_argument("--backend", choices=sorted(IDS), default="bullet")
-    ap.add_argument("--planner", default="adaptive-rrt", choices=list(PLANNERS))
+    ap.add_argument("--backend", choices=sorted(IDS), default="bullet",
+                    help="the env the expert runs in")
+    ap.add_argument("--planner", default="adaptive-rrt", choices=list(PLANNERS),
+                    help="the expert's planner")
     ap.add_argument("--tip-margin", type=float_in(0.0, 100.0), default=None,
                     help="expert's tipping margin [N·m] (default: the preset's, 17)")
     ap.add_argument("--wrench-slack", type=float_in(0.0), default=None,

@@ -44,7 +44,7 @@ def main() -> None:
                     help="step weights [1/m²], comma-separated")
     ap.add_argument("--time-limit", type=float_in(0.0, lo_open=True), default=10.0,
                     help="planning budget [s]")
-    ap.add_argument("--jobs", type=int_at_least(1), default=1)
+    ap.add_argument("--jobs", type=int_at_least(1), default=1, help="worker processes")
     args = ap.parse_args()
     weights = args.weights
     seeds = seeds_of_flag(args.seeds, "ee_smoothness")

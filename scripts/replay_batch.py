@@ -113,10 +113,12 @@ def main() -> None:
     ap = script_parser(__doc__)
     ap.add_argument("--seeds", required=True, help="scenario seeds, e.g. 21000-21199 or 1,4,7")
     ap.add_argument("--work", required=True, help="output folder (plans/, runs.jsonl, ...)")
-    ap.add_argument("--planner", default="adaptive-rrt", choices=list(PLANNERS))
+    ap.add_argument("--planner", default="adaptive-rrt", choices=list(PLANNERS),
+                    help="the planner")
     ap.add_argument("--time-limit", type=float_in(0.0, lo_open=True), default=10.0,
                     help="planning budget [s]")
-    ap.add_argument("--preset", default="paper", choices=list(PRESETS))
+    ap.add_argument("--preset", default="paper", choices=list(PRESETS),
+                    help="the scenarios' preset")
     ap.add_argument("--tip-margin", type=float_in(0.0, 100.0), default=None, metavar="NM",
                     help="planning tipping margin [N·m] (default: the preset's)")
     ap.add_argument("--clearance", type=float_in(0.0, 0.5), default=None, metavar="M",

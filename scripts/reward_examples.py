@@ -1,6 +1,6 @@
 """The worked example of docs/env.md ("Reward"): the returns of three policies on one fixed
 scenario of the kinematic env, with the reward of ``EnvConfig`` (dense) and, with ``--goal``,
-of the goal-conditioned twin (sparse):
+of the goal-conditioned twin (sparse): the expert, standing still, and a crash.
 
 * expert — the planner expert (``expert="adaptive-rrt"``) until the episode ends;
 * stand still — the zero action until the time limit (the "survive" policy);
@@ -59,7 +59,8 @@ def episode(policy: str, scenario_seed: int, goal: bool = False) -> dict[str, An
 
 def main(argv: list[str] | None = None) -> None:
     ap = script_parser(__doc__)
-    ap.add_argument("--scenario-seed", type=int_at_least(0), default=0)
+    ap.add_argument("--scenario-seed", type=int_at_least(0), default=0,
+                    help="the fixed scenario's seed")
     ap.add_argument("--goal", action="store_true", help="the goal-conditioned (sparse) reward")
     args = ap.parse_args(argv)
     print(f"| policy | return | steps | end |  ({IDS[args.goal]}, scenario_seed "

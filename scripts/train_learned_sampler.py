@@ -84,9 +84,10 @@ def main() -> None:
     ap = script_parser(__doc__)
     ap.add_argument("--dataset", type=Path, required=True, help="dataset.npz of sampler_data")
     ap.add_argument("--models", default="flow,cvae", help=f"candidates, of {', '.join(MODELS)}")
-    ap.add_argument("--epochs", type=int_at_least(1), default=30)
-    ap.add_argument("--batch-size", type=int_at_least(1), default=512)
-    ap.add_argument("--lr", type=float_in(0.0, lo_open=True), default=1e-3)
+    ap.add_argument("--epochs", type=int_at_least(1), default=30, help="passes over the dataset")
+    ap.add_argument("--batch-size", type=int_at_least(1), default=512, help="minibatch size")
+    ap.add_argument("--lr", type=float_in(0.0, lo_open=True), default=1e-3,
+                    help="Adam's learning rate")
     ap.add_argument("--val-share", type=float_in(0.0, 1.0, lo_open=True), default=0.05,
                     help="scenes held back")
     ap.add_argument("--val-scenes", type=int_at_least(1), default=200, help="of those, measured")
@@ -96,8 +97,10 @@ def main() -> None:
                     help="configurations drawn per scene per epoch")
     ap.add_argument("--val-searches", type=int_at_least(1), default=60,
                     help="validation scenes searched with each model")
-    ap.add_argument("--val-lambda", type=float_in(0.0, 1.0), default=0.5)
-    ap.add_argument("--seed", type=int_at_least(0), default=0)
+    ap.add_argument("--val-lambda", type=float_in(0.0, 1.0), default=0.5,
+                    help="mixing weight of the validation searches")
+    ap.add_argument("--seed", type=int_at_least(0), default=0,
+                    help="seed of the split, the weights and the batches")
     ap.add_argument("--out", type=Path, required=True, help="the chosen model (.pt)")
     ap.add_argument("--report", type=Path, required=True, help="the candidates' table (JSON)")
     args = ap.parse_args()

@@ -33,6 +33,8 @@ def test_no_help_shows_a_default_twice_or_a_default_of_none(capsys):
         assert "(default: None)" not in text and "(default: False)" not in text, name
         for flag in re.split(r" (?=--[a-z])", text):
             assert flag.count("(default:") <= 1, (name, flag[:120])
+        for action in sub._actions:  # every option explained (train --seed had no help at all)
+            assert action.help, (name, action.option_strings or action.dest)
 
 
 def test_info_prints_robot_scenario_and_gamma():

@@ -132,3 +132,29 @@ def test_a_scripts_help_gives_the_whole_first_paragraph_of_its_docstring(name):
     first = " ".join(doc.split("\n\n")[0].split())
     assert first.endswith((".", "?", ":"))
     assert first in " ".join(out.stdout.split())
+
+
+SCRIPTS_WITH_PARSER = sorted(p.name for p in (ROOT / "scripts").glob("*.py")
+                             if "script_parser" in p.read_text(encoding="utf-8"))
+
+
+@pytest.mark.parametrize("name", SCRIPTS_WITH_PARSER)
+def test_a_scripts_help_explains_every_option_with_its_default_once(name):
+    """Every option has help text, shows a default at most once and never "(default:
+    None)" (a trial found options with no help at all, and defaults not shown)."""
+    import re
+
+    out = _script(name, "--help")
+    assert out.returncode == 0, out.stderr[-500:]
+    entries: list[list[str]] = []  # each option's lines: "  --flag METAVAR  help", then more
+    for line in out.stdout.split("options:", 1)[1].splitlines():
+        if re.match(r"^  -", line):
+            entries.append([line])
+        elif entries and line.startswith("   "):
+            entries[-1].append(line)
+    assert entries, name
+    for first, *more in entries:
+        flag, _, text = first.strip().partition("  ")
+        text = " ".join((text + " " + " ".join(more)).split())
+        assert text, (name, flag)
+        assert "(default: None)" not in text and text.count("(default:") <= 1, (name, text)
