@@ -224,8 +224,9 @@ def load_model(path: str | Path) -> Any:
         model.load_state_dict(doc["state"])
     except (OSError, EOFError, KeyError, TypeError, RuntimeError, ValueError,
             pickle.UnpicklingError) as exc:
+        first = (str(exc).strip().splitlines() or [""])[0]  # torch's can run to many lines
         raise ValueError(f"{path}: not a learned-sampler model ({type(exc).__name__}: "
-                         f"{exc})") from None
+                         f"{first})") from None
     model.meta = doc.get("meta", {})
     return model.eval()
 

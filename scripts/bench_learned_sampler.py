@@ -33,11 +33,12 @@ import statistics
 import sys
 from pathlib import Path
 
+from agents.learned_sampler import load_model
 from agents.sampler_data import MAX_ITERATIONS, TIME_LIMIT, EvalTask, run_eval_task
 from mcdpr_gym.cli import float_in, int_at_least, numbers_of, script_parser
 from mcdpr_gym.config import PRESETS
 from mcdpr_gym.execution import run_journaled
-from mcdpr_gym.io import file_digest, write_json_atomic, write_text_atomic
+from mcdpr_gym.io import check_writable_dir, file_digest, write_json_atomic, write_text_atomic
 from planners.cli import parse_seeds
 
 FIELDS = ("seed", "preset", "sampler", "lam", "success", "iterations", "checks", "cpu_s",
@@ -142,6 +143,14 @@ def main() -> None:
         ap.error("--test-seeds: seeds below 11000 are training scenes of the paper preset")
     try:
         params = _params(args.param, args.preset)
+    except ValueError as exc:
+        ap.error(str(exc))
+    try:
+        load_model(args.model)  # a file that is not a sampler model: exit 2 before any search
+    except ValueError as exc:
+        ap.error(f"--model {exc}")
+    try:
+        check_writable_dir(args.work, "--work")
     except ValueError as exc:
         ap.error(str(exc))
     digest = file_digest(args.model)

@@ -21,6 +21,7 @@ from agents.learned_sampler import POOL, coverage, learned_pool, load_model
 from agents.sampler_data import base_search, search_checker
 from mcdpr_gym.cli import int_at_least, script_parser
 from mcdpr_gym.config import PRESETS
+from mcdpr_gym.io import check_output_file
 from planners.cli import parse_seeds
 from planners.visibility import visibility_pool
 
@@ -44,6 +45,8 @@ def main() -> None:
     try:
         model = load_model(args.model)
         seeds = parse_seeds(args.seeds)
+        if args.out is not None:
+            check_output_file(args.out, "--out")  # a folder: exit 2 before the searches
     except ValueError as exc:
         ap.error(str(exc))
     rows, shown = [], []

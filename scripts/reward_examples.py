@@ -18,7 +18,7 @@ import gymnasium as gym
 import numpy as np
 
 import mcdpr_gym  # noqa: F401  (registers the envs)
-from mcdpr_gym.cli import int_at_least, script_parser
+from mcdpr_gym.cli import check_seed, int_at_least, script_parser
 
 IDS = {False: "mcdpr_gym/MCDPRKinematic-v0", True: "mcdpr_gym/MCDPRGoalKinematic-v0"}
 
@@ -63,6 +63,10 @@ def main(argv: list[str] | None = None) -> None:
                     help="the fixed scenario's seed")
     ap.add_argument("--goal", action="store_true", help="the goal-conditioned (sparse) reward")
     args = ap.parse_args(argv)
+    try:
+        check_seed(args.scenario_seed, "--scenario-seed")
+    except ValueError as exc:
+        ap.error(str(exc))
     print(f"| policy | return | steps | end |  ({IDS[args.goal]}, scenario_seed "
           f"{args.scenario_seed})")
     print("|---|---|---|---|")

@@ -62,6 +62,11 @@ def _script(name: str, *args: str) -> subprocess.CompletedProcess[str]:
     ("train_learned_sampler.py", ("--dataset", "FILE", "--out", "WORK", "--report", "WORK",
                                   "--val-share", "1.5"), "--val-share"),
     ("bench_learned_sampler.py", ("--model", "MISSING", "--work", "WORK"), "--model"),
+    ("bench_learned_sampler.py", ("--model", "FILE", "--work", "WORK"), "--model"),  # not one
+    ("bench_learned_sampler.py", ("--model", "checkpoints/sampler_flow.pt", "--work", "FILE"),
+     "--work"),
+    ("check_learned_sampler.py", ("--seeds", "0", "--out", "DIR"), "--out"),  # a folder
+    ("reward_examples.py", ("--scenario-seed", str(2**64)), "--scenario-seed"),
     ("bench_learned_sampler.py", ("--model", "FILE", "--work", "WORK", "--pool", "0"), "--pool"),
     ("bench_learned_sampler.py", ("--model", "FILE", "--work", "WORK", "--time-limit", "0"),
      "--time-limit"),
@@ -74,7 +79,7 @@ def test_a_bad_flag_of_a_script_is_exit_2_with_one_line(tmp_path, name, args, fl
     blocker = tmp_path / "file"
     blocker.write_text("x", encoding="utf-8")
     places = {"WORK": str(tmp_path / "work"), "FILE": str(blocker),
-              "MISSING": str(tmp_path / "missing")}
+              "MISSING": str(tmp_path / "missing"), "DIR": str(tmp_path)}
     r = _script(name, *(places.get(a, a) for a in args))
     lines = r.stderr.strip().splitlines()
     assert r.returncode == 2 and len(lines) == 1, (r.returncode, r.stderr[-2000:])
