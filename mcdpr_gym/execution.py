@@ -219,13 +219,35 @@ def ray_init_kwargs(jobs: int | None = None, address: str | None = None) -> dict
             "_system_config": {"worker_niceness": 0}, **common}
 
 
+RAY_CONNECT_TIMEOUT_S = 5.0  # how long a --ray-address gets to accept a connection [s]
+
+
+def check_ray_address(address: str, timeout: float = RAY_CONNECT_TIMEOUT_S) -> None:
+    """``ValueError`` naming ``--ray-address`` when nothing accepts a TCP connection at
+    ``address`` (``HOST:PORT`` or ``ray://HOST:PORT``; ``auto`` is left to Ray) within
+    ``timeout`` [s]: Ray itself retries an unreachable cluster for minutes."""
+    import socket
+
+    target = address.removeprefix("ray://")
+    host, sep, port = target.rpartition(":")
+    if address == "auto" or not sep or not port.isdigit():
+        return
+    try:
+        socket.create_connection((host.strip("[]"), int(port)), timeout=timeout).close()
+    except OSError as exc:
+        raise ValueError(f"--ray-address {address}: nothing answers there within {timeout:g} s "
+                         f"({exc.strerror or exc})") from None
+
+
 def start_ray(jobs: int | None = None, address: str | None = None) -> bool:
     """Start (or connect to) Ray unless it is running; True if this call started it.
-    ``ValueError`` naming the flag when Ray does not start."""
+    ``ValueError`` naming the flag when Ray does not start or the cluster does not answer."""
     import ray
 
     if ray.is_initialized():
         return False
+    if address:
+        check_ray_address(address)
     try:
         ray.init(**ray_init_kwargs(jobs, address))
     except Exception as exc:  # no cluster there, a version mismatch, no room for a local Ray

@@ -304,9 +304,11 @@ def check_execution_args(args: argparse.Namespace) -> None:
     """``ValueError`` naming the flag for bad execution flags (or Ray missing). ``--jobs`` beyond
     the CPUs available (local workers, or a local Ray) is capped at them, with a note on
     stderr: more single-threaded workers than CPUs only share them."""
-    from mcdpr_gym.execution import available_cpus, check_backend
+    from mcdpr_gym.execution import available_cpus, check_backend, check_ray_address
 
     check_backend(args.backend, args.jobs, args.ray_address, args.chunk_size)
+    if args.backend == "ray" and args.ray_address:
+        check_ray_address(args.ray_address)  # before any work: Ray retries for minutes
     cpus = available_cpus()
     if args.jobs is not None and args.jobs > cpus and not args.ray_address:
         print(f"mcdpr: --jobs {args.jobs}: capped at the {cpus} CPU(s) available",

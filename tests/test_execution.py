@@ -209,3 +209,24 @@ def test_an_agent_that_raises_is_recorded_per_episode_and_the_others_go_on(tmp_p
     assert [row["termination"] for row in rows[:2]] == ["time limit"] * 2
     assert [row["termination"] for row in rows[2:]] == ["error"] * 2
     assert all("not a PPO or SAC model" in row["error"] for row in rows[2:])
+
+
+def test_an_unreachable_ray_address_is_refused_at_once():
+    """Ray retries an address where nothing listens for minutes (a benchmark hung past 170 s):
+    the address is tried first, with a short timeout."""
+    import socket
+    import time
+
+    from mcdpr_gym.execution import check_ray_address
+
+    with socket.socket() as server:  # a port that answers
+        server.bind(("127.0.0.1", 0))
+        server.listen()
+        port = server.getsockname()[1]
+        check_ray_address(f"127.0.0.1:{port}")
+        check_ray_address(f"ray://127.0.0.1:{port}")
+    t0 = time.monotonic()
+    with pytest.raises(ValueError, match=r"--ray-address 127.0.0.1:\d+: nothing answers there"):
+        check_ray_address(f"127.0.0.1:{port}")  # closed now
+    assert time.monotonic() - t0 < 10.0
+    check_ray_address("auto")  # left to Ray
