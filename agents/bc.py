@@ -8,6 +8,9 @@ because ``imitation`` pins an old gymnasium and SB3.
 
 from __future__ import annotations
 
+import io
+import re
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -122,9 +125,33 @@ def save_sb3(model: Any, path: str | Path) -> Path:
     from mcdpr_gym.io import atomic_target
 
     path = model_path(path)
+    buf = io.BytesIO()
+    model.save(buf)
     with atomic_target(path) as tmp, open(tmp, "wb") as f:
-        model.save(f)
+        f.write(reproducible_zip(buf.getvalue()))
     return path
+
+
+ZIP_EPOCH = (1980, 1, 1, 0, 0, 0)  # every entry's time stamp in a saved model (the zip minimum)
+_ADDRESS = re.compile(rb" at 0x[0-9a-f]+")  # object addresses in the readable reprs of "data"
+
+
+def reproducible_zip(raw: bytes) -> bytes:
+    """SB3's model zip ``raw`` made the same bytes for the same model: every entry stamped
+    :data:`ZIP_EPOCH` (SB3 stamps some with the wall clock), and the object addresses that the
+    readable reprs in ``data`` carry (``<function … at 0x7f…>``) dropped. SB3 loads those
+    entries from their ``:serialized:`` fields, which are left as they are; the weights were
+    identical already."""
+    out = io.BytesIO()
+    with zipfile.ZipFile(io.BytesIO(raw)) as src, zipfile.ZipFile(out, "w") as dst:
+        for info in src.infolist():
+            data = src.read(info.filename)
+            if info.filename == "data":
+                data = _ADDRESS.sub(b"", data)
+            entry = zipfile.ZipInfo(info.filename, date_time=ZIP_EPOCH)
+            entry.compress_type, entry.external_attr = info.compress_type, info.external_attr
+            dst.writestr(entry, data)
+    return out.getvalue()
 
 
 def load_ppo(path: str | Path, env: Any = None, flag: str = "init") -> Any:

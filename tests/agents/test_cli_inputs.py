@@ -228,3 +228,27 @@ def test_a_failed_dataset_write_leaves_no_broken_dataset(tmp_path, monkeypatch):
         demos.collect_demos("mcdpr/t/x-v0", [0], work_dir=tmp_path / "w", progress=False)
     assert not folder.exists()
     assert minari.list_local_datasets() == {}
+
+
+def test_the_same_model_saves_to_the_same_bytes_in_two_processes(tmp_path):
+    """SB3's zip had wall-clock time stamps and object addresses (``<function … at 0x…>``) in
+    its ``data`` entry, so two runs of the same seed gave different files (a trial found it);
+    :func:`agents.bc.save_sb3` writes them reproducibly, and the file still loads."""
+    import subprocess
+    import sys
+    import time
+
+    from stable_baselines3 import PPO
+
+    code = ("import sys, gymnasium as gym, mcdpr_gym; from stable_baselines3 import PPO; "
+            "from agents.bc import save_sb3; "
+            "m = PPO('MlpPolicy', gym.make('mcdpr_gym/MCDPRKinematic-v0'), seed=0, "
+            "device='cpu'); save_sb3(m, sys.argv[1])")
+    paths = [tmp_path / "a.zip", tmp_path / "b.zip"]
+    for path in paths:
+        subprocess.run([sys.executable, "-c", code, str(path)], check=True,
+                       cwd=Path(__file__).resolve().parents[2])
+        time.sleep(2.1)  # a zip time stamp's resolution is 2 s
+    assert paths[0].read_bytes() == paths[1].read_bytes()
+    model = PPO.load(paths[0], device="cpu")
+    assert model.lr_schedule(1.0) == pytest.approx(3e-4)
