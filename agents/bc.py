@@ -81,12 +81,14 @@ def make_model(algo: str, env: Any, seed: int, **kwargs: Any) -> Any:
 
 def train_bc(obs: np.ndarray, actions: np.ndarray, env: Any, algo: str = "ppo",
              epochs: int = 50, batch_size: int = 64, lr: float = 1e-3, seed: int = 0,
-             model_kwargs: dict[str, Any] | None = None, model: Any = None) -> BCResult:
+             model_kwargs: dict[str, Any] | None = None, model: Any = None,
+             progress: bool = False) -> BCResult:
     """Fit the policy of a new ``algo`` model on ``env`` to ``(obs, actions)``; the batches are
     shuffled by a generator of ``seed`` (torch's, for the weights, too). ``model``: an SB3
     model of ``algo`` to train further instead of a new one (DAgger's warm start; ``env`` and
-    ``model_kwargs`` are then unused)."""
+    ``model_kwargs`` are then unused). ``progress``: a bar over the epochs, with the loss."""
     import torch
+    from tqdm import tqdm
 
     if len(obs) != len(actions) or len(obs) == 0:
         raise ValueError(f"obs, actions: expected the same non-zero length, got {len(obs)}, "
@@ -102,7 +104,8 @@ def train_bc(obs: np.ndarray, actions: np.ndarray, env: Any, algo: str = "ppo",
     X, Y = torch.as_tensor(obs), torch.as_tensor(actions)
     losses = []
     policy.set_training_mode(True)
-    for _ in range(epochs):
+    bar = tqdm(range(epochs), desc="bc", unit="epoch", disable=not progress)
+    for _ in bar:
         order = rng.permutation(len(X))
         total = 0.0
         for k in range(0, len(X), batch_size):
@@ -114,6 +117,7 @@ def train_bc(obs: np.ndarray, actions: np.ndarray, env: Any, algo: str = "ppo",
             opt.step()
             total += loss.item() * len(idx)
         losses.append(total / len(X))
+        bar.set_postfix(loss=f"{losses[-1]:.4f}")
     policy.set_training_mode(False)
     return BCResult(model, losses)
 

@@ -48,7 +48,7 @@ GOAL_TWIN = {"mcdpr_gym/MCDPR-v0": "mcdpr_gym/MCDPRGoal-v0",
              "mcdpr_gym/MCDPRKinematic-v0": "mcdpr_gym/MCDPRGoalKinematic-v0"}
 SB3_KINDS = ("ppo", "sac", "bc", "dagger", "her", "scene")
 INFERENCE = ("lean", "sb3")  # how an SB3 model acts: agents.inference, or SB3's predict
-INFERENCE_LABEL = {"lean": "the NumPy forward of their weights (agents.inference)",
+INFERENCE_LABEL = {"lean": "the NumPy forward of its weights (agents.inference)",
                    "sb3": "SB3's predict"}
 FILE_KINDS = (*SB3_KINDS, "mdn")  # agents whose argument is a model file
 HELD_OUT_FIRST_SEED = 100_000  # the benchmark's first default seed: never trained on

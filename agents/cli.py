@@ -132,7 +132,7 @@ def cmd_bc(args: argparse.Namespace) -> int:
         env = _check_env_for(args.env, obs.shape[1:], actions.shape[1:])
     kwargs = {"policy_kwargs": {"net_arch": list(net)}}
     res = train_bc(obs, actions, env, algo=args.algo, epochs=args.epochs, seed=args.seed,
-                   batch_size=args.batch_size, model_kwargs=kwargs)
+                   batch_size=args.batch_size, model_kwargs=kwargs, progress=not args.quiet)
     path = save_bc(res, out)
     print(f"mcdpr bc: {len(obs)} expert steps, loss {res.losses[0]:.4f} -> {res.losses[-1]:.4f} "
           f"over {args.epochs} epochs; wrote {path}")
@@ -205,6 +205,11 @@ def _net(text: str) -> tuple[int, ...]:
                          "128,128") from None
 
 
+def _share(rate: float) -> str:
+    """A success rate in [0, 1] as a percentage; "–" when nothing was measured (NaN)."""
+    return "–" if math.isnan(rate) else f"{100 * rate:.0f} %"
+
+
 def cmd_dagger(args: argparse.Namespace) -> int:
     """DAgger with the planner expert; print the model and the rounds' summary."""
     import json
@@ -260,7 +265,7 @@ def cmd_dagger(args: argparse.Namespace) -> int:
             print(f"  round {row['round']}: beta {row['beta']:.3f}, +{row['new_rows']} rows "
                   f"({row['rows']} in all, {100 * row['learner_share']:.0f} % learner "
                   f"actions), rollouts {100 * row['rollout_success']:.0f} % success, learner "
-                  f"alone {100 * row['eval_success']:.0f} %, expert {row['expert_plans']} "
+                  f"alone {_share(row['eval_success'])}, expert {row['expert_plans']} "
                   f"plans in {row['expert_label_time_s']:.1f} s", flush=True)
 
     res = run_dagger(cfg, progress=not args.quiet, on_round=report)
@@ -269,10 +274,12 @@ def cmd_dagger(args: argparse.Namespace) -> int:
     spent = {k: sum(h[f"expert_{k}"] for h in res.history) for k in
              ("labels", "plans", "failed_plans", "label_time_s")}
     chosen = res.history[res.chosen_round]
-    print(f"mcdpr dagger: {cfg.rounds} rounds, {last['rows']} labelled states; wrote "
-          f"{paths['model']}, the policy of round {res.chosen_round} (learner alone "
-          f"{100 * chosen['eval_success']:.0f} % success on {cfg.eval_episodes} evaluation "
-          "scenarios)")
+    n = cfg.eval_episodes
+    alone = (f"learner alone {_share(chosen['eval_success'])} success on {n} evaluation "
+             f"scenario{'' if n == 1 else 's'}" if n else "not evaluated: --eval-episodes 0")
+    print(f"mcdpr dagger: {cfg.rounds} round{'' if cfg.rounds == 1 else 's'}, {last['rows']} "
+          f"labelled states; wrote {paths['model']}, the policy of round {res.chosen_round} "
+          f"({alone})")
     print(f"  expert: {spent['labels']} labels, {spent['plans']} plans "
           f"({spent['failed_plans']} failed), {spent['label_time_s']:.1f} s of labelling")
     print(f"  dataset, history and learning curve in {work} "
@@ -314,8 +321,8 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
               f"({len(seeds)} per agent), {execution_label(args)}.")
     how = {a.name: bm.inference_used(a) for a in agents}
     if any(how.values()):
-        footer += " Policies act by " + "; ".join(
-            f"{name}: {bm.INFERENCE_LABEL[h]}" for name, h in how.items() if h) + "."
+        footer += " How each policy acts: " + "; ".join(
+            f"{name} by {bm.INFERENCE_LABEL[h]}" for name, h in how.items() if h) + "."
     table = bm.table_markdown(summ, footer)
     write_text_atomic(Path(out) / "episodes.csv", bm.rows_csv(rows))
     write_text_atomic(Path(out) / "table.md", table)
@@ -417,6 +424,7 @@ def add_commands(sub: Any) -> None:
     p.add_argument("--batch-size", type=int, default=64, help="minibatch size")
     p.add_argument("--seed", type=int, default=0, help="seed of the weights and the batches")
     p.add_argument("--out", required=True, metavar="MODEL.zip", help="output model")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_bc)
 
     p = sub.add_parser(

@@ -207,7 +207,7 @@ def test_mcdpr_dagger_writes_a_model_the_benchmark_runs(tmp_path, capsys):
             "16,16", "--out", str(model), "--quiet"]
     assert main(args) == 0
     out = capsys.readouterr().out
-    assert "mcdpr dagger: 1 rounds" in out and "1 plans" in out
+    assert "mcdpr dagger: 1 round," in out and "1 plans" in out
     for name in ("dataset.npz", "history.json", "learning_curve.png"):
         assert (tmp_path / f"dagger-work/{name}").is_file(), name
     bench = tmp_path / "bench"

@@ -123,7 +123,7 @@ def test_benchmark_acts_lean_by_default_with_the_same_episode_as_predict(tmp_pat
                  "--difficulty", "0", "--max-episode-steps", "20", "--out", str(out),
                  "--jobs", "1", "--quiet"]) == 0
     table = (out / "table.md").read_text()
-    assert "dagger: the NumPy forward of their weights" in table
+    assert "dagger by the NumPy forward of its weights" in table
     with pytest.raises(ValueError, match="--inference 'fast'"):
         parse_agents(f"dagger={path}", inference="fast")
     capsys.readouterr()
