@@ -362,6 +362,8 @@ def test_reset_options_are_validated():
         env.reset(options=[("scenario_seed", 7)])
     with pytest.raises(ValueError, match="options\\['scenario'\\]"):
         env.reset(options={"scenario": 7})
+    with pytest.raises(ValueError, match=r"options\['scenario_seed'\] = -1: expected an integer"):
+        env.reset(options={"scenario_seed": -1})
 
 
 @pytest.mark.parametrize("env_id", [KINEMATIC, "mcdpr_gym/MCDPRGoalKinematic-v0"])
