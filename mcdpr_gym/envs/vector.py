@@ -120,6 +120,11 @@ class MCDPRVectorEnv(VectorEnv):
         """Reset every env, or with ``options={"reset_mask": mask}`` (Gymnasium's partial
         reset: a bool array ``(num_envs,)``) only those of ``mask``, each to a scenario of the
         pool; the others keep their state and observation."""
+        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer))):
+            raise ValueError(f"seed = {seed!r}: expected an integer or None; the native vector "
+                             "env draws every env's scenarios from one generator, so it takes "
+                             "one seed, not one per env")
+        seed = None if seed is None else int(seed)  # gymnasium takes a Python int only
         options = dict(options or {})
         mask = _reset_mask(options.pop("reset_mask", None), self.num_envs)
         level = self.difficulty

@@ -120,3 +120,13 @@ def test_envs_of_a_threaded_batch_match_single_envs_on_their_scenarios():
             o, r, *_ = s.step(a[i])
             np.testing.assert_allclose(obs[i], o, atol=1e-4)
             assert reward[i] == pytest.approx(r, abs=1e-4)
+
+
+def test_a_seed_per_env_is_refused_with_the_reason():
+    """Gymnasium's vector API allows a list of seeds; the native vector env has one generator
+    for all its envs, so it says so (it gave gymnasium's "Seed must be a python integer")."""
+    env = MCDPRVectorEnv(num_envs=2)
+    with pytest.raises(ValueError, match=r"seed = \[0, 1\]: expected an integer or None"):
+        env.reset(seed=[0, 1])
+    env.reset(seed=np.int64(3))  # a NumPy integer is an integer
+    env.close()
