@@ -9,6 +9,7 @@ because ``imitation`` pins an old gymnasium and SB3.
 from __future__ import annotations
 
 import io
+import os
 import re
 import zipfile
 from dataclasses import dataclass, field
@@ -133,6 +134,8 @@ def save_sb3(model: Any, path: str | Path) -> Path:
     model.save(buf)
     with atomic_target(path) as tmp, open(tmp, "wb") as f:
         f.write(reproducible_zip(buf.getvalue()))
+        f.flush()
+        os.fsync(f.fileno())  # on disk before it replaces the old file
     return path
 
 
@@ -145,7 +148,9 @@ def reproducible_zip(raw: bytes) -> bytes:
     :data:`ZIP_EPOCH` (SB3 stamps some with the wall clock), and the object addresses that the
     readable reprs in ``data`` carry (``<function … at 0x7f…>``) dropped. SB3 loads those
     entries from their ``:serialized:`` fields, which are left as they are; the weights were
-    identical already."""
+    identical already. A model saved after ``learn`` still differs in what SB3 records of that
+    run (``start_time``, the episodes' wall-clock times, ``tensorboard_log``): ``mcdpr bc`` and
+    ``dagger`` models are byte-reproducible, ``mcdpr train`` models are not."""
     out = io.BytesIO()
     with zipfile.ZipFile(io.BytesIO(raw)) as src, zipfile.ZipFile(out, "w") as dst:
         for info in src.infolist():
@@ -158,6 +163,12 @@ def reproducible_zip(raw: bytes) -> bytes:
     return out.getvalue()
 
 
+# What SB3's ``load`` raises for a file that is not a model of its class: not a zip
+# (ValueError), no "data" in it (AssertionError), another algorithm's policy (TypeError,
+# AttributeError, KeyError)
+SB3_LOAD_ERRORS = (ValueError, TypeError, AssertionError, KeyError, AttributeError)
+
+
 def load_ppo(path: str | Path, env: Any = None, flag: str = "init") -> Any:
     """The PPO model (a bc or dagger zip) in ``path``; ``ValueError`` naming ``flag`` when the
     file is not one that ``env`` can run (SB3 raises several kinds of error for a wrong file)."""
@@ -165,7 +176,7 @@ def load_ppo(path: str | Path, env: Any = None, flag: str = "init") -> Any:
 
     try:
         return PPO.load(path, env=env, device="cpu")
-    except (ValueError, TypeError, AssertionError, KeyError, AttributeError) as exc:
+    except SB3_LOAD_ERRORS as exc:
         raise ValueError(f"{flag} {path}: not a PPO model for this env ({type(exc).__name__}: "
                          f"{exc})") from None
 
@@ -173,7 +184,7 @@ def load_ppo(path: str | Path, env: Any = None, flag: str = "init") -> Any:
 def model_path(path: str | Path) -> Path:
     """The file :func:`save_sb3` writes for ``path``: ``path`` itself when it ends in ``.zip``
     or is an existing device or pipe (``/dev/null``: written in place), else ``path + ".zip"``
-    (SB3's own rule)."""
+    (SB3 adds ``.zip`` only to a name without any suffix; ours is added to ``m.v1`` too)."""
     path = Path(path)
     if path.suffix == ".zip" or (path.exists() and not path.is_file() and not path.is_dir()):
         return path

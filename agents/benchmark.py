@@ -97,11 +97,13 @@ def _load_sb3(path: str, env: Any = None) -> Any | None:
     """The PPO or SAC model in ``path`` (a bc or dagger zip is one of them), or None."""
     from stable_baselines3 import PPO, SAC
 
+    from agents.bc import SB3_LOAD_ERRORS
+
     for cls in (PPO, SAC):
         try:
             return cls.load(path, env=env, device="cpu")
-        except (ValueError, KeyError, TypeError, AttributeError, AssertionError):
-            continue  # AssertionError: SB3's "No data found in the saved file"
+        except SB3_LOAD_ERRORS:
+            continue
     return None
 
 
@@ -216,18 +218,12 @@ def check_agents(agents: Sequence[AgentSpec], env_id: str, max_steps: int | None
     ``ValueError`` naming the flag or the agent when ``env_id`` is not a registered env,
     ``max_steps`` is not a positive integer, an expert is unknown, or a file is not a model it
     can run (a benchmark would otherwise record every episode of it as an error and exit 0)."""
-    import gymnasium as gym
-
-    import mcdpr_gym  # noqa: F401
+    from mcdpr_gym.envs import check_env_id
 
     if max_steps is not None and (isinstance(max_steps, bool) or not isinstance(max_steps, int)
                                   or max_steps < 1):
         raise ValueError(f"--max-episode-steps = {max_steps!r}: expected an integer >= 1")
-    try:
-        gym.spec(env_id)
-    except gym.error.Error:
-        raise ValueError(f"--env {env_id!r}: not a registered env id, e.g. "
-                         "mcdpr_gym/MCDPRKinematic-v0") from None
+    check_env_id(env_id)
     for spec in agents:
         try:
             env, _ = _make(spec, env_id, max_steps, difficulty)

@@ -106,7 +106,8 @@ def cmd_train(args: argparse.Namespace) -> int:
                           progress_bar=not args.quiet, init=args.init, overrides=overrides,
                           num_envs=args.num_envs, difficulty=args.difficulty,
                           curriculum=args.curriculum, curriculum_window=args.curriculum_window)
-        run = prepare(cfg)  # the envs and the model: bad --hp or --init exit 2 here
+    run = prepare(cfg)  # the envs and the model: a bad --hp or --init is a UserError here
+    with user_input():
         check_writable_dir(args.runs_dir, "--runs-dir")
     out = train(cfg, run)
     print(f"mcdpr train: {args.algo} on {args.env} for {args.steps} steps; run folder {out}")
@@ -119,6 +120,7 @@ def cmd_bc(args: argparse.Namespace) -> int:
     with user_input():
         _need_learn_extra()
         from agents.bc import load_demos, save_bc, train_bc
+        from agents.train import MAX_SB3_SEED
 
         for flag, value in (("--epochs", args.epochs), ("--batch-size", args.batch_size)):
             if value < 1:
@@ -126,7 +128,8 @@ def cmd_bc(args: argparse.Namespace) -> int:
         net = _net(args.net)
         if any(n < 1 for n in net):
             raise ValueError(f"--net {args.net!r}: expected layer widths >= 1")
-        check_seed(args.seed, "--seed")
+        if not 0 <= args.seed <= MAX_SB3_SEED:
+            raise ValueError(f"--seed = {args.seed}: expected an integer in [0, 2^32 - 1]")
         out = _check_model_out(args.out, "--out")
         obs, actions = load_demos(args.dataset)
         env = _check_env_for(args.env, obs.shape[1:], actions.shape[1:])
@@ -161,14 +164,13 @@ def _check_flat_env(env_id: str) -> Any:
     of demonstrations stores; ``ValueError`` naming ``--env`` otherwise."""
     import gymnasium as gym
 
-    import mcdpr_gym  # noqa: F401
+    from mcdpr_gym.envs import check_env_id
 
+    check_env_id(env_id)
     try:
-        gym.spec(env_id)
-    except gym.error.Error:
-        raise ValueError(f"--env {env_id!r}: not a registered env id, e.g. "
-                         "mcdpr_gym/MCDPRKinematic-v0") from None
-    env = gym.make(env_id)
+        env = gym.make(env_id)
+    except ValueError as exc:  # a registered id that does not build: a bug, not the input
+        raise RuntimeError(f"gym.make({env_id!r}): {exc}") from exc
     if not isinstance(env.observation_space, gym.spaces.Box):
         env.close()
         raise ValueError(f"--env {env_id!r}: its observation space is a "
@@ -249,16 +251,11 @@ def cmd_dagger(args: argparse.Namespace) -> int:
         if args.work is None and not out.is_file() and out.exists():
             raise ValueError(f"--out {args.out}: not a regular file, so there is no default "
                              "--work next to it; give --work DIR")
-        work = check_writable_dir(args.work or str(out.with_suffix("")) + "-work", "--work")
-        import gymnasium as gym
+        work = check_writable_dir(args.work or str(Path(args.out).with_suffix("")) + "-work",
+                                  "--work")
+        from mcdpr_gym.envs import check_env_id
 
-        import mcdpr_gym  # noqa: F401
-
-        try:
-            gym.spec(cfg.env_id)
-        except gym.error.Error:
-            raise ValueError(f"--env {cfg.env_id!r}: not a registered env id, e.g. "
-                             "mcdpr_gym/MCDPRKinematic-v0") from None
+        check_env_id(cfg.env_id)
 
     def report(row: dict[str, Any]) -> None:
         if not args.quiet:

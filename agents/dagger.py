@@ -301,6 +301,8 @@ class DAggerConfig:
             _check_int(name, getattr(self, name), 1)
         for name in ("seed", "first_seed", "eval_episodes"):
             _check_int(name, getattr(self, name), 0)
+        if self.seed > 2**32 - 1:  # it seeds SB3, which seeds NumPy's legacy generator
+            raise ValueError(f"seed = {self.seed}: expected at most 2^32 - 1")
         if self.max_episode_steps is not None:
             _check_int("max_episode_steps", self.max_episode_steps, 1)
         _check_number("beta0", self.beta0, 0.0, 1.0)

@@ -175,13 +175,16 @@ def check_new_dataset(dataset_id: str, flag: str) -> Path:
 
 @contextlib.contextmanager
 def _removed_on_error(folder: Path) -> Iterator[None]:
-    """Remove ``folder`` (a dataset being written, new) when the block raises: a failed write
-    leaves no half dataset, which would make every later ``minari.list_local_datasets()``
-    fail."""
+    """Remove ``folder`` (a dataset being written) when the block raises, if the block made
+    it: a failed write leaves no half dataset, which would make every later
+    ``minari.list_local_datasets()`` fail. A folder already there (another run's dataset that
+    appeared while this one collected its episodes) is left alone."""
+    existed = os.path.lexists(folder)
     try:
         yield
     except BaseException:
-        shutil.rmtree(folder, ignore_errors=True)
+        if not existed:
+            shutil.rmtree(folder, ignore_errors=True)
         raise
 
 

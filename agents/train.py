@@ -31,6 +31,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from mcdpr_gym.cli import UserError
 from mcdpr_gym.scenario import MAX_DIFFICULTY, check_difficulty
 
 ALGOS = ("ppo", "sac", "her")
@@ -48,6 +49,9 @@ def load_hyperparams(algo: str, env_id: str) -> dict[str, Any]:
         raise ValueError(f"--env {env_id!r}: no {algo} hyperparameters; expected one of "
                          f"{', '.join(table)}")
     return dict(table[env_id])
+
+
+MAX_SB3_SEED = 2**32 - 1  # SB3's set_random_seed calls np.random.seed, which takes no more
 
 
 @dataclass(frozen=True)
@@ -99,6 +103,9 @@ class TrainConfig:
             if getattr(self, name) < 0:
                 raise ValueError(f"--{name.replace('_', '-')} = {getattr(self, name)}: "
                                  "expected a non-negative integer")
+        if self.seed > MAX_SB3_SEED:
+            raise ValueError(f"--seed = {self.seed}: expected at most 2^32 - 1 (SB3 seeds "
+                             "NumPy's legacy generator)")
         if self.max_episode_steps is not None and self.max_episode_steps < 1:
             raise ValueError(f"--max-episode-steps = {self.max_episode_steps}: expected an "
                              "integer >= 1")
@@ -179,32 +186,41 @@ def check_hyperparams(cls: Any, hp: dict[str, Any], overrides: dict[str, Any]) -
         if key in ("n_envs", "n_timesteps", "policy"):  # the YAML's keys besides the algorithm's
             continue
         if key in ours or key not in known:
-            raise ValueError(f"--hp {key}: not a {cls.__name__} hyperparameter that --hp sets "
-                             f"(expected one of {', '.join(sorted(known - ours))})")
+            raise UserError(f"--hp {key}: not a {cls.__name__} hyperparameter that --hp sets "
+                            f"(expected one of {', '.join(sorted(known - ours))})")
 
 
 def _model(cfg: TrainConfig, cls: Any, policy: str, hp: dict[str, Any], env: Any,
            tb: str) -> Any:
     """The model to train: a new one with ``hp``, or ``cfg.init`` loaded with ``hp`` applied
-    (all but ``policy_kwargs``: the network is the loaded one's). ``ValueError`` naming
-    ``--init`` or ``--hp`` when the file or the values are refused (SB3 raises several kinds)."""
-    refused = (ValueError, TypeError, AssertionError, KeyError, AttributeError)
+    (all but ``policy_kwargs``: the network is the loaded one's). :class:`UserError` naming
+    ``--init`` or ``--hp`` when SB3 refuses the file or the values the user gave; with the
+    YAML's values alone, SB3's error is a bug and shows as one."""
+    from agents.bc import SB3_LOAD_ERRORS
+
+    given = cfg.overrides or {}
+    keys = ", ".join(f"{k}={v!r}" for k, v in given.items())
     if cfg.init:
+        network = sorted({"policy", "policy_kwargs"} & set(given))
+        if network:
+            raise UserError(f"--hp {', '.join(network)}: with --init the network is the initial "
+                            "model's; leave these out")
         settings = {k: v for k, v in hp.items() if k != "policy_kwargs"}
         try:
             return cls.load(cfg.init, env=env, device="cpu", seed=cfg.seed, tensorboard_log=tb,
                             **settings)
-        except refused as exc:
-            raise ValueError(f"--init {cfg.init}: not a {cls.__name__} model this env and these "
-                             f"settings can train ({type(exc).__name__}: {exc})") from None
+        except SB3_LOAD_ERRORS as exc:
+            with_hp = f" with --hp {keys}" if given else ""
+            raise UserError(f"--init {cfg.init}{with_hp}: SB3 cannot train it as a "
+                            f"{cls.__name__} model on this env ({type(exc).__name__}: "
+                            f"{exc})") from None
     try:
         return cls(policy, env, seed=cfg.seed, device="cpu", verbose=0, tensorboard_log=tb, **hp)
-    except refused as exc:
-        if not cfg.overrides:
+    except SB3_LOAD_ERRORS as exc:
+        if not given:
             raise  # the YAML's own values: a bug, not the user's input
-        keys = ", ".join(f"{k}={v!r}" for k, v in cfg.overrides.items())
-        raise ValueError(f"--hp {keys}: refused by {cls.__name__} ({type(exc).__name__}: "
-                         f"{exc})") from None
+        raise UserError(f"--hp {keys}: refused by {cls.__name__} ({type(exc).__name__}: "
+                        f"{exc})") from None
 
 
 def _make_env(cfg: TrainConfig, n_envs: int, seed: int) -> Any:

@@ -232,8 +232,13 @@ def check_ray_address(address: str, timeout: float = RAY_CONNECT_TIMEOUT_S) -> N
     host, sep, port = target.rpartition(":")
     if address == "auto" or not sep or not port.isdigit():
         return
+    if not 1 <= int(port) <= 65535:
+        raise ValueError(f"--ray-address {address}: port {port} is not in 1-65535")
     try:
         socket.create_connection((host.strip("[]"), int(port)), timeout=timeout).close()
+    except socket.gaierror as exc:
+        raise ValueError(f"--ray-address {address}: cannot resolve the host {host!r} "
+                         f"({exc.strerror or exc})") from None
     except OSError as exc:
         raise ValueError(f"--ray-address {address}: nothing answers there within {timeout:g} s "
                          f"({exc.strerror or exc})") from None

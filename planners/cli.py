@@ -39,7 +39,6 @@ MAX_ITERATIONS_HELP = ("work budget: RRT iterations per plan, besides the time l
                        "machine's load")
 
 
-
 # -- checks of user input -----------------------------------------------------------------
 
 def check_time_limit(value: float) -> float:

@@ -39,21 +39,30 @@ SETTLE_S = 10.0  # as planners.replay.SETTLE_S: time after the reference to reac
 
 def plan_for(seed: int, work: Path, time_limit: float, preset: str = "paper") -> Plan:
     """The plan of scenario ``seed`` of ``preset``: read from ``work/plans`` when there (it must
-    be that scenario's: ``ValueError`` otherwise), else planned."""
+    be that scenario's: ``ValueError`` otherwise, from :func:`saved_plan`), else planned."""
     from mcdpr_gym.scenario import scenario_from_seed
-
-    scenario = scenario_from_seed(seed, preset)
-    path = work / "plans" / f"{seed}.json"
-    if path.exists():
-        plan = read_plan(path)
-        if plan.scenario.block() != scenario.block():  # the file keeps the scene, not the name
-            raise ValueError(f"{path}: a plan of another scenario than seed {seed} of preset "
-                             f"{preset!r}; use another --work or --preset")
-        return plan
     from planners.collaborative import plan_scenario
 
-    plan = plan_scenario(scenario, "adaptive-rrt", seed=seed, time_limit=time_limit)
-    plan.write(path)
+    plan = saved_plan(seed, work, preset)
+    if plan is None:
+        plan = plan_scenario(scenario_from_seed(seed, preset), "adaptive-rrt", seed=seed,
+                             time_limit=time_limit)
+        plan.write(work / "plans" / f"{seed}.json")
+    return plan
+
+
+def saved_plan(seed: int, work: Path, preset: str) -> Plan | None:
+    """The plan file ``work/plans/SEED.json`` if there is one; ``ValueError`` when it is another
+    scenario's than seed ``seed`` of ``preset`` (the file keeps the scene, not the name)."""
+    from mcdpr_gym.scenario import scenario_from_seed
+
+    path = work / "plans" / f"{seed}.json"
+    if not path.exists():
+        return None
+    plan = read_plan(path)
+    if plan.scenario.block() != scenario_from_seed(seed, preset).block():
+        raise ValueError(f"{path}: a plan of another scenario than seed {seed} of preset "
+                         f"{preset!r}; use another --work or --preset")
     return plan
 
 
@@ -124,9 +133,10 @@ def main() -> None:
     rows = []
     for seed in seeds:
         try:
-            plan = plan_for(seed, work, args.time_limit, args.preset)
+            saved_plan(seed, work, args.preset)  # a file of another scenario: exit 2
         except ValueError as exc:
             ap.error(str(exc))
+        plan = plan_for(seed, work, args.time_limit, args.preset)
         if not plan.success:
             print(f"{seed}: no plan ({plan.message})")
             continue

@@ -219,14 +219,19 @@ def test_an_unreachable_ray_address_is_refused_at_once():
 
     from mcdpr_gym.execution import check_ray_address
 
-    with socket.socket() as server:  # a port that answers
+    with socket.socket() as server, socket.socket() as deaf:
         server.bind(("127.0.0.1", 0))
         server.listen()
         port = server.getsockname()[1]
-        check_ray_address(f"127.0.0.1:{port}")
+        check_ray_address(f"127.0.0.1:{port}")  # a port that answers
         check_ray_address(f"ray://127.0.0.1:{port}")
-    t0 = time.monotonic()
-    with pytest.raises(ValueError, match=r"--ray-address 127.0.0.1:\d+: nothing answers there"):
-        check_ray_address(f"127.0.0.1:{port}")  # closed now
-    assert time.monotonic() - t0 < 10.0
+        deaf.bind(("127.0.0.1", 0))  # held, so no one else takes it, but not listening
+        t0 = time.monotonic()
+        with pytest.raises(ValueError, match=r"--ray-address 127.0.0.1:\d+: nothing answers"):
+            check_ray_address(f"127.0.0.1:{deaf.getsockname()[1]}")
+        assert time.monotonic() - t0 < 10.0
+    with pytest.raises(ValueError, match="port 99999 is not in 1-65535"):
+        check_ray_address("127.0.0.1:99999")
+    with pytest.raises(ValueError, match=r"cannot resolve the host 'no-such-host\.invalid'"):
+        check_ray_address("no-such-host.invalid:6379")
     check_ray_address("auto")  # left to Ray

@@ -36,4 +36,17 @@ def register_envs() -> None:
                  kwargs=dict(kwargs), vector_entry_point=vector)
 
 
+def check_env_id(env_id: str, flag: str = "--env") -> str:
+    """``env_id`` if gymnasium has it registered (ours or any other); ``ValueError`` naming
+    ``flag`` otherwise."""
+    from gymnasium import error, spec
+
+    try:
+        spec(env_id)
+    except error.Error:
+        raise ValueError(f"{flag} {env_id!r}: not a registered env id, e.g. "
+                         "mcdpr_gym/MCDPRKinematic-v0") from None
+    return env_id
+
+
 register_envs()

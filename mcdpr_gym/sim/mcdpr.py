@@ -28,6 +28,7 @@ NumPy reference below instead (16 point forces, the feed-forward's LPs in HiGHS)
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -157,6 +158,11 @@ class MCDPRSim:
     def __init__(self, scenario: Scenario, robot: RobotConfig, timestep: float = 1.0 / 240.0
                  ) -> None:
         self.robot = robot
+        if not cable_loop_stable(timestep, robot.ee_mass):
+            warnings.warn(f"physics step {timestep:.4g} s with a {robot.ee_mass:g} kg cube: the "
+                          "cable loop can be unstable in flat formations (cable_loop_number "
+                          f"{cable_loop_number(timestep, robot.ee_mass):.2f} >= 4; docs/env.md, "
+                          "\"The cable loop's stability\")", RuntimeWarning, stacklevel=2)
         self.world = BulletWorld(timestep=timestep, gravity=robot.gravity)
         left, right = robot.contacts[1, 1], robot.contacts[2, 1]
         self._track = (float(left), float(right))  # lateral wheel offsets [m]

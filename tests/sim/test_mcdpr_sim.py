@@ -98,21 +98,26 @@ def test_the_cable_loop_is_quiet_at_the_default_physics_rate():
     a replay of the same scenario's plan left its reference by 5.3 cm (docs/env.md, "The cable
     loop's stability")."""
     robot = scenario_from_seed(515009, "paper-narrow").resolve().robot
+    u = cable_state(np.asarray(FLAT_BASES), np.asarray(FLAT_EE), robot).u
+    stiffest = float(np.linalg.eigvalsh(u.T @ u)[-1])
+    assert stiffest > 6.5  # the formation is flat: most cables pull along one line
+    assert cable_loop_number(1.0 / 80.0, robot.ee_mass, stiffest) > 4.0  # unstable at 80 Hz
     hz = EnvConfig().physics_hz
     assert cable_loop_stable(1.0 / hz, robot.ee_mass)
     speed, feedback = _held_still(hz)
     assert speed < 1e-3 and feedback < 0.01, (speed, feedback)
-    speed, feedback = _held_still(80.0)
+    with pytest.warns(RuntimeWarning, match="cable loop can be unstable"):
+        speed, feedback = _held_still(80.0)
     assert speed > 0.3 and feedback > 0.9 * FB_LIMIT, (speed, feedback)  # what the test guards
 
 
 def test_the_cable_loop_number_bounds_the_stable_rates():
     """The bound of :func:`cable_loop_number`: marginal (= 4) at 100 Hz for the 0.4 kg cube in
     the worst geometry (all cables along one line), stable above, unstable below; 80 Hz is
-    unstable in the flat formation (λ = 7.06) and 120 Hz is stable in every geometry."""
+    unstable in the flat formation (λ = 7.06), and stable where λ is about 3."""
     assert cable_loop_number(1.0 / 100.0, 0.4) == pytest.approx(4.0)
-    assert cable_loop_stable(1.0 / 120.0, 0.4) and cable_loop_stable(1.0 / 110.0, 0.4)
-    assert not cable_loop_stable(1.0 / 100.0, 0.4) and not cable_loop_stable(1.0 / 80.0, 0.4)
+    assert cable_loop_stable(1.0 / 120.0, 0.4) and cable_loop_stable(1.0 / 101.0, 0.4)
+    assert not cable_loop_stable(1.0 / 99.0, 0.4) and not cable_loop_stable(1.0 / 80.0, 0.4)
     assert cable_loop_number(1.0 / 80.0, 0.4, stiffest=7.06) > 4.0
     assert cable_loop_number(1.0 / 80.0, 0.4, stiffest=3.0) < 4.0  # most formations were fine
 
