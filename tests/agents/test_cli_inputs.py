@@ -88,8 +88,8 @@ PPO_TRAIN = ("train", "--algo", "ppo", "--env", "mcdpr_gym/MCDPRKinematic-v0", "
     (("--hp", "n_steps=abc"), "--hp n_steps='abc'"),
     (("--hp", "learning_rate=nan"), "--hp learning_rate='nan'"),
     (("--hp", "policy=Foo"), "--hp policy='Foo'"),
-    (("--init", "README.md"), "--init README.md: not a PPO model"),
-    (("--init", "checkpoints/sac.zip"), "--init checkpoints/sac.zip: not a PPO model"),
+    (("--init", "README.md"), "--init README.md: SB3 cannot train it as a PPO model"),
+    (("--init", "checkpoints/sac.zip"), "--init checkpoints/sac.zip: SB3 cannot train it"),
     (("--max-episode-steps", "0"), "--max-episode-steps = 0"),
 ])
 def test_train_refuses_bad_settings_before_any_run_folder(tmp_path, extra, needle):
@@ -252,3 +252,37 @@ def test_the_same_model_saves_to_the_same_bytes_in_two_processes(tmp_path):
     assert paths[0].read_bytes() == paths[1].read_bytes()
     model = PPO.load(paths[0], device="cpu")
     assert model.lr_schedule(1.0) == pytest.approx(3e-4)
+
+
+def test_a_failed_write_leaves_a_dataset_that_was_there_before(tmp_path):
+    """Another run's dataset that appeared while this one collected its episodes is not this
+    run's to remove (a reviewer's case: Minari then refuses the id, and the old cleanup would
+    have deleted the other run's finished dataset)."""
+    from agents.demos import _removed_on_error
+
+    theirs = tmp_path / "theirs"
+    (theirs / "data").mkdir(parents=True)
+    with pytest.raises(FileExistsError), _removed_on_error(theirs):
+        raise FileExistsError("already exists")
+    assert (theirs / "data").is_dir()
+    mine = tmp_path / "mine"
+    with pytest.raises(TypeError), _removed_on_error(mine):
+        (mine / "data").mkdir(parents=True)
+        raise TypeError("half written")
+    assert not mine.exists()
+
+
+@pytest.mark.parametrize("args,needle", [
+    (PPO_TRAIN + ("--init", "checkpoints/bc.zip", "--hp", "policy_kwargs={net_arch: [8]}"),
+     "--hp policy_kwargs: with --init the network is the initial model's"),
+    (PPO_TRAIN + ("--seed", str(2**32)), "--seed = 4294967296: expected at most 2^32 - 1"),
+    (("bc", "--dataset", "nope/none-v0", "--seed", str(2**32), "--out", "m.zip"),
+     "--seed = 4294967296"),
+    (DAGGER + ("--seed", str(2**32), "--out", "m.zip"), "--seed = 4294967296"),
+])
+def test_seeds_sb3_cannot_take_and_network_settings_with_init_are_refused(tmp_path, args,
+                                                                          needle):
+    line = _one_line_exit_2(_mcdpr(*args, "--runs-dir", str(tmp_path / "runs"))
+                            if args[0] == "train" else _mcdpr(*args))
+    assert needle in line
+    assert not (tmp_path / "runs").exists()
