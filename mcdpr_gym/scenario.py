@@ -174,10 +174,17 @@ def formation(centre: np.ndarray, side: float) -> np.ndarray:
     return np.asarray(centre, dtype=float) + 0.5 * side * FORMATION_SIGNS
 
 
-def headings_towards(start_xy: np.ndarray, goal_xy: np.ndarray) -> np.ndarray:
-    """Heading [rad] of each base pointing from its start to its goal, ``(4,)``."""
+def headings_towards(start_xy: np.ndarray, goal_xy: np.ndarray,
+                     keep: np.ndarray | None = None) -> np.ndarray:
+    """Heading [rad] of each base pointing from its start to its goal, ``(4,)``; a base whose
+    goal is its start (within 1e-12 m) keeps its heading ``keep[j]`` when given (a base at
+    rest keeps its last heading, docs/model.md), else gets 0."""
     d = np.asarray(goal_xy) - np.asarray(start_xy)
-    return np.arctan2(d[:, 1], d[:, 0])
+    out = np.arctan2(d[:, 1], d[:, 0])
+    if keep is not None:
+        still = np.linalg.norm(d, axis=-1) < 1e-12
+        out = np.where(still, np.asarray(keep, dtype=float), out)
+    return out
 
 
 def _place_obstacles(rng: np.random.Generator, preset: Preset, start_c: np.ndarray,
@@ -391,7 +398,8 @@ def scenario_problems(scn: Scenario, preset: Preset | None = None) -> list[str]:
         return out
     out += state_problems("start", scn.bases_start, scn.ee_start, scn, preset)
     out += overlap_problems("start", scn.bases_start, preset.robot.base_radius)
-    goal_heading = headings_towards(scn.bases_start[:, :2], scn.bases_goal)
+    goal_heading = headings_towards(scn.bases_start[:, :2], scn.bases_goal,
+                                    keep=scn.bases_start[:, 2])
     goal = np.column_stack([scn.bases_goal, goal_heading])
     out += state_problems("goal", goal, scn.ee_goal, scn, preset)
     out += overlap_problems("goal", goal, preset.robot.base_radius)

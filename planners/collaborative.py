@@ -347,6 +347,17 @@ def _replace_inserted_ee(checker: Checker, bases_xy: np.ndarray, ee: np.ndarray,
     return ee
 
 
+AT_GOAL_MESSAGE = ("every base starts at its goal: the planners move the bases (the paper's "
+                   "method), and a plan that moves only the end-effector is not supported")
+
+
+def bases_at_goal(scenario: Scenario) -> bool:
+    """Whether every base starts at its goal (within 1e-12 m): then there is no base motion to
+    plan, and the base search could never add a vertex (every base has arrived at the root)."""
+    start = np.asarray(scenario.bases_start, dtype=float)[:, :2]
+    return bool(np.all(np.linalg.norm(start - np.asarray(scenario.bases_goal), axis=-1) < 1e-12))
+
+
 def plan_scenario(scenario: Scenario, planner: str = "adaptive-rrt", seed: int = 0,
                   time_limit: float = 10.0, preset: Preset | None = None,
                   options: PlanOptions | None = None, sampler: Sampler | None = None,
@@ -367,6 +378,12 @@ def plan_scenario(scenario: Scenario, planner: str = "adaptive-rrt", seed: int =
     options = options or PlanOptions()
     preset = with_margins(preset or scenario.resolve(), options)
     validate_scenario(scenario, preset)
+    if bases_at_goal(scenario):
+        return Plan(planner=planner, scenario=scenario, params=preset.to_params(), seed=seed,
+                    success=False, message=AT_GOAL_MESSAGE,
+                    stats={"attempts": 0, "iterations": 0, "nodes": 0, "restarts": 0,
+                           "collision_checks": 0},
+                    timing={"planning_time_s": time.perf_counter() - deadline.start})
     rng = np.random.default_rng(seed)
     checker = planning_checker(scenario, preset, options)
     planning = checker.preset
