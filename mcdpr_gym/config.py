@@ -229,6 +229,7 @@ MAX_RESTART_AFTER = 10**9  # PlannerConfig.restart_after's upper bound [iteratio
 # a work budget's upper bound [iterations]: far beyond any plan (10⁵ take seconds), and within
 # the compiled loop's 64-bit counters
 MAX_ITERATIONS = 10**12
+ATTEMPT_ITERATIONS = 200_000  # one attempt's base search stops here (no --max-iterations)
 
 
 @dataclass(frozen=True)

@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from mcdpr_gym.cli import PRESET_HELP, UserError, check_seed, user_input
-from mcdpr_gym.config import MAX_ITERATIONS, MAX_RESTART_AFTER
+from mcdpr_gym.config import ATTEMPT_ITERATIONS, MAX_ITERATIONS, MAX_RESTART_AFTER
 from mcdpr_gym.envs.render import MAX_EVERY
 from mcdpr_gym.io import (
     check_distinct,
@@ -34,9 +34,10 @@ from mcdpr_gym.io import (
 DEFAULT_PLANNER = "adaptive-rrt"
 DEFAULT_TIME_LIMIT = 10.0  # planner budget per plan [s]
 MAX_RUNS = 100_000  # scenarios per planner of one batch (its runs are listed before any starts)
-MAX_ITERATIONS_HELP = ("work budget: RRT iterations per plan, besides the time limit (default: "
-                       "none); with a generous --time-limit the plan does not depend on the "
-                       "machine's load")
+MAX_ITERATIONS_HELP = ("work budget: RRT iterations per plan over all its attempts, besides the "
+                       "time limit (default: none, the time limit alone, each attempt's search "
+                       f"stopping at {ATTEMPT_ITERATIONS}); with a generous --time-limit the "
+                       "plan does not depend on the machine's load")
 
 
 # -- checks of user input -----------------------------------------------------------------
@@ -240,11 +241,32 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
 # -- mcdpr plot ---------------------------------------------------------------------------
 
-def cmd_plot(args: argparse.Namespace) -> int:
-    """Write the figures of a plan file as PNG files into --out and print their paths. The plan
-    is checked against the constraints first (``--no-verify``: not)."""
-    from mcdpr_gym.plan import read_plan
+def _read_plan_file(path: str, verify: bool) -> Any:
+    """The plan file at ``path``; with ``verify`` a successful plan is checked against the
+    constraints (:func:`mcdpr_gym.plan.plan_problems`), a failed one only for its scenario: its
+    waypoints are the failed attempt's, which may break them (that is why it failed), and are
+    drawn as they are, with a note on stderr."""
+    from mcdpr_gym.plan import plan_params, read_plan
+    from mcdpr_gym.scenario import scenario_problems
 
+    plan = read_plan(path)
+    if not verify:
+        return plan
+    if plan.success:
+        return read_plan(path, verify=True)
+    problems = scenario_problems(plan.scenario, plan_params(plan.scenario, plan.params))
+    if problems:
+        raise ValueError(f"{path}: scenario: {problems[0]}")
+    if len(plan.waypoints["t"]):
+        print(f"mcdpr plot: {path} is a failed plan (success = false): its waypoints are the "
+              "failed attempt's, drawn unchecked", file=sys.stderr)
+    return plan
+
+
+def cmd_plot(args: argparse.Namespace) -> int:
+    """Write the figures of a plan file as PNG files into --out and print their paths. A
+    successful plan is checked against the constraints first, a failed one for its scenario
+    (``--no-verify``: neither; :func:`_read_plan_file`)."""
     try:
         from planners.plot import FIGURES, check_waypoint, plot_plan
     except ModuleNotFoundError as exc:
@@ -256,7 +278,7 @@ def cmd_plot(args: argparse.Namespace) -> int:
         check_folder_name(args.out, "--out")
         for name in FIGURES:  # a folder in a figure's place: refused before any drawing
             check_output_name(Path(args.out) / name, "--out")
-        plan = read_plan(args.plan, verify=not args.no_verify)
+        plan = _read_plan_file(args.plan, verify=not args.no_verify)
         try:
             check_waypoint(plan, args.waypoint)
         except ValueError as exc:
@@ -519,10 +541,12 @@ def cmd_replay(args: argparse.Namespace) -> int:
     )
 
     with user_input():
-        plan = read_plan(args.plan, verify=not args.no_verify)
-        if not plan.success:
+        plan = read_plan(args.plan)
+        if not plan.success:  # before its waypoints are checked: those of the failed attempt
             raise UserError(f"{args.plan}: not a successful plan (success = false); nothing "
                             "to replay")
+        if not args.no_verify:
+            read_plan(args.plan, verify=True)
         if len(plan.trajectory["t"]) < 2:
             raise UserError(f"{args.plan}: trajectory: {len(plan.trajectory['t'])} sample(s), "
                             "expected at least two to replay")

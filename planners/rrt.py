@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from mcdpr_gym.config import Preset
+from mcdpr_gym.config import ATTEMPT_ITERATIONS, Preset
 from mcdpr_gym.model import kernels
 from planners import rrt_kernels
 from planners.samplers import Sampler, SamplingContext
@@ -132,7 +132,7 @@ class BaseRRT:
     checker: Checker
     preset: Preset
     sampler: Sampler
-    max_iterations: int = 200_000
+    max_iterations: int = ATTEMPT_ITERATIONS
 
     def _witness(self, bases: np.ndarray, guess: np.ndarray, final: bool) -> np.ndarray | None:
         """An end-effector position satisfying eq. 5–7 for base poses ``(4, 3)``, or None.

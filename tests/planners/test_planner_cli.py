@@ -175,6 +175,33 @@ def test_plot_of_an_invalid_plan_exits_2(tmp_path):
     assert "bad.json" in line and "missing field" in line
 
 
+def _failed_attempt(tmp_path, plan_run):
+    """The plan file made a failed plan whose waypoints break eq. 5 (as a failed attempt's
+    may: a trial's tall-obstacle scenario)."""
+    _, plan = plan_run
+    doc = json.loads(plan.read_text())
+    doc["success"], doc["message"] = False, "smoothing: dense trajectory breaks eq. 5"
+    mid = len(doc["waypoints"]["ee"]) // 2
+    ob = doc["scenario"]["obstacles"][0]
+    doc["waypoints"]["ee"][mid] = [ob[0], ob[1], 0.3]  # the cube inside an obstacle
+    path = tmp_path / "failed.json"
+    path.write_text(json.dumps(doc))
+    return path
+
+
+def test_replay_of_a_failed_plan_says_it_failed_not_which_waypoint_breaks(tmp_path, plan_run):
+    """It said "waypoints[k]: ... breaks eq. 5", as if the file were corrupt."""
+    line = one_line_error(mcdpr("replay", str(_failed_attempt(tmp_path, plan_run))))
+    assert "not a successful plan (success = false)" in line
+
+
+def test_plot_draws_a_failed_plan_and_says_its_waypoints_are_unchecked(tmp_path, plan_run):
+    out = tmp_path / "figs"
+    r = mcdpr("plot", str(_failed_attempt(tmp_path, plan_run)), "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    assert "is a failed plan" in r.stderr and (out / "top_view.png").stat().st_size > 0
+
+
 # -- mcdpr batch --------------------------------------------------------------------------
 
 def test_batch_writes_runs_in_order_and_the_table(tmp_path):
