@@ -197,6 +197,10 @@ def plan_summary(plan: Any, wall_s: float, out: str) -> list[str]:
         ("average γ", _fmt(plan.gamma_avg, ".3f")),
         ("wrote", out),
     ]
+    if not plan.success and len(plan.waypoints["t"]):  # a failed attempt's path, not a plan
+        attempt = {"waypoints", "duration", "path length", "average γ"}
+        rows = [(key, f"{value} (the last failed attempt's)"
+                 if key in attempt and value != "n/a" else value) for key, value in rows]
     return [f"  {key:<14} {value}" for key, value in rows]
 
 

@@ -202,6 +202,19 @@ def test_plot_draws_a_failed_plan_and_says_its_waypoints_are_unchecked(tmp_path,
     assert "is a failed plan" in r.stderr and (out / "top_view.png").stat().st_size > 0
 
 
+def test_the_summary_of_a_failed_plan_labels_the_failed_attempt_s_figures(tmp_path, plan_run):
+    """A failed plan printed its last attempt's duration and γ as if they were a plan's."""
+    from mcdpr_gym.plan import read_plan
+    from planners.cli import plan_summary
+
+    lines = plan_summary(read_plan(_failed_attempt(tmp_path, plan_run)), 1.0, "x.json")
+    for key in ("waypoints", "duration", "path length", "average γ"):
+        (line,) = [row for row in lines if row.strip().startswith(key)]
+        assert line.endswith("(the last failed attempt's)"), line
+    _, plan = plan_run
+    assert not any("failed attempt" in row for row in plan_summary(read_plan(plan), 1.0, "x"))
+
+
 # -- mcdpr batch --------------------------------------------------------------------------
 
 def test_batch_writes_runs_in_order_and_the_table(tmp_path):
