@@ -163,6 +163,9 @@ def reproducible_zip(raw: bytes) -> bytes:
     return out.getvalue()
 
 
+MAX_SB3_SEED = 2**32 - 1  # SB3's set_random_seed calls np.random.seed, which takes no more
+
+
 # What SB3's ``load`` raises for a file that is not a model of its class: not a zip
 # (ValueError), no "data" in it (AssertionError), another algorithm's policy (TypeError,
 # AttributeError, KeyError)

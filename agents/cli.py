@@ -119,8 +119,7 @@ def cmd_bc(args: argparse.Namespace) -> int:
     """Behaviour cloning from a Minari dataset into an SB3 policy."""
     with user_input():
         _need_learn_extra()
-        from agents.bc import load_demos, save_bc, train_bc
-        from agents.train import MAX_SB3_SEED
+        from agents.bc import MAX_SB3_SEED, load_demos, save_bc, train_bc
 
         for flag, value in (("--epochs", args.epochs), ("--batch-size", args.batch_size)):
             if value < 1:

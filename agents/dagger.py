@@ -69,6 +69,7 @@ from typing import Any
 
 import numpy as np
 
+from agents.bc import MAX_SB3_SEED
 from agents.benchmark import HELD_OUT_FIRST_SEED
 from mcdpr_gym.scenario import check_difficulty
 
@@ -301,7 +302,7 @@ class DAggerConfig:
             _check_int(name, getattr(self, name), 1)
         for name in ("seed", "first_seed", "eval_episodes"):
             _check_int(name, getattr(self, name), 0)
-        if self.seed > 2**32 - 1:  # it seeds SB3, which seeds NumPy's legacy generator
+        if self.seed > MAX_SB3_SEED:  # it seeds SB3, which seeds NumPy's legacy generator
             raise ValueError(f"seed = {self.seed}: expected at most 2^32 - 1")
         if self.max_episode_steps is not None:
             _check_int("max_episode_steps", self.max_episode_steps, 1)

@@ -31,6 +31,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from agents.bc import MAX_SB3_SEED
 from mcdpr_gym.cli import UserError
 from mcdpr_gym.scenario import MAX_DIFFICULTY, check_difficulty
 
@@ -49,9 +50,6 @@ def load_hyperparams(algo: str, env_id: str) -> dict[str, Any]:
         raise ValueError(f"--env {env_id!r}: no {algo} hyperparameters; expected one of "
                          f"{', '.join(table)}")
     return dict(table[env_id])
-
-
-MAX_SB3_SEED = 2**32 - 1  # SB3's set_random_seed calls np.random.seed, which takes no more
 
 
 @dataclass(frozen=True)
@@ -175,8 +173,8 @@ def _plain(value: Any) -> Any:
     return value
 
 
-def check_hyperparams(cls: Any, hp: dict[str, Any], overrides: dict[str, Any]) -> None:
-    """``ValueError`` naming ``--hp KEY`` for an override that the algorithm ``cls`` (PPO or
+def check_hyperparams(cls: Any, overrides: dict[str, Any]) -> None:
+    """:class:`UserError` naming ``--hp KEY`` for an override that the algorithm ``cls`` (PPO or
     SAC) has no parameter for."""
     import inspect
 
@@ -283,7 +281,7 @@ class Run:
 
 def prepare(cfg: TrainConfig) -> Run:
     """The envs and the model of ``cfg``, built before any training and before the run folder
-    exists: ``ValueError`` naming the flag for hyperparameters, or an ``--init`` file, that
+    exists: :class:`UserError` naming the flag for hyperparameters, or an ``--init`` file, that
     SB3 refuses."""
     hp = {**load_hyperparams(cfg.algo, cfg.env_id), **(cfg.overrides or {})}
     n_envs = int(hp.pop("n_envs", 1))
@@ -292,7 +290,7 @@ def prepare(cfg: TrainConfig) -> Run:
     hp.pop("n_timesteps", None)
     policy = hp.pop("policy", "MlpPolicy")
     cls, hp = _algorithm(cfg.algo, hp)
-    check_hyperparams(cls, hp, cfg.overrides or {})
+    check_hyperparams(cls, cfg.overrides or {})
     out = run_dir(cfg)
     env = _make_env(cfg, n_envs, cfg.seed)
     eval_env = _make_env(cfg, 1, cfg.seed + 10_000)  # other scenarios than training's

@@ -398,11 +398,16 @@ def read_plan(path: str | os.PathLike[str], verify: bool = False) -> Plan:
     doc = read_json(path)
     try:
         plan = Plan.from_dict(doc)
-        if verify:
-            problems = plan_problems(plan)
-            if problems:
-                more = f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""
-                raise ValueError(problems[0] + more)
     except ValueError as exc:
         raise ValueError(f"{path}: {exc}") from None
+    if verify:
+        raise_problems(path, plan_problems(plan))
     return plan
+
+
+def raise_problems(path: str | os.PathLike[str], problems: list[str]) -> None:
+    """``ValueError`` with the first of ``problems`` of the file ``path`` (and a count of the
+    others); nothing when there are none."""
+    if problems:
+        more = f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""
+        raise ValueError(f"{path}: {problems[0]}{more}")

@@ -306,12 +306,13 @@ def generate_scenario(rng: np.random.Generator, preset: Preset | str = "paper",
 
 
 def scenario_from_seed(seed: int, preset: Preset | str = "paper",
-                       difficulty: int | None = None) -> Scenario:
+                       difficulty: int | None = None, name: str = "seed") -> Scenario:
     """The paper-style scenario of integer ``seed`` (same seed, same scenario), at
-    ``difficulty`` (:func:`generate_scenario`)."""
+    ``difficulty`` (:func:`generate_scenario`); a bad seed is a ``ValueError`` naming it
+    ``name`` (e.g. the env's ``options['scenario_seed']``)."""
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) \
             or not 0 <= seed <= MAX_SEED:
-        raise ValueError(f"seed = {seed!r}: expected an integer in [0, 2^64 - 1]")
+        raise ValueError(f"{name} = {seed!r}: expected an integer in [0, 2^64 - 1]")
     scn = generate_scenario(np.random.default_rng(int(seed)), preset, difficulty=difficulty)
     return Scenario(**{**scn.__dict__, "seed": int(seed)})
 

@@ -250,17 +250,17 @@ def _read_plan_file(path: str, verify: bool) -> Any:
     constraints (:func:`mcdpr_gym.plan.plan_problems`), a failed one only for its scenario: its
     waypoints are the failed attempt's, which may break them (that is why it failed), and are
     drawn as they are, with a note on stderr."""
-    from mcdpr_gym.plan import plan_params, read_plan
+    from mcdpr_gym.plan import plan_params, plan_problems, raise_problems, read_plan
     from mcdpr_gym.scenario import scenario_problems
 
     plan = read_plan(path)
     if not verify:
         return plan
     if plan.success:
-        return read_plan(path, verify=True)
+        raise_problems(path, plan_problems(plan))
+        return plan
     problems = scenario_problems(plan.scenario, plan_params(plan.scenario, plan.params))
-    if problems:
-        raise ValueError(f"{path}: scenario: {problems[0]}")
+    raise_problems(path, [f"scenario: {p}" for p in problems])
     if len(plan.waypoints["t"]):
         print(f"mcdpr plot: {path} is a failed plan (success = false): its waypoints are the "
               "failed attempt's, drawn unchecked", file=sys.stderr)
@@ -536,7 +536,7 @@ def _add_arena(sub: Any) -> None:
 def cmd_replay(args: argparse.Namespace) -> int:
     """Replay a plan in the env, print the tracking errors (exit 1 if the goal is not reached).
     The plan is checked against the constraints first (``--no-verify``: not)."""
-    from mcdpr_gym.plan import read_plan
+    from mcdpr_gym.plan import plan_problems, raise_problems, read_plan
     from planners.replay import (
         VIDEO_SUFFIXES,
         check_frame_size,
@@ -550,7 +550,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
             raise UserError(f"{args.plan}: not a successful plan (success = false); nothing "
                             "to replay")
         if not args.no_verify:
-            read_plan(args.plan, verify=True)
+            raise_problems(args.plan, plan_problems(plan))
         if len(plan.trajectory["t"]) < 2:
             raise UserError(f"{args.plan}: trajectory: {len(plan.trajectory['t'])} sample(s), "
                             "expected at least two to replay")

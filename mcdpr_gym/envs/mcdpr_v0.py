@@ -370,13 +370,8 @@ class MCDPREnv(gym.Env):
         if "scenario" in options:
             return _scenario_option(options["scenario"])
         if "scenario_seed" in options:
-            try:
-                return scenario_from_seed(options["scenario_seed"], self.preset, self._level())
-            except ValueError as exc:  # "seed = -1: ...": name the option the user gave
-                msg = str(exc)
-                if not msg.startswith("seed ="):
-                    raise
-                raise ValueError(f"options['scenario_seed']{msg.removeprefix('seed')}") from None
+            return scenario_from_seed(options["scenario_seed"], self.preset, self._level(),
+                                      name="options['scenario_seed']")
         if self._fixed_scenario is not None:
             return self._fixed_scenario
         return generate_scenario(self.np_random, self.preset, difficulty=self._level())
