@@ -30,8 +30,8 @@ from planners.registry import PLANNERS, make_base_planner
 from planners.rrt import BaseRRT
 from planners.samplers import Sampler
 from planners.shortcut import shortcut_path
-from planners.smoothing import Trajectory, insert_midpoints, sample_trajectory
-from planners.timing import TimedTrajectory, TimingError, timed_trajectory
+from planners.smoothing import Trajectory, insert_midpoints
+from planners.timing import TimedTrajectory, TimingError, path_poses, timed_trajectory
 from planners.validity import ROBUST_SLACK, Checker
 
 DENSE_DT = 0.1  # sample interval of the timed trajectory and its dense re-check [s] (the env's
@@ -317,33 +317,21 @@ def smooth_and_check(checker: Checker, t: np.ndarray, bases_xy: np.ndarray, ee: 
                                         np.clip(seg + 1, None, len(t) - 2)]))
         _, bases_xy = insert_midpoints(t, bases_xy, seg)
         t, ee = insert_midpoints(t, ee, seg)
-        ee = _replace_inserted_ee(checker, bases_xy, ee, seg)
+        ee = _replace_inserted_ee(checker, t, bases_xy, ee, seg, theta0)
     return traj, bases_xy, ee, REPAIR_ROUNDS, msg
 
 
-def spline_headings(t_way: np.ndarray, bases_xy: np.ndarray, theta0: np.ndarray) -> np.ndarray:
-    """Headings ``(Q, 4, 1)`` [rad] the smoothed bases will have at the waypoint times.
-
-    The bases' splines do not depend on the end-effector, so its search can use the headings of
-    the trajectory that will actually be driven rather than the polyline's edge directions.
-    """
-    dummy = np.zeros((len(t_way), 3))
-    traj = sample_trajectory(t_way, bases_xy, dummy, theta0, t_way[1] - t_way[0]
-                             if len(t_way) > 1 else 1.0)
-    idx = np.clip(np.searchsorted(traj.t, t_way - 1e-9), 0, len(traj.t) - 1)
-    return traj.bases[idx, :, 2][..., None]
-
-
-def _replace_inserted_ee(checker: Checker, bases_xy: np.ndarray, ee: np.ndarray,
-                         seg: np.ndarray) -> np.ndarray:
-    """Local re-planning of the end-effector at knots just inserted after segments ``seg``."""
+def _replace_inserted_ee(checker: Checker, t: np.ndarray, bases_xy: np.ndarray,
+                         ee: np.ndarray, seg: np.ndarray, theta0: np.ndarray) -> np.ndarray:
+    """Local re-planning of the end-effector at knots just inserted after segments ``seg``
+    (knot times ``t`` [s]), at the poses the new path's timed trajectory will have there
+    (:func:`planners.timing.path_poses`, headings from ``theta0`` [rad])."""
     ee = ee.copy()
-    for rank, s in enumerate(np.unique(seg)):
-        q = int(s) + 1 + rank  # index of the inserted knot
-        d = bases_xy[q + 1] - bases_xy[q - 1]
-        theta = np.arctan2(d[:, 1], d[:, 0])
-        bases = np.column_stack([bases_xy[q], theta])
-        ee[q] = near_point(checker, bases, ee[q], checker.preset.planner.grid_step)
+    knots = np.unique(seg) + 1 + np.arange(len(np.unique(seg)))  # the inserted knots
+    poses = path_poses(t, bases_xy, theta0, checker.preset.robot, t[knots])
+    for q, bases in zip(knots, poses, strict=True):
+        ee[q] = near_point(checker, np.column_stack([bases_xy[q], bases[:, 2]]), ee[q],
+                           checker.preset.planner.grid_step)
     return ee
 
 
@@ -461,11 +449,12 @@ def _attempt(checker: Checker, rrt_planner: BaseRRT, rng: np.random.Generator,
     if options.shortcut:
         pos, witness = shortcut_path(rrt_planner, pos, witness, theta0)
     t_way = np.arange(len(pos)) * preset.planner.dt
-    pre = sample_trajectory(t_way, pos, np.zeros((len(pos), 3)), theta0,
-                            preset.planner.dt / 2)
-    bases = np.concatenate([pos, pre.bases[::2, :, 2:]], axis=-1)
-    around = np.stack([pre.bases[np.clip(np.arange(len(pos)) * 2 + k, 0, len(pre.t) - 1)]
-                       for k in (-1, 0, 1)], axis=1)  # (Q, 3, 4, 3): t_q − ΔT/2, t_q, t_q + ΔT/2
+    # the poses the timed trajectory will pass at t_q − ΔT/2, t_q, t_q + ΔT/2 (its headings
+    # follow the trailer model; the bases' path does not depend on the end-effector)
+    u = np.clip(t_way[:, None] + np.array([-0.5, 0.0, 0.5]) * preset.planner.dt, t_way[0],
+                t_way[-1])
+    around = path_poses(t_way, pos, theta0, preset.robot, u.ravel()).reshape(len(pos), 3, 4, 3)
+    bases = np.concatenate([pos, around[:, 1, :, 2:]], axis=-1)
     t1 = time.perf_counter()
     ee, why = ee_path(checker, bases, options, witness=witness, around=around,
                       deadline=deadline)

@@ -432,6 +432,20 @@ def _densify(grid: np.ndarray, u_bad: np.ndarray) -> np.ndarray:
     return _merge(np.r_[grid, extra.ravel()])
 
 
+def path_poses(t_way: np.ndarray, bases_xy: np.ndarray, theta0: np.ndarray, robot: RobotConfig,
+               u: np.ndarray) -> np.ndarray:
+    """Base poses ``(N, 4, 3)`` [m, m, rad] at the path parameters ``u (N,)`` [s] of the path
+    that :func:`timed_trajectory` times: the columns on their splines through ``bases_xy
+    (Q, 4, 2)`` at ``t_way (Q,)``, the headings of the trailer model (:class:`TrailerHeadings`)
+    from ``theta0 (4,)``. These are the poses the timed trajectory passes (and the dense
+    re-check tests); they depend neither on the end-effector nor on the timing."""
+    t_way = np.asarray(t_way, float)
+    path = MotionPath(t_way, np.asarray(bases_xy, float), np.zeros((len(t_way), 3)),
+                      np.asarray(theta0, float), robot)
+    st = path.state(np.asarray(u, float))
+    return np.concatenate([st["p"], st["th"][..., None]], axis=-1)
+
+
 def timed_trajectory(t_way: np.ndarray, bases_xy: np.ndarray, ee: np.ndarray,
                      theta0: np.ndarray, robot: RobotConfig, dt_sample: float
                      ) -> TimedTrajectory:

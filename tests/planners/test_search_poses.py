@@ -1,0 +1,55 @@
+"""The end-effector search checks its cells at the poses the timed trajectory passes.
+
+The bases' headings follow the trailer model of :mod:`planners.timing` (the column ahead of the
+axle), not the spline's tangent: on paper scenarios the two differ by 5–9° at the median
+waypoint and by up to 80°, and eq. 7 depends on the heading (tipping). A cell chosen at the
+tangent headings then broke eq. 7 on the driven trajectory, and the attempt was lost
+(docs/planner.md, "Search poses").
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+import planners.collaborative as collaborative
+from mcdpr_gym.config import get_preset
+from mcdpr_gym.scenario import scenario_from_seed
+from planners.timing import path_poses, timed_trajectory
+
+
+def _zigzag() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A short path of four bases that turn (knot times [s], columns [m], start headings)."""
+    rng = np.random.default_rng(5)
+    start = np.array([[0.0, 0.0], [2.0, 0.0], [2.0, 2.0], [0.0, 2.0]])
+    steps = rng.uniform(-0.15, 0.15, size=(12, 4, 2)) + np.array([0.06, 0.03])
+    xy = np.concatenate([start[None], start[None] + np.cumsum(steps, axis=0)])
+    return np.arange(len(xy)) * 0.2, xy, np.array([0.3, -0.2, 1.0, 2.5])
+
+
+def test_path_poses_are_the_timed_trajectorys_poses():
+    t, xy, theta0 = _zigzag()
+    robot = get_preset("paper").robot
+    traj = timed_trajectory(t, xy, np.tile([1.0, 1.0, 0.5], (len(t), 1)), theta0, robot, 0.1)
+    poses = path_poses(t, xy, theta0, robot, traj.s)
+    np.testing.assert_allclose(poses, traj.bases, atol=1e-9)
+    at_knots = path_poses(t, xy, theta0, robot, t)
+    np.testing.assert_allclose(at_knots[..., :2], xy, atol=1e-9)
+    np.testing.assert_allclose(at_knots[..., 2], traj.waypoint_theta, atol=1e-9)
+    tangent = np.arctan2(*np.diff(xy, axis=0)[..., ::-1].transpose(2, 0, 1))
+    assert np.abs(np.angle(np.exp(1j * (at_knots[1:, :, 2] - tangent)))).max() > 0.05
+
+
+def test_search_poses_are_the_plans_waypoint_poses(monkeypatch):
+    searched = []
+
+    def spy(checker, bases, options, **kwargs):
+        searched.append(bases.copy())
+        return ee_path(checker, bases, options, **kwargs)
+
+    ee_path = collaborative.ee_path
+    monkeypatch.setattr(collaborative, "ee_path", spy)
+    plan = collaborative.plan_scenario(scenario_from_seed(1), seed=1, time_limit=60,
+                                       max_iterations=100_000)
+    assert plan.success, plan.message
+    assert plan.stats["repair_rounds"] == 0  # the last attempt's knots are its search's
+    np.testing.assert_allclose(searched[-1], plan.waypoints["bases"], atol=1e-9)
