@@ -193,18 +193,18 @@ def test_a_stated_share_of_scenarios_is_solved_and_rechecks(planner):
 
 
 def test_a_waypoint_without_a_cell_keeping_all_slack_gets_one_with_half():
-    """Seed 61002's first tree (grown without the edge room, which reshapes trees) has a
-    waypoint where no end-effector cell keeps the whole slack at the smoothed headings: with the
-    fallback (half the eq. 5–6 slack there) the first attempt succeeds and the plan passes the
-    independent re-check; without it, that attempt fails."""
-    scn = scenario_from_seed(61002)
-    pre = scn.resolve().with_params({"edge_room": 0.0})
-    plan = plan_scenario(scn, seed=61002, time_limit=60.0, max_iterations=100_000, preset=pre)
+    """Seed 61019's first tree has a waypoint (40) where no end-effector cell keeps the whole
+    slack at the smoothed headings: with the fallback (half the eq. 5–6 slack there) the first
+    attempt succeeds and the plan passes the independent re-check; without it, that attempt
+    fails."""
+    scn = scenario_from_seed(61019)
+    plan = plan_scenario(scn, seed=61019, time_limit=60.0, max_iterations=100_000)
     assert plan.success and plan.stats["attempts"] == 1
     assert recheck_plan(plan.to_dict()) == []
-    strict = plan_scenario(scn, seed=61002, time_limit=60.0, max_iterations=100_000, preset=pre,
+    strict = plan_scenario(scn, seed=61019, time_limit=60.0, max_iterations=100_000,
                            options=PlanOptions(fallback_slack=1.0))
     assert strict.stats["attempts"] > 1
+    assert strict.stats["failed_attempts"][0].startswith("end-effector: no feasible")
     with pytest.raises(ValueError, match="fallback_slack"):
         PlanOptions(fallback_slack=1.5)
 

@@ -55,9 +55,9 @@ def test_budget_flag_is_checked():
 
 
 def test_a_budget_spent_over_attempts_is_named_in_full():
-    """Seed 7 with 5000 iterations: the second attempt gets the 1158 the first left, and the
-    message said "no plan within 1158 iterations" for a budget of 5000."""
-    plan = plan_scenario(scenario_from_seed(7), seed=7, time_limit=300.0, max_iterations=5000)
+    """Seed 17 with 5000 iterations: the second attempt gets the 1828 the first left, and the
+    message said "no plan within 1828 iterations" for a budget of 5000."""
+    plan = plan_scenario(scenario_from_seed(17), seed=17, time_limit=300.0, max_iterations=5000)
     assert not plan.success and plan.stats["attempts"] == 2
     assert plan.message.startswith("no plan within 5000 iterations, the work budget, over 2 "
-                                   "attempts (the last: no plan within 1158 iterations)")
+                                   "attempts (the last: no plan within 1828 iterations)")
