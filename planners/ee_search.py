@@ -160,8 +160,9 @@ def search_many(checker: Checker, bases: np.ndarray, step: float, k: int = 1,
     """Algorithm 4, coarse to fine, for many waypoints ``bases (Q, 4, 3)`` at once.
 
     A grid of ``2·step`` over each waypoint's formation, then a 3×3×3 refinement at ``step``
-    around its best feasible cell. ``extra (Q, 3)`` (the RRT's witnesses, known feasible) join the
-    coarse candidates and, when ``k > 1``, are kept in the list when feasible. ``around``: as in
+    around its best feasible cell. ``extra (Q, 3)`` (the RRT's witnesses, feasible at its own
+    headings) join the coarse candidates and, when ``k > 1``, are kept in the list when feasible
+    here. ``around``: as in
     :func:`best_feasible_many`. None when ``deadline`` passes. ``slack``: the margins kept
     (default: the checker's).
     """

@@ -438,8 +438,11 @@ def path_poses(t_way: np.ndarray, bases_xy: np.ndarray, theta0: np.ndarray, robo
     that :func:`timed_trajectory` times: the columns on their splines through ``bases_xy
     (Q, 4, 2)`` at ``t_way (Q,)``, the headings of the trailer model (:class:`TrailerHeadings`)
     from ``theta0 (4,)``. These are the poses the timed trajectory passes (and the dense
-    re-check tests); they depend neither on the end-effector nor on the timing."""
+    re-check tests); they depend neither on the end-effector nor on the timing. ``u`` outside
+    ``[t_way[0], t_way[-1]]`` gives the end poses. Raises ``ValueError`` for fewer than 2 knots."""
     t_way = np.asarray(t_way, float)
+    if t_way.shape[0] < 2:
+        raise ValueError(f"t_way: expected at least 2 knots, got {t_way.shape[0]}")
     path = MotionPath(t_way, np.asarray(bases_xy, float), np.zeros((len(t_way), 3)),
                       np.asarray(theta0, float), robot)
     st = path.state(np.asarray(u, float))

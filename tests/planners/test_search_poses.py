@@ -1,8 +1,8 @@
 """The end-effector search checks its cells at the poses the timed trajectory passes.
 
 The bases' headings follow the trailer model of :mod:`planners.timing` (the column ahead of the
-axle), not the spline's tangent: on paper scenarios the two differ by 5–9° at the median
-waypoint and by up to 80°, and eq. 7 depends on the heading (tipping). A cell chosen at the
+axle), not the spline's tangent: on paper scenarios the two differ by 3–9° at the median
+waypoint and by up to 93°, and eq. 7 depends on the heading (tipping). A cell chosen at the
 tangent headings then broke eq. 7 on the driven trajectory, and the attempt was lost
 (docs/planner.md, "Search poses").
 """
@@ -53,3 +53,29 @@ def test_search_poses_are_the_plans_waypoint_poses(monkeypatch):
     assert plan.success, plan.message
     assert plan.stats["repair_rounds"] == 0  # the last attempt's knots are its search's
     np.testing.assert_allclose(searched[-1], plan.waypoints["bases"], atol=1e-9)
+
+
+def test_the_knots_the_repair_inserts_get_cells_at_the_new_paths_poses(monkeypatch):
+    t, xy, theta0 = _zigzag()
+    scn = scenario_from_seed(1)
+    preset = collaborative.with_margins(scn.resolve(), collaborative.PlanOptions())
+    checker = collaborative.planning_checker(scn, preset, collaborative.PlanOptions())
+    ee = np.tile([1.0, 1.0, 0.5], (len(t), 1))
+    seg = np.array([2, 7, 8])
+    _, new_xy = collaborative.insert_midpoints(t, xy, seg)
+    new_t, new_ee = collaborative.insert_midpoints(t, ee, seg)
+    asked = {}
+
+    def spy(checker, bases, p, step):
+        asked[len(asked)] = bases.copy()
+        return p
+
+    monkeypatch.setattr(collaborative, "near_point", spy)
+    collaborative._replace_inserted_ee(checker, new_t, new_xy, new_ee, seg, theta0)
+    knots = np.array([3, 9, 11])  # the midpoints of segments 2, 7 and 8 in the new path
+    np.testing.assert_allclose(new_xy[knots], 0.5 * (xy[seg] + xy[seg + 1]), atol=1e-12)
+    poses = path_poses(new_t, new_xy, theta0, get_preset("paper").robot, new_t[knots])
+    got = np.array([asked[i] for i in sorted(asked)])
+    at_knots = [next(i for i, b in enumerate(got) if np.allclose(b[:, :2], new_xy[q]))
+                for q in knots]
+    np.testing.assert_allclose(got[at_knots], poses, atol=1e-9)
