@@ -315,6 +315,11 @@ def sample_trajectory(t_way: np.ndarray, bases_xy: np.ndarray, ee: np.ndarray,
     ``t_way`` (Q,) [s], ``bases_xy`` (Q, 4, 2) [m], ``ee`` (Q, 3) [m], ``theta0`` (4,) initial
     headings [rad], ``dt_sample`` [s]. Samples at ``t_way[0], t_way[0] + dt_sample, …, T``
     (``T = t_way[-1]`` included exactly).
+
+    The headings here are the splines' direction of travel (:func:`headings`), the model before
+    the trailer one: the planner's poses and the plan's trajectory come from
+    :mod:`planners.timing` (:func:`planners.timing.path_poses`, docs/planner.md "Search poses");
+    this untimed sampling is kept for the splines' own tests.
     """
     t_way = np.asarray(t_way, dtype=float)
     bases_xy = np.asarray(bases_xy, dtype=float)
