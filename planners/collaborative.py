@@ -323,11 +323,13 @@ def smooth_and_check(checker: Checker, t: np.ndarray, bases_xy: np.ndarray, ee: 
 
 def _replace_inserted_ee(checker: Checker, t: np.ndarray, bases_xy: np.ndarray,
                          ee: np.ndarray, seg: np.ndarray, theta0: np.ndarray) -> np.ndarray:
-    """Local re-planning of the end-effector at knots just inserted after segments ``seg``
-    (knot times ``t`` [s]), at the poses the new path's timed trajectory will have there
-    (:func:`planners.timing.path_poses`, headings from ``theta0`` [rad])."""
+    """Local re-planning of the end-effector at knots just inserted after segments ``seg`` (of
+    the path before the insertion), at the poses the new path (``t`` [s], ``bases_xy``, ``ee``:
+    after it) will pass there (:func:`planners.timing.path_poses`, headings from ``theta0``
+    [rad])."""
     ee = ee.copy()
-    knots = np.unique(seg) + 1 + np.arange(len(np.unique(seg)))  # the inserted knots
+    seg = np.unique(seg)
+    knots = seg + 1 + np.arange(len(seg))  # the inserted knots
     poses = path_poses(t, bases_xy, theta0, checker.preset.robot, t[knots])
     for q, bases in zip(knots, poses, strict=True):
         ee[q] = near_point(checker, np.column_stack([bases_xy[q], bases[:, 2]]), ee[q],
@@ -449,8 +451,9 @@ def _attempt(checker: Checker, rrt_planner: BaseRRT, rng: np.random.Generator,
     if options.shortcut:
         pos, witness = shortcut_path(rrt_planner, pos, witness, theta0)
     t_way = np.arange(len(pos)) * preset.planner.dt
-    # the poses the timed trajectory will pass at t_q − ΔT/2, t_q, t_q + ΔT/2 (its headings
-    # follow the trailer model; the bases' path does not depend on the end-effector)
+    # the poses the timed trajectory will pass at the path parameters u = t_q − ΔT/2, t_q,
+    # t_q + ΔT/2 (its headings follow the trailer model; the bases' path does not depend on the
+    # end-effector)
     u = np.clip(t_way[:, None] + np.array([-0.5, 0.0, 0.5]) * preset.planner.dt, t_way[0],
                 t_way[-1])
     around = path_poses(t_way, pos, theta0, preset.robot, u.ravel()).reshape(len(pos), 3, 4, 3)

@@ -162,9 +162,8 @@ def search_many(checker: Checker, bases: np.ndarray, step: float, k: int = 1,
     A grid of ``2·step`` over each waypoint's formation, then a 3×3×3 refinement at ``step``
     around its best feasible cell. ``extra (Q, 3)`` (the RRT's witnesses, feasible at its own
     headings) join the coarse candidates and, when ``k > 1``, are kept in the list when feasible
-    here. ``around``: as in
-    :func:`best_feasible_many`. None when ``deadline`` passes. ``slack``: the margins kept
-    (default: the checker's).
+    here. ``around``: as in :func:`best_feasible_many`. None when ``deadline`` passes.
+    ``slack``: the margins kept (default: the checker's).
     """
     z_lo, z_hi = z_range(checker)
     Q = len(bases)
