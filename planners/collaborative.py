@@ -453,9 +453,8 @@ def _attempt(checker: Checker, rrt_planner: BaseRRT, rng: np.random.Generator,
     t_way = np.arange(len(pos)) * preset.planner.dt
     # the poses the timed trajectory will pass at the path parameters u = t_q − ΔT/2, t_q,
     # t_q + ΔT/2 (its headings follow the trailer model; the bases' path does not depend on the
-    # end-effector)
-    u = np.clip(t_way[:, None] + np.array([-0.5, 0.0, 0.5]) * preset.planner.dt, t_way[0],
-                t_way[-1])
+    # end-effector); beyond the ends, path_poses gives the end poses
+    u = t_way[:, None] + np.array([-0.5, 0.0, 0.5]) * preset.planner.dt
     around = path_poses(t_way, pos, theta0, preset.robot, u.ravel()).reshape(len(pos), 3, 4, 3)
     bases = np.concatenate([pos, around[:, 1, :, 2:]], axis=-1)
     t1 = time.perf_counter()

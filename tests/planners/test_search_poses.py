@@ -64,10 +64,10 @@ def test_the_knots_the_repair_inserts_get_cells_at_the_new_paths_poses(monkeypat
     seg = np.array([2, 7, 8])
     _, new_xy = collaborative.insert_midpoints(t, xy, seg)
     new_t, new_ee = collaborative.insert_midpoints(t, ee, seg)
-    asked = {}
+    asked = []
 
     def spy(checker, bases, p, step):
-        asked[len(asked)] = bases.copy()
+        asked.append(bases.copy())
         return p
 
     monkeypatch.setattr(collaborative, "near_point", spy)
@@ -75,7 +75,4 @@ def test_the_knots_the_repair_inserts_get_cells_at_the_new_paths_poses(monkeypat
     knots = np.array([3, 9, 11])  # the midpoints of segments 2, 7 and 8 in the new path
     np.testing.assert_allclose(new_xy[knots], 0.5 * (xy[seg] + xy[seg + 1]), atol=1e-12)
     poses = path_poses(new_t, new_xy, theta0, get_preset("paper").robot, new_t[knots])
-    got = np.array([asked[i] for i in sorted(asked)])
-    at_knots = [next(i for i, b in enumerate(got) if np.allclose(b[:, :2], new_xy[q]))
-                for q in knots]
-    np.testing.assert_allclose(got[at_knots], poses, atol=1e-9)
+    np.testing.assert_allclose(np.array(asked), poses, atol=1e-9)  # the knots, in order
