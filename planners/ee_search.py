@@ -24,6 +24,7 @@ from planners.validity import Checker
 
 LAZY_BATCH = 12  # cells per waypoint checked for eq. 5–7 in the first lazy round, in γ order
 MAX_BATCH = 192  # the batch doubles every round up to this many cells per waypoint
+WAYPOINT_CHUNK = 16  # waypoints per call of the compiled search (the deadline is looked at between)
 
 
 @dataclass(frozen=True)
@@ -76,9 +77,11 @@ def best_feasible_many(checker: Checker, bases: np.ndarray, cells: list[np.ndarr
     ``cells[q] (N_q, 3)``, γ taken at ``bases[q] (4, 3)``; with ``around (Q, S, 4, 3)`` a cell must
     also be feasible for every pose ``around[q]``.
 
-    Lazy and batched over waypoints: every round checks, for each waypoint still short of ``k``
-    cells, its next untried cells in γ order (twice as many as in the previous round), all in a
-    few calls. The answer is that of checking the cells with γ > 0 one by one in γ order (cells
+    Lazy: on the kernels, each waypoint's cells are checked one by one in γ order until ``k``
+    are feasible (:func:`_best_feasible_compiled`). The NumPy reference is batched over
+    waypoints: every round checks, for each waypoint still short of ``k`` cells, its next
+    untried cells in γ order (twice as many as in the previous round), all in a few calls.
+    Both give the answer of checking the cells with γ > 0 one by one in γ order (cells
     with γ ≤ 0 — a degenerate Jacobian, an empty tension polygon, or failing the cheap tests of
     :func:`_gammas` — are never feasible). None when ``deadline`` (a ``time.perf_counter()``
     value) passes first. ``slack``: the margins a cell must keep (default: the checker's).
@@ -92,9 +95,13 @@ def best_feasible_many(checker: Checker, bases: np.ndarray, cells: list[np.ndarr
     first = np.concatenate([[0], np.cumsum([len(P) for P in cells])[:-1]]).astype(int)
     order = [np.argsort(-g, kind="stable") for g in gam]
     order = [o[g[o] > 0.0] for o, g in zip(order, gam, strict=True)]
+    if checker.use_kernels:
+        return _best_feasible_compiled(checker, bases, cells, gam, order, k, around, deadline,
+                                       slack)
     found: list[list[int]] = [[] for _ in range(Q)]
     next_ = np.zeros(Q, dtype=int)
     batch = LAZY_BATCH
+    counted = checker.ee_checks  # what checking one by one costs, not the batches' extra rows
     while True:
         active = [q for q in range(Q) if len(found[q]) < k and next_[q] < len(order[q])]
         if not active:
@@ -108,30 +115,70 @@ def best_feasible_many(checker: Checker, bases: np.ndarray, cells: list[np.ndarr
             rows_q.append(np.full(len(idx), q))
             rows_i.append(idx)
         rq, ri = np.concatenate(rows_q), np.concatenate(rows_i)
-        ok = _feasible_rows(checker, bases[rq], None if around is None else around[rq],
-                            flat[first[rq] + ri], slack)
-        for q, i in zip(rq[ok], ri[ok], strict=True):
+        ok, cost = _feasible_rows(checker, bases[rq], None if around is None else around[rq],
+                                  flat[first[rq] + ri], slack)
+        for q, i, good, c in zip(rq, ri, ok, cost, strict=True):
             if len(found[q]) < k:
-                found[q].append(int(i))
+                counted += int(c)
+                if good:
+                    found[q].append(int(i))
         batch = min(2 * batch, MAX_BATCH)
+    checker.ee_checks = counted
     return [Cells(cells[q][found[q]], gam[q][found[q]]) if found[q] else EMPTY
             for q in range(Q)]
 
 
+def _best_feasible_compiled(checker: Checker, bases: np.ndarray, cells: list[np.ndarray],
+                            gam: list[np.ndarray], order: list[np.ndarray], k: int,
+                            around: np.ndarray | None, deadline: float,
+                            slack: tuple[float, float, float]) -> list[Cells] | None:
+    """:func:`best_feasible_many` on the kernels: every waypoint's cells checked one by one in
+    the γ order ``order[q]`` (:func:`mcdpr_gym.model.kernels.best_feasible_alg4`), so that no
+    check is spent past the ``k``-th feasible cell; ``WAYPOINT_CHUNK`` waypoints per call, with
+    ``deadline`` looked at between calls."""
+    heights, anchors, contacts, com, weight, f, t_min, t_max, half = checker._robot_args
+    lim, robot = checker.preset.constraints, checker.preset.robot
+    s = kernels.arg(slack)
+    out: list[Cells] = []
+    for lo in range(0, len(cells), WAYPOINT_CHUNK):
+        if time.perf_counter() > deadline:
+            return None
+        qs = range(lo, min(lo + WAYPOINT_CHUNK, len(cells)))
+        P = np.concatenate([cells[q][order[q]] for q in qs]).reshape(-1, 3)
+        start = np.concatenate([[0], np.cumsum([len(order[q]) for q in qs])]).astype(np.int64)
+        near = (np.zeros((len(qs), 0, 4, 3)) if around is None
+                else around[lo: lo + len(qs)])
+        found, checks = kernels.best_feasible_alg4(
+            kernels.arg(bases[lo: lo + len(qs)]), kernels.arg(near), kernels.arg(P), start, k,
+            heights, anchors, contacts, com, weight, f, t_min, t_max, half, checker._obs,
+            float(lim.L_c), float(lim.l_min), float(lim.l_max), s, float(checker.tip_margin),
+            float(robot.column_radius), float(robot.exit_heights[1]))
+        checker.ee_checks += int(checks)
+        for q, hits in zip(qs, found, strict=True):
+            idx = order[q][hits[hits >= 0]]
+            out.append(Cells(cells[q][idx], gam[q][idx]) if idx.size else EMPTY)
+    return out
+
+
 def _feasible_rows(checker: Checker, bases: np.ndarray, around: np.ndarray | None,
-                   P: np.ndarray, slack: tuple[float, float, float]) -> np.ndarray:
+                   P: np.ndarray, slack: tuple[float, float, float]
+                   ) -> tuple[np.ndarray, np.ndarray]:
     """Flags ``(n,)``: cell ``P[r]`` keeps the margins ``slack`` at ``bases[r] (4, 3)`` and at every
-    pose ``around[r] (S, 4, 3)``. The waypoint's own pose first; only the cells that pass it are
-    checked at the others (most candidates fail at the first)."""
+    pose ``around[r] (S, 4, 3)``; and the checks ``(n,)`` that deciding it pose by pose costs
+    (the waypoint's own pose, then the others up to the first that fails), as
+    :func:`mcdpr_gym.model.kernels.best_feasible_alg4` counts them. Only the cells that pass
+    the waypoint's pose are checked at the others (most candidates fail at the first)."""
     ok = checker.ee_feasible(bases, P, slack=slack)
+    cost = np.ones(len(P), dtype=int)
     live = np.flatnonzero(ok)
     if around is None or live.size == 0:
-        return ok
+        return ok, cost
     S = around.shape[1]
     B = around[live].reshape(-1, 4, 3)
-    m = checker.ee_feasible(B, np.repeat(P[live], S, axis=0), slack=slack)
-    ok[live] = np.all(m.reshape(-1, S), axis=1)
-    return ok
+    m = checker.ee_feasible(B, np.repeat(P[live], S, axis=0), slack=slack).reshape(-1, S)
+    ok[live] = np.all(m, axis=1)
+    cost[live] += np.where(ok[live], S, np.argmin(m, axis=1) + 1)
+    return ok, cost
 
 
 def best_feasible(checker: Checker, bases: np.ndarray, P: np.ndarray, k: int = 1,

@@ -160,12 +160,15 @@ def sym3_eigvals(a00, a11, a22, a01, a02, a12):
 @_jit
 def gram_eigvals(u):
     """Eigenvalues ``(λ_min, λ_mid, λ_max)`` of ``JᵀJ = Σ u_ij u_ijᵀ`` for ``u (8, 3)``."""
-    g = np.zeros((3, 3))
+    g00 = g11 = g22 = g01 = g02 = g12 = 0.0
     for c in range(u.shape[0]):
-        for r in range(3):
-            for s in range(3):
-                g[r, s] += u[c, r] * u[c, s]
-    return sym3_eigvals(g[0, 0], g[1, 1], g[2, 2], g[0, 1], g[0, 2], g[1, 2])
+        g00 += u[c, 0] * u[c, 0]
+        g11 += u[c, 1] * u[c, 1]
+        g22 += u[c, 2] * u[c, 2]
+        g01 += u[c, 0] * u[c, 1]
+        g02 += u[c, 0] * u[c, 2]
+        g12 += u[c, 1] * u[c, 2]
+    return sym3_eigvals(g00, g11, g22, g01, g02, g12)
 
 
 @_jit
@@ -183,13 +186,11 @@ def gamma_k_eq10_11(u):
 
 
 @_jit
-def tipping_coefficients_eq12_13(bases, a, u, contacts, com, base_weight, c0, C):
-    """Eq. 12–13: moments ``m_Cn = c0[j, n] + C[j, n, 0] t_0j + C[j, n, 1] t_1j`` [N·m].
-
-    ``bases (4, 3)`` [m, rad], ``a, u (8, 3)``, ``contacts (3, 2)`` and ``com (3,)`` [m] in the
-    base frame, ``base_weight`` [N]; writes ``c0 (4, 3)`` and ``C (4, 3, 2)``
-    (:func:`mcdpr_gym.model.tipping.tipping_coefficients`).
-    """
+def tipping_levers_eq12_13(bases, a, contacts, com, base_weight, c0, K):
+    """The part of eq. 12–13 that depends on the base poses only: the gravity moments ``c0 (4,
+    3)`` [N·m] about the support edges and the levers ``K (4, 3, 2, 3)`` [m] with
+    ``C[j, n, i] = K[j, n, i]·u_c`` (``c = 2j + i``; :func:`tipping_coefficients_eq12_13`).
+    ``bases (4, 3)`` [m, rad], exit points ``a (8, 3)`` [m]."""
     cw = np.empty((3, 2))
     for j in range(4):
         cs, sn = math.cos(bases[j, 2]), math.sin(bases[j, 2])
@@ -207,8 +208,35 @@ def tipping_coefficients_eq12_13(bases, a, u, contacts, com, base_weight, c0, C)
             for i in range(2):
                 c = 2 * j + i
                 dx, dy, dz = cw[n, 0] - a[c, 0], cw[n, 1] - a[c, 1], 0.0 - a[c, 2]
-                kx, ky, kz = uy * dz, -(ux * dz), ux * dy - uy * dx  # u_c × (c − a), u_c,z = 0
-                C[j, n, i] = kx * u[c, 0] + ky * u[c, 1] + kz * u[c, 2]
+                K[j, n, i, 0] = uy * dz  # u_c × (c − a), u_c,z = 0
+                K[j, n, i, 1] = -(ux * dz)
+                K[j, n, i, 2] = ux * dy - uy * dx
+
+
+@_jit
+def tipping_moments_eq12_13(K, u, C):
+    """Eq. 12–13's cable terms: ``C[j, n, i] = K[j, n, i]·u_c`` (``c = 2j + i``) for the levers
+    ``K (4, 3, 2, 3)`` of :func:`tipping_levers_eq12_13` and the cable directions ``u (8, 3)``;
+    writes ``C (4, 3, 2)``."""
+    for j in range(4):
+        for n in range(3):
+            for i in range(2):
+                c = 2 * j + i
+                C[j, n, i] = (K[j, n, i, 0] * u[c, 0] + K[j, n, i, 1] * u[c, 1]
+                              + K[j, n, i, 2] * u[c, 2])
+
+
+@_jit
+def tipping_coefficients_eq12_13(bases, a, u, contacts, com, base_weight, c0, C):
+    """Eq. 12–13: moments ``m_Cn = c0[j, n] + C[j, n, 0] t_0j + C[j, n, 1] t_1j`` [N·m].
+
+    ``bases (4, 3)`` [m, rad], ``a, u (8, 3)``, ``contacts (3, 2)`` and ``com (3,)`` [m] in the
+    base frame, ``base_weight`` [N]; writes ``c0 (4, 3)`` and ``C (4, 3, 2)``
+    (:func:`mcdpr_gym.model.tipping.tipping_coefficients`).
+    """
+    K = np.empty((4, 3, 2, 3))
+    tipping_levers_eq12_13(bases, a, contacts, com, base_weight, c0, K)
+    tipping_moments_eq12_13(K, u, C)
 
 
 @_jit
@@ -217,7 +245,12 @@ def ftp_polygon_eq14(c0j, Cj, t_min, t_max, V):
     ``C[n]·t + c0[n] ≤ 0`` for n = 0, 1, 2 (Sutherland–Hodgman, as
     :func:`mcdpr_gym.model.tipping.ftp_polygon`). Writes the vertices, counter-clockwise, into
     ``V (MAX_VERTS, 2)`` and returns their count."""
-    W = np.empty_like(V)
+    return ftp_polygon_into_eq14(c0j, Cj, t_min, t_max, V, np.empty_like(V))
+
+
+@_jit
+def ftp_polygon_into_eq14(c0j, Cj, t_min, t_max, V, W):
+    """:func:`ftp_polygon_eq14` with the scratch ``W`` (the shape of ``V``) given."""
     V[0, 0], V[0, 1], V[1, 0], V[1, 1] = t_min, t_min, t_max, t_min
     V[2, 0], V[2, 1], V[3, 0], V[3, 1] = t_max, t_max, t_min, t_max
     k = 4
@@ -256,9 +289,15 @@ def gamma_s_eq14(c0, C, t_min, t_max):
     """Eq. 14: ``γ_s = min_j area(F_j) / Δt²`` in [0, 1] for ``c0 (4, 3)``, ``C (4, 3, 2)``
     (:func:`mcdpr_gym.model.tipping.gamma_s`)."""
     V = np.empty((MAX_VERTS, 2))
+    return gamma_s_into_eq14(c0, C, t_min, t_max, V, np.empty_like(V))
+
+
+@_jit
+def gamma_s_into_eq14(c0, C, t_min, t_max, V, W):
+    """:func:`gamma_s_eq14` with the scratch polygons ``V, W (MAX_VERTS, 2)`` given."""
     best = np.inf
     for j in range(c0.shape[0]):
-        k = ftp_polygon_eq14(c0[j], C[j], t_min, t_max, V)
+        k = ftp_polygon_into_eq14(c0[j], C[j], t_min, t_max, V, W)
         best = min(best, polygon_area(V, k))
     return best / (t_max - t_min) ** 2
 
@@ -450,14 +489,21 @@ def capacity_margin_until_eq7(u, c0, C, t_min, t_max, f, stop):
     below ``stop`` [N] (then with a value ≤ ``stop``, not the margin): the exact margin whenever
     it is above ``stop``, so ``margin > stop`` is decided exactly. ``stop = -inf``: the margin."""
     V = np.empty((4, MAX_VERTS, 2))
-    k = np.empty(4, dtype=np.int64)
+    return capacity_margin_into_eq7(u, c0, C, t_min, t_max, f, stop, V, np.empty(4, np.int64),
+                                    np.empty((4, MAX_VERTS, 3)), np.empty((MAX_VERTS, 2)))
+
+
+@_jit
+def capacity_margin_into_eq7(u, c0, C, t_min, t_max, f, stop, V, k, E, W):
+    """:func:`capacity_margin_until_eq7` with its scratch given: the polygons ``V (4, MAX_VERTS,
+    2)`` and their counts ``k (4,)``, their edges mapped to wrenches ``E (4, MAX_VERTS, 3)``
+    (``W_j e``) and the clipping's ``W (MAX_VERTS, 2)``."""
     for j in range(4):
-        k[j] = ftp_polygon_eq14(c0[j], C[j], t_min, t_max, V[j])
+        k[j] = ftp_polygon_into_eq14(c0[j], C[j], t_min, t_max, V[j], W)
         if not polygon_area(V[j], k[j]) > 0.0:
             return -np.inf
     if not gram_eigvals(u)[0] > 1e-9:
         return -np.inf
-    E = np.empty((4, MAX_VERTS, 3))  # polygon edges mapped to wrenches, W_j e
     for j in range(4):
         for v in range(k[j]):
             nxt = v + 1 if v + 1 < k[j] else 0
@@ -539,6 +585,37 @@ def cable_obstacle_margin_until_eq5(P, a, anchors, half, obstacles, L_c, cutoff,
 
 
 @_jit
+def cable_obstacle_holds_eq5(P, a, anchors, half, obstacles, L_c, slack):
+    """Whether eq. 5 holds with ``slack`` [m] for the cube at ``P`` and its 8 cables to the exit
+    points ``a (8, 3)``: :func:`cable_obstacle_margin_until_eq5` ``> slack``, decided without
+    the obstacles whose axis lies more than ``r + L_c + slack`` (and 1e-9 m) from the box
+    round the cube, the cables' ends and so the cables: no point of them comes that close."""
+    lo_x, hi_x = P[0] - half[0], P[0] + half[0]
+    lo_y, hi_y = P[1] - half[1], P[1] + half[1]
+    for c in range(8):
+        lo_x, hi_x = min(lo_x, a[c, 0], P[0] + anchors[c, 0]), max(hi_x, a[c, 0],
+                                                                  P[0] + anchors[c, 0])
+        lo_y, hi_y = min(lo_y, a[c, 1], P[1] + anchors[c, 1]), max(hi_y, a[c, 1],
+                                                                  P[1] + anchors[c, 1])
+    reach = L_c + slack + 1e-9
+    B = np.empty(3)
+    for q in range(obstacles.shape[0]):
+        cx, cy = obstacles[q, 0], obstacles[q, 1]
+        dx, dy = max(lo_x - cx, cx - hi_x, 0.0), max(lo_y - cy, cy - hi_y, 0.0)
+        if math.sqrt(dx * dx + dy * dy) - obstacles[q, 2] > reach:
+            continue
+        if not box_cylinder_distance_eq5(P, half, obstacles[q]) - L_c > slack:
+            return False
+        for c in range(8):
+            for x in range(3):
+                B[x] = P[x] + anchors[c, x]
+            if not (segment_cylinder_distance_eq5(B, a[c], obstacles[q], 1e-10, L_c + slack)
+                    - L_c > slack):
+                return False
+    return True
+
+
+@_jit
 def ee_margins_batch(bases, P, heights, anchors, contacts, com, base_weight, f, t_min, t_max,
                      half, obstacles, L_c, l_min, l_max, slack, tip_margin, tip_load, wrench):
     """Smallest eq. 5–6 margin [m] (and eq. 7 [N] when ``wrench``) less ``slack`` per position
@@ -575,11 +652,11 @@ def column_clearance_eq5(b, P, half, column_radius, column_height, L_c):
     """Eq. 5 for the robot's own columns: least distance [m] from the cube at ``P`` to the four
     lifting columns of the bases ``b (4, 3)``, less ``L_c``
     (:func:`mcdpr_gym.model.constraints.column_clearance_margin`, reduced by ``min``)."""
-    cyl = np.empty(4)
     m = np.inf
     for j in range(4):
-        cyl[0], cyl[1], cyl[2], cyl[3] = b[j, 0], b[j, 1], column_radius, column_height
-        m = min(m, box_cylinder_distance_eq5(P, half, cyl) - L_c)
+        m = min(m, box_cylinder_distance_xyz_eq5(P[0], P[1], P[2], half[0], half[1], half[2],
+                                                 b[j, 0], b[j, 1], column_radius,
+                                                 column_height) - L_c)
     return m
 
 
@@ -608,14 +685,65 @@ def candidate_gamma_batch(bases, P, heights, anchors, contacts, com, base_weight
     g = np.full(n, -np.inf)
     a, l, u = np.empty((8, 3)), np.empty((8, 3)), np.empty((8, 3))
     length, c0, C = np.empty(8), np.empty((4, 3)), np.empty((4, 3, 2))
+    K, V, W = np.empty((4, 3, 2, 3)), np.empty((MAX_VERTS, 2)), np.empty((MAX_VERTS, 2))
+    levers_of_bases0 = False  # c0 and K depend on the pose alone (a: the exit points)
     for r in range(n):
         b = bases[0] if bases.shape[0] == 1 else bases[r]
         if not columns_and_eq6_hold(b, P[r], heights, anchors, half, column_radius,
                                     column_height, L_c, l_min, l_max, slack, a, l, length, u):
             continue
-        tipping_coefficients_eq12_13(b, a, u, contacts, com, base_weight, c0, C)
-        g[r] = gamma_k_eq10_11(u) + gamma_s_eq14(c0, C, t_min, t_max)
+        if bases.shape[0] > 1 or not levers_of_bases0:
+            tipping_levers_eq12_13(b, a, contacts, com, base_weight, c0, K)
+            levers_of_bases0 = bases.shape[0] == 1
+        tipping_moments_eq12_13(K, u, C)
+        g[r] = gamma_k_eq10_11(u) + gamma_s_into_eq14(c0, C, t_min, t_max, V, W)
     return g
+
+
+@_jit
+def ee_scratch():
+    """The scratch arrays of :func:`ee_feasible_eq5_7`: ``a, l, u (8, 3)``, ``length (8,)``,
+    ``C (4, 3, 2)``, ``c0 (4, 3)``, the polygons ``V (4, MAX_VERTS, 2)`` and counts ``k (4,)``,
+    ``E (4, MAX_VERTS, 3)`` and ``W (MAX_VERTS, 2)``."""
+    return (np.empty((8, 3)), np.empty((8, 3)), np.empty((8, 3)), np.empty(8),
+            np.empty((4, 3, 2)), np.empty((4, 3)), np.empty((4, MAX_VERTS, 2)),
+            np.empty(4, np.int64), np.empty((4, MAX_VERTS, 3)), np.empty((MAX_VERTS, 2)))
+
+
+@_jit
+def pose_levers_eq12_13(b, heights, contacts, com, base_weight, a, c0, K):
+    """:func:`tipping_levers_eq12_13` of the base poses ``b (4, 3)`` alone: the exit points
+    ``a (8, 3)`` (eq. 1, written) do not depend on the end-effector."""
+    for c in range(8):
+        a[c, 0], a[c, 1], a[c, 2] = b[c // 2, 0], b[c // 2, 1], heights[c]
+    tipping_levers_eq12_13(b, a, contacts, com, base_weight, c0, K)
+
+
+@_jit
+def ee_feasible_eq5_7(b, P, c0b, K, heights, anchors, f, t_min, t_max, half, obstacles, L_c,
+                      l_min, l_max, slack, tip_margin, tip_load, r, column_radius,
+                      column_height, scratch):
+    """Whether the cell ``P`` [m] at base poses ``b (4, 3)`` keeps the margins ``slack`` of eq.
+    5–7: the columns, eq. 6, then eq. 5 (the cube and the cables, obstacle by obstacle, the far
+    ones skipped) and eq. 7, each stopping at the first term that settles the answer
+    (:func:`cable_obstacle_holds_eq5`, :func:`capacity_margin_until_eq7`). ``c0b, K``: the
+    pose's gravity moments and levers (:func:`pose_levers_eq12_13`); ``tip_margin`` [N·m] and
+    ``tip_load[r] (4, 3)`` [N·m] are added to the gravity moments (no load when ``tip_load``
+    has no rows). ``scratch``: :func:`ee_scratch`."""
+    a, l, u, length, C, c0, V, k, E, W = scratch
+    if not columns_and_eq6_hold(b, P, heights, anchors, half, column_radius, column_height,
+                                L_c, l_min, l_max, slack, a, l, length, u):
+        return False
+    if not cable_obstacle_holds_eq5(P, a, anchors, half, obstacles, L_c, slack[0]):
+        return False
+    tipping_moments_eq12_13(K, u, C)
+    for j in range(4):
+        for n in range(3):
+            c0[j, n] = c0b[j, n] + tip_margin
+            if tip_load.shape[0] > 0:
+                c0[j, n] += tip_load[r, j, n]
+    return capacity_margin_into_eq7(u, c0, C, t_min, t_max, f, slack[2], V, k, E,
+                                    W) - slack[2] > 0.0
 
 
 @_jit
@@ -624,29 +752,60 @@ def ee_feasible_batch(bases, P, heights, anchors, contacts, com, base_weight, f,
                       column_radius, column_height):
     """Flags ``(N,)``: the robot's columns keep ``L_c + slack[0]`` and ``ee_margins_batch(...,
     wrench=True) > 0`` for the same arguments (what :meth:`planners.validity.Checker.ee_margins`
-    returns, > 0), decided with early exits: the columns, eq. 6, then eq. 5 (the cube, then the
-    cables) and eq. 7 each stop at the first term that settles the answer
-    (:func:`cable_obstacle_margin_until_eq5`, :func:`capacity_margin_until_eq7`). What the
+    returns, > 0), decided with the early exits of :func:`ee_feasible_eq5_7`. What the
     end-effector search and the dense re-check need, where most candidates fail."""
     n = P.shape[0]
     out = np.zeros(n, dtype=np.bool_)
-    a, l, u = np.empty((8, 3)), np.empty((8, 3)), np.empty((8, 3))
-    length, c0, C = np.empty(8), np.empty((4, 3)), np.empty((4, 3, 2))
+    scratch = ee_scratch()
+    a, c0b, K = np.empty((8, 3)), np.empty((4, 3)), np.empty((4, 3, 2, 3))
     for r in range(n):
         b = bases[0] if bases.shape[0] == 1 else bases[r]
-        if not columns_and_eq6_hold(b, P[r], heights, anchors, half, column_radius,
-                                    column_height, L_c, l_min, l_max, slack, a, l, length, u):
-            continue
-        m5 = cable_obstacle_margin_until_eq5(P[r], a, anchors, half, obstacles, L_c,
-                                             L_c + slack[0], slack[0])
-        if not m5 - slack[0] > 0.0:
-            continue
-        tipping_coefficients_eq12_13(b, a, u, contacts, com, base_weight, c0, C)
-        c0 += tip_margin
-        if tip_load.shape[0] > 0:
-            c0 += tip_load[r]
-        out[r] = capacity_margin_until_eq7(u, c0, C, t_min, t_max, f, slack[2]) - slack[2] > 0.0
+        if r == 0 or bases.shape[0] > 1:
+            pose_levers_eq12_13(b, heights, contacts, com, base_weight, a, c0b, K)
+        out[r] = ee_feasible_eq5_7(b, P[r], c0b, K, heights, anchors, f, t_min, t_max, half,
+                                   obstacles, L_c, l_min, l_max, slack, tip_margin, tip_load, r,
+                                   column_radius, column_height, scratch)
     return out
+
+
+@_jit
+def best_feasible_alg4(bases, around, P, start, k, heights, anchors, contacts, com, base_weight,
+                       f, t_min, t_max, half, obstacles, L_c, l_min, l_max, slack, tip_margin,
+                       column_radius, column_height):
+    """Algorithm 4's lazy search for many waypoints: for waypoint ``q`` (poses ``bases[q] (4,
+    3)``), its candidates ``P[start[q]:start[q + 1]]`` [m], already in decreasing γ, are checked
+    one by one (:func:`ee_feasible_eq5_7` with ``slack``) until ``k`` are feasible at
+    ``bases[q]`` and at every pose ``around[q] (S, 4, 3)`` (``S = 0``: none). Returns their
+    offsets from ``start[q]`` ``(Q, k)`` (−1 past the last found) and the number of
+    (cell, pose) checks made."""
+    Q, S = bases.shape[0], around.shape[1]
+    found = np.full((Q, k), -1, dtype=np.int64)
+    checks = 0
+    scratch = ee_scratch()
+    a, c0b, K = np.empty((8, 3)), np.empty((S + 1, 4, 3)), np.empty((S + 1, 4, 3, 2, 3))
+    no_load = np.zeros((0, 4, 3))
+    for q in range(Q):
+        for s in range(S + 1):  # the levers of the waypoint's pose (s = 0) and those around
+            pose_levers_eq12_13(bases[q] if s == 0 else around[q, s - 1], heights, contacts,
+                                com, base_weight, a, c0b[s], K[s])
+        n = 0
+        for i in range(start[q], start[q + 1]):
+            ok = True
+            for s in range(S + 1):
+                b = bases[q] if s == 0 else around[q, s - 1]
+                checks += 1
+                if not ee_feasible_eq5_7(b, P[i], c0b[s], K[s], heights, anchors, f, t_min,
+                                         t_max, half, obstacles, L_c, l_min, l_max, slack,
+                                         tip_margin, no_load, 0, column_radius, column_height,
+                                         scratch):
+                    ok = False
+                    break
+            if ok:
+                found[q, n] = i - start[q]
+                n += 1
+                if n == k:
+                    break
+    return found, checks
 
 
 @_jit
@@ -750,6 +909,9 @@ def warm_up() -> float:
     ee_feasible_batch(f3, np.zeros((1, 3)), *robot, np.zeros(3), 0.0, 1.0, np.zeros(3),
                       np.zeros((0, 4)), 0.0, 0.0, 1.0, np.zeros(3), 0.0, np.zeros((0, 4, 3)),
                       0.1, 1.0)
+    best_feasible_alg4(f3, np.zeros((1, 0, 4, 3)), np.zeros((1, 3)), np.array([0, 1]), 1,
+                       *robot, np.zeros(3), 0.0, 1.0, np.zeros(3), np.zeros((0, 4)), 0.0, 0.0,
+                       1.0, np.zeros(3), 0.0, 0.1, 1.0)
     move_violations_eq2_3(np.zeros((4, 2)), f2, np.zeros(2), np.ones(2), np.zeros((0, 2)),
                           np.zeros(0), 0.0)
     turn_violations_eq4(np.zeros((4, 2)), np.zeros((4, 2)), f2, 0.0)

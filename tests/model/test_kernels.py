@@ -296,6 +296,55 @@ def test_column_clearance_eq5(states):
         assert np.array_equal(got > 0.0, want > 0.0)
 
 
+def test_eq5_verdict_skipping_far_obstacles_is_the_margins_sign(states):
+    """:func:`~mcdpr_gym.model.kernels.cable_obstacle_holds_eq5` skips the obstacles far from
+    the box round the cube and the cables; its verdict equals the exact eq. 5 margin's ``>
+    slack`` on random states with obstacles placed round that box, some a hair inside and some
+    a hair outside the distance where the skipping starts, and some touching the cables."""
+    B, P, _ = states
+    half, L_c = np.full(3, 0.5 * ROBOT.ee_size), 0.05
+    rng = np.random.default_rng(12)
+    seen = set()
+    for n in range(3000):
+        a, _, _, _, _, _ = _kernel_state(B[n], P[n])
+        ends = np.vstack([a, P[n] + ROBOT.anchors, P[n] - half, P[n] + half])[:, :2]
+        lo, hi = ends.min(axis=0), ends.max(axis=0)
+        slack = float(rng.choice([0.0, 0.03, 0.1]))
+        obs = []
+        for _ in range(3):
+            r, h = rng.uniform(0.1, 0.5), rng.uniform(0.3, 2.0)
+            side = rng.integers(4)  # beside one of the box's edges, at the skipping distance
+            gap = r + L_c + slack + rng.choice([-1e-9, 1e-9, -0.02, 0.02, -0.3])
+            x, y = rng.uniform(lo[0], hi[0]), rng.uniform(lo[1], hi[1])
+            if rng.random() < 0.5:  # level with the point on that edge: the margin ≈ the gap's
+                x, y = ends[[np.argmin(ends[:, 0]), np.argmax(ends[:, 0]),
+                             np.argmin(ends[:, 1]), np.argmax(ends[:, 1])][side]]
+                h = 3.0
+            x = lo[0] - gap if side == 0 else hi[0] + gap if side == 1 else x
+            y = lo[1] - gap if side == 2 else hi[1] + gap if side == 3 else y
+            obs.append([x, y, r, h])
+        obstacles = np.array(obs)
+        m5 = K.cable_obstacle_margin_eq5(P[n], a, ROBOT.anchors, half, obstacles, L_c, np.inf)
+        got = K.cable_obstacle_holds_eq5(P[n], a, ROBOT.anchors, half, obstacles, L_c, slack)
+        assert got == (m5 > slack), (n, m5, slack)
+        seen.add(got)
+    assert seen == {True, False}
+
+
+def test_levers_and_moments_are_the_tipping_coefficients(states):
+    """The pose's part of eq. 12–13 (:func:`~mcdpr_gym.model.kernels.pose_levers_eq12_13`)
+    times the cable directions gives the tipping coefficients, bit for bit."""
+    B, P, _ = states
+    for n in range(500):
+        a, _, _, u, c0, C = _kernel_state(B[n], P[n])
+        a2, c0b, Kv, C2 = np.empty((8, 3)), np.empty((4, 3)), np.empty((4, 3, 2, 3)), np.empty(
+            (4, 3, 2))
+        K.pose_levers_eq12_13(B[n], ROBOT.heights, ROBOT.contacts, COM, ROBOT.base_weight, a2,
+                              c0b, Kv)
+        K.tipping_moments_eq12_13(Kv, u, C2)
+        assert np.array_equal(a2, a) and np.array_equal(c0b, c0) and np.array_equal(C2, C)
+
+
 @settings(max_examples=60, deadline=None)
 @given(st.integers(0, 10**6), st.floats(-1e-9, 1e-9))
 def test_ee_feasible_at_the_eq7_boundary(seed, eps):

@@ -1,0 +1,93 @@
+"""The end-effector search's lazy order (paper Algorithm 4 with ``k`` candidates).
+
+:func:`planners.ee_search.best_feasible_many` must give the cells that checking every cell one
+by one, in decreasing γ, at the waypoint's pose and at the poses around it, would give: the
+compiled search (:func:`mcdpr_gym.model.kernels.best_feasible_alg4`) checks them so, the NumPy
+reference in growing batches. Both count the checks of the one-by-one search.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+import planners.collaborative as collaborative
+from mcdpr_gym.model.indices import performance
+from planners import ee_search
+from planners.validity import Checker
+
+
+@pytest.fixture(scope="module")
+def search_inputs():
+    """The checker, waypoint poses ``(Q, 4, 3)`` and poses around them ``(Q, 3, 4, 3)`` of the
+    end-effector search of a real plan (scenario seed 3)."""
+    from mcdpr_gym.scenario import scenario_from_seed
+
+    seen = []
+    real = collaborative.ee_path
+
+    def spy(checker, bases, options, witness=None, around=None, deadline=None):
+        seen.append((checker, bases.copy(), around.copy()))
+        return real(checker, bases, options, witness=witness, around=around,
+                    deadline=deadline)
+
+    collaborative.ee_path = spy
+    try:
+        plan = collaborative.plan_scenario(scenario_from_seed(3), seed=3, time_limit=60.0)
+    finally:
+        collaborative.ee_path = real
+    assert plan.success and seen
+    return seen[-1]
+
+
+def _one_by_one(checker: Checker, bases, cells, k, around, slack):
+    """Reference: every cell with γ > 0 in decreasing γ, ``ee_margins > 0`` at the waypoint and
+    at each pose around it, until ``k`` pass; and the checks that takes (the cells that fail
+    the cheap tests at the waypoint, never feasible, are not checked)."""
+    out, checks = [], 0
+    for q, P in enumerate(cells):
+        full = np.broadcast_to(bases[q], (len(P), 4, 3))
+        g = performance(full, P, checker.preset.robot)[2]
+        cheap_fail = checker.fails_cheap_tests(full, P, slack)
+        found = []
+        for i in np.argsort(-g, kind="stable"):
+            if not g[i] > 0.0 or len(found) == k:
+                break
+            if cheap_fail[i]:
+                assert not checker.ee_margins(full[i][None], P[i][None], slack=slack)[0] > 0.0
+                continue
+            poses = [bases[q]] + ([] if around is None else list(around[q]))
+            ok = True
+            for b in poses:
+                checks += 1
+                if not checker.ee_margins(b[None], P[i][None], slack=slack)[0] > 0.0:
+                    ok = False
+                    break
+            if ok:
+                found.append(P[i])
+        out.append(np.array(found).reshape(-1, 3))
+    return out, checks
+
+
+@pytest.mark.parametrize("k, with_around", [(1, False), (6, True)])
+def test_the_lazy_search_gives_the_cells_of_checking_one_by_one(search_inputs, k, with_around):
+    checker, bases, around = search_inputs
+    Q = 12  # a dozen waypoints of the plan, spread along it
+    pick = np.linspace(1, len(bases) - 2, Q).astype(int)
+    B, near = bases[pick], around[pick] if with_around else None
+    z = ee_search.z_range(checker)
+    cells = [ee_search.grid(b, 2 * checker.preset.planner.grid_step, *z) for b in B]
+    ref = dataclasses.replace(checker, use_kernels=False, ee_checks=0, collision_checks=0)
+    want, want_checks = _one_by_one(ref, B, cells, k, near, checker.slack)
+    assert sum(len(w) for w in want) >= Q  # cells found: the comparison is not empty
+    assert want_checks > 3 * sum(len(w) for w in want)  # and many were rejected first
+    for use_kernels in (True, False):
+        chk = dataclasses.replace(checker, use_kernels=use_kernels, ee_checks=0,
+                                  collision_checks=0)
+        got = ee_search.best_feasible_many(chk, B, cells, k=k, around=near)
+        assert got is not None
+        for q in range(Q):
+            np.testing.assert_array_equal(got[q].P, want[q], err_msg=f"waypoint {q}")
+        assert chk.ee_checks == want_checks, use_kernels
