@@ -137,6 +137,7 @@ def bench_kernels(n_states: int, repeats: int) -> None:
     from mcdpr_gym.model.kinematics import gamma_k, jacobian
     from mcdpr_gym.model.statics import wrench_capacity_margin
     from mcdpr_gym.model.tipping import gamma_s, tipping_coefficients
+    from planners import ee_search
     from planners.validity import Checker
 
     K.warm_up()
@@ -206,6 +207,12 @@ def bench_kernels(n_states: int, repeats: int) -> None:
          lambda: fast.ee_feasible(bases, P)),
         ("Checker.move_violations (eq. 2–3)", lambda: ref.move_violations(bases[:, :2], moves),
          lambda: fast.move_violations(bases[:, :2], moves)),
+        ("end-effector search's γ (cheap tests first)",
+         lambda: ee_search._gammas(ref, bases[None], [P], ref.slack),
+         lambda: ee_search._gammas(fast, bases[None], [P], fast.slack)),
+        ("Algorithm 4, the 6 best feasible (lazy, γ order)",
+         lambda: ee_search.best_feasible_many(ref, bases[None], [P], k=6),
+         lambda: ee_search.best_feasible_many(fast, bases[None], [P], k=6)),
     ]
     for name, f_ref, f_ker in batches:
         t_ref = _median_time(f_ref, repeats) / n_states

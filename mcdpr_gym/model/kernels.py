@@ -189,7 +189,8 @@ def gamma_k_eq10_11(u):
 def tipping_levers_eq12_13(bases, a, contacts, com, base_weight, c0, K):
     """The part of eq. 12–13 that depends on the base poses only: the gravity moments ``c0 (4,
     3)`` [N·m] about the support edges and the levers ``K (4, 3, 2, 3)`` [m] with
-    ``C[j, n, i] = K[j, n, i]·u_c`` (``c = 2j + i``; :func:`tipping_coefficients_eq12_13`).
+    ``C[j, n, i] = K[j, n, i]·u_c`` (``c = 2j + i``; :func:`tipping_coefficients_eq12_13`; the
+    reference's ``K`` in :func:`mcdpr_gym.model.tipping.tipping_coefficients`).
     ``bases (4, 3)`` [m, rad], exit points ``a (8, 3)`` [m]."""
     cw = np.empty((3, 2))
     for j in range(4):
@@ -214,10 +215,10 @@ def tipping_levers_eq12_13(bases, a, contacts, com, base_weight, c0, K):
 
 
 @_jit
-def tipping_moments_eq12_13(K, u, C):
+def tipping_contract_eq12_13(K, u, C):
     """Eq. 12–13's cable terms: ``C[j, n, i] = K[j, n, i]·u_c`` (``c = 2j + i``) for the levers
     ``K (4, 3, 2, 3)`` of :func:`tipping_levers_eq12_13` and the cable directions ``u (8, 3)``;
-    writes ``C (4, 3, 2)``."""
+    writes ``C (4, 3, 2)`` (:func:`mcdpr_gym.model.tipping._contract`)."""
     for j in range(4):
         for n in range(3):
             for i in range(2):
@@ -236,7 +237,7 @@ def tipping_coefficients_eq12_13(bases, a, u, contacts, com, base_weight, c0, C)
     """
     K = np.empty((4, 3, 2, 3))
     tipping_levers_eq12_13(bases, a, contacts, com, base_weight, c0, K)
-    tipping_moments_eq12_13(K, u, C)
+    tipping_contract_eq12_13(K, u, C)
 
 
 @_jit
@@ -695,7 +696,7 @@ def candidate_gamma_batch(bases, P, heights, anchors, contacts, com, base_weight
         if bases.shape[0] > 1 or not levers_of_bases0:
             tipping_levers_eq12_13(b, a, contacts, com, base_weight, c0, K)
             levers_of_bases0 = bases.shape[0] == 1
-        tipping_moments_eq12_13(K, u, C)
+        tipping_contract_eq12_13(K, u, C)
         g[r] = gamma_k_eq10_11(u) + gamma_s_into_eq14(c0, C, t_min, t_max, V, W)
     return g
 
@@ -736,7 +737,7 @@ def ee_feasible_eq5_7(b, P, c0b, K, heights, anchors, f, t_min, t_max, half, obs
         return False
     if not cable_obstacle_holds_eq5(P, a, anchors, half, obstacles, L_c, slack[0]):
         return False
-    tipping_moments_eq12_13(K, u, C)
+    tipping_contract_eq12_13(K, u, C)
     for j in range(4):
         for n in range(3):
             c0[j, n] = c0b[j, n] + tip_margin

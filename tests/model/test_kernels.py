@@ -341,7 +341,7 @@ def test_levers_and_moments_are_the_tipping_coefficients(states):
             (4, 3, 2))
         K.pose_levers_eq12_13(B[n], ROBOT.heights, ROBOT.contacts, COM, ROBOT.base_weight, a2,
                               c0b, Kv)
-        K.tipping_moments_eq12_13(Kv, u, C2)
+        K.tipping_contract_eq12_13(Kv, u, C2)
         assert np.array_equal(a2, a) and np.array_equal(c0b, c0) and np.array_equal(C2, C)
 
 
