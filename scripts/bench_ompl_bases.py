@@ -12,13 +12,15 @@ For every seed, in one process, with the checker of :func:`planners.collaborativ
   edges: the base search alone;
 * ``ours_rrt_cpu_s``: CPU time of our base search (adaptive RRT, compiled loop, end-effector
   witnesses included), the same seed's generator;
-* ``ours_plan_cpu_s`` (with ``--runs-csv``): the full plan's CPU time of that seed in a
-  ``mcdpr batch`` of adaptive-rrt (its ``planning_time_s``).
+* ``ours_plan_cpu_s``: the full plan's CPU time of that seed, solved plans only: with
+  ``--plan``, planned here right after the two searches (adaptive-rrt, ``--time-limit`` and the
+  batch's work budget of 100 000 iterations), so that all three figures share one machine
+  state; with ``--runs-csv``, taken from a ``mcdpr batch`` of adaptive-rrt (its
+  ``planning_time_s``), which may have run on a differently loaded machine.
 
 Prints medians and the ratios of ours to OMPL's, and writes ``--out`` (CSV).
 
-    python scripts/bench_ompl_bases.py --seeds 60000-60999 \\
-        --runs-csv results/compiled-core/batch1000/runs.csv \\
+    python scripts/bench_ompl_bases.py --seeds 60000-60999 --plan \\
         --out results/compiled-core/ompl_bases.csv
 """
 
@@ -35,9 +37,11 @@ import numpy as np
 from agents.sampler_data import search_checker
 from mcdpr_gym.cli import float_in, script_parser
 from mcdpr_gym.io import check_output_file, write_text_atomic
+from mcdpr_gym.scenario import scenario_from_seed
 from planners.baselines.ompl_bases import OMPLBasePlanner, OMPLSampler, ompl_modules
 from planners.batch import read_runs_csv
 from planners.cli import seeds_of_flag
+from planners.collaborative import plan_scenario
 from planners.registry import make_base_planner
 
 
@@ -66,15 +70,32 @@ def our_search(seed: int, time_limit: float) -> tuple[bool, float]:
     return bool(res.success), time.process_time() - t0
 
 
+PLAN_ITERATIONS = 100_000  # the work budget of the issue's `mcdpr batch --max-iterations`
+
+
+def our_plan(seed: int, time_limit: float) -> tuple[bool, float]:
+    """(success, CPU seconds) of our full plan of the seed's paper scenario (adaptive RRT)."""
+    scenario = scenario_from_seed(seed)
+    t0 = time.process_time()
+    plan = plan_scenario(scenario, "adaptive-rrt", seed=seed, time_limit=time_limit,
+                         max_iterations=PLAN_ITERATIONS)
+    return plan.success, time.process_time() - t0
+
+
 def main() -> None:
     ap = script_parser(__doc__)
     ap.add_argument("--seeds", default="60000-60099", help="scenario seeds")
     ap.add_argument("--time-limit", type=float_in(0.0, lo_open=True), default=10.0,
-                    help="per search [s]")
+                    help="per search (and per plan with --plan) [s]")
     ap.add_argument("--runs-csv", type=Path, default=None,
                     help="runs.csv of a mcdpr batch of adaptive-rrt on the same seeds")
+    ap.add_argument("--plan", action="store_true",
+                    help="also make every seed's full plan here, right after the two searches "
+                         "(instead of reading its time from --runs-csv)")
     ap.add_argument("--out", type=Path, default=None, help="per-seed CSV")
     args = ap.parse_args()
+    if args.plan and args.runs_csv is not None:
+        ap.error("--plan and --runs-csv: give one of them (the full plan's time comes from one)")
     plan_cpu: dict[int, float] = {}
     try:
         if args.out is not None:
@@ -94,6 +115,10 @@ def main() -> None:
     for seed in tqdm(seeds, desc="seeds", unit="seed"):
         ok_o, cpu_o = ompl_search(seed, args.time_limit)
         ok_r, cpu_r = our_search(seed, args.time_limit)
+        if args.plan:
+            ok_p, cpu_p = our_plan(seed, args.time_limit)
+            if ok_p:
+                plan_cpu[seed] = cpu_p
         rows.append({"seed": seed, "ompl_solved": ok_o, "ompl_cpu_s": cpu_o,
                      "ours_rrt_solved": ok_r, "ours_rrt_cpu_s": cpu_r,
                      "ours_plan_cpu_s": plan_cpu.get(seed, float("nan"))})

@@ -163,3 +163,27 @@ def test_a_scripts_help_explains_every_option_with_its_default_once(name):
         text = " ".join((text + " " + " ".join(more)).split())
         assert text, (name, flag)
         assert "(default: None)" not in text and text.count("(default:") <= 1, (name, text)
+
+
+def test_compare_runs_pairs_the_seeds_and_counts_those_that_ended_alike(tmp_path):
+    from planners.batch import COLUMNS, rows_to_csv
+
+    def row(seed, cpu, iterations, success=True, gamma=0.9):
+        return {**dict.fromkeys(COLUMNS, ""), "planner": "adaptive-rrt", "seed": seed,
+                "success": success, "planning_time_s": cpu, "wall_time_s": cpu,
+                "gamma_avg": gamma if success else float("nan"), "iterations": iterations,
+                "collision_checks": 1000 * cpu}
+
+    before = [row(0, 1.0, 10), row(1, 2.0, 20), row(2, 4.0, 30, success=False)]
+    after = [row(0, 0.5, 10), row(1, 1.0, 21), row(2, 4.0, 30, success=False), row(3, 1.0, 5)]
+    (tmp_path / "a.csv").write_text(rows_to_csv(before))
+    (tmp_path / "b.csv").write_text(rows_to_csv(after))
+    r = _script("compare_runs.py", str(tmp_path / "a.csv"), str(tmp_path / "b.csv"))
+    assert r.returncode == 0, r.stderr
+    assert "3 seeds in both" in r.stdout  # seed 3 is in one batch only
+    assert "CPU after / before: median 0.500" in r.stdout
+    assert "ended alike (success, iterations, γ): 2 of 3; not: 1" in r.stdout  # NaN γ alike
+    assert "failed before: 2" in r.stdout and "failed after: 2" in r.stdout
+    bad = _script("compare_runs.py", str(tmp_path / "a.csv"), str(tmp_path / "b.csv"),
+                  "--planner", "nope")
+    assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1
