@@ -115,8 +115,10 @@ def run_one(spec: RunSpec) -> dict[str, Any]:
     try:
         from mcdpr_gym.scenario import scenario_from_seed
         from planners.collaborative import PlanOptions, plan_scenario
+        from planners.registry import prepare_planner
 
         scenario = scenario_from_seed(spec.seed, spec.preset)
+        prepare_planner(spec.planner)  # not in the run's CPU time
         options = PlanOptions(tip_margin=spec.tip_margin, clearance=spec.clearance,
                               restart_after=spec.restart_after)
         cpu0, wall0 = time.process_time(), time.perf_counter()

@@ -26,7 +26,7 @@ from mcdpr_gym.model.tipping import inertial_tipping_moments
 from mcdpr_gym.plan import MAX_SEED, Plan
 from mcdpr_gym.scenario import Scenario, scenario_problems, validate_scenario
 from planners.ee_search import EE_STEP_WEIGHT, EMPTY, Cells, dp_path, near_point, search_many
-from planners.registry import PLANNERS, make_base_planner
+from planners.registry import PLANNERS, make_base_planner, prepare_planner
 from planners.rrt import BaseRRT
 from planners.samplers import Sampler
 from planners.shortcut import shortcut_path
@@ -361,9 +361,10 @@ def plan_scenario(scenario: Scenario, planner: str = "adaptive-rrt", seed: int =
     iterations over all attempts besides ``time_limit`` (recorded in ``stats``); with a generous
     time limit it makes the plan independent of the machine's load.
     """
-    deadline = Deadline(time_limit)
     if planner not in PLANNERS:  # checked before anything else is built
         raise ValueError(f"planner {planner!r}: unknown; expected one of {', '.join(PLANNERS)}")
+    prepare_planner(planner)  # its kernels beyond the checker's, before the clock starts
+    deadline = Deadline(time_limit)
     check_plan_args(scenario, seed, time_limit, max_iterations)
     options = options or PlanOptions()
     preset = with_margins(preset or scenario.resolve(), options)

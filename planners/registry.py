@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from mcdpr_gym.config import Preset
+from mcdpr_gym.model import kernels
 from planners.baselines.direct_transcription import (
     DirectTranscriptionPlanner,
     DTSampler,
@@ -40,6 +41,13 @@ class PlannerSpec:
     make: Factory
     accepts_sampler: bool = True  # whether a custom sampler can replace the default one
     requires: Callable[[], Any] | None = None  # imports the optional extra (ValueError if none)
+    prepare: Callable[[], Any] | None = None  # loads the kernels it needs beyond the checker's
+
+
+def _warm_margins() -> None:
+    """The compiled margins of :meth:`Checker.ee_margins` (the iterative baseline's)."""
+    if kernels.enabled():
+        kernels.warm_up(margins=True)
 
 
 def _rrt(default: Callable[[Preset], Sampler]) -> Factory:
@@ -66,7 +74,7 @@ PLANNERS["iterative"] = PlannerSpec(
     "Iterative Algorithm (Rasheed et al. 2019, our reading): depth-first traversal of "
     "pre-defined moves, best wrench capacity margin first",
     lambda checker, preset, sampler: IterativePlanner(checker, preset, IterativeSampler()),
-    accepts_sampler=False)
+    accepts_sampler=False, prepare=_warm_margins)
 PLANNERS["direct-transcription"] = PlannerSpec(
     "Direct Transcription (Rasheed et al. 2019, our reading): bases, end-effector and tensions "
     "as one NLP (CasADi/IPOPT)",
@@ -77,6 +85,16 @@ PLANNERS.update({
                       _ompl(cls), accepts_sampler=False, requires=ompl_modules)
     for name, cls in OMPL_PLANNERS.items()
 })
+
+
+def prepare_planner(name: str) -> None:
+    """Load (on a cold cache, compile) the kernels planner ``name`` needs beyond the checker's,
+    which :mod:`planners.validity` loads at import: called before a plan's clock starts
+    (:func:`planners.collaborative.plan_scenario`, and before the CPU time of a batch's run is
+    taken). Nothing for an unknown name (the planner's own check reports it)."""
+    spec = PLANNERS.get(name)
+    if spec is not None and spec.prepare is not None:
+        spec.prepare()
 
 
 def make_base_planner(name: str, checker: Checker, preset: Preset,

@@ -886,36 +886,40 @@ def trailer_headings_rk4(dp, theta0, h, d, th):
             th[k + 1, j] = t + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
 
 
-_warm = False
+_warm: set[str] = set()  # the parts of warm_up() done in this process
 
 
-def warm_up() -> float:
-    """Load the drivers that the planners call from the on-disk cache (compiling them on a cold
-    cache) with tiny inputs of the types the checker passes; returns the seconds it took (0 when
-    already done in this process). :mod:`planners.validity` calls it once at import, so that no
-    plan's time limit pays for it."""
-    global _warm
-    if _warm:
-        return 0.0
+def warm_up(margins: bool = False) -> float:
+    """Load the drivers that the collaborative planner calls from the on-disk cache (compiling
+    them on a cold cache) with tiny inputs of the types the checker passes; with ``margins``,
+    also :func:`ee_margins_batch` (:meth:`planners.validity.Checker.ee_margins`, which only the
+    iterative baseline calls while planning: the dearest driver to compile, about 16 s on a cold
+    cache, so a first ``mcdpr plan`` does not pay for it). Returns the seconds it took.
+    :mod:`planners.validity` calls it once at import and :func:`planners.registry.prepare_planner`
+    with ``margins`` for the iterative baseline, so that no plan's time limit pays for them. A
+    driver not loaded here compiles or loads at its first call."""
     import time
 
     t0 = time.perf_counter()
     f3, f2 = np.zeros((1, 4, 3)), np.zeros((1, 4, 2))
     robot = (np.zeros(8), np.zeros((8, 3)), np.ones((3, 2)), np.zeros(3), 1.0)
-    performance_batch(f3, np.zeros((1, 3)), *robot, 0.0, 1.0)
-    candidate_gamma_batch(f3, np.zeros((1, 3)), *robot, 0.0, 1.0, np.zeros(3), 0.0, 0.0, 1.0,
-                          np.zeros(3), 0.1, 1.0)
-    ee_margins_batch(f3, np.zeros((1, 3)), *robot, np.zeros(3), 0.0, 1.0, np.zeros(3),
-                     np.zeros((0, 4)), 0.0, 0.0, 1.0, np.zeros(3), 0.0, np.zeros((0, 4, 3)), True)
-    ee_feasible_batch(f3, np.zeros((1, 3)), *robot, np.zeros(3), 0.0, 1.0, np.zeros(3),
-                      np.zeros((0, 4)), 0.0, 0.0, 1.0, np.zeros(3), 0.0, np.zeros((0, 4, 3)),
-                      0.1, 1.0)
-    best_feasible_alg4(f3, np.zeros((1, 0, 4, 3)), np.zeros((1, 3)), np.array([0, 1]), 1,
-                       *robot, np.zeros(3), 0.0, 1.0, np.zeros(3), np.zeros((0, 4)), 0.0, 0.0,
-                       1.0, np.zeros(3), 0.0, 0.1, 1.0)
-    move_violations_eq2_3(np.zeros((4, 2)), f2, np.zeros(2), np.ones(2), np.zeros((0, 2)),
-                          np.zeros(0), 0.0)
-    turn_violations_eq4(np.zeros((4, 2)), np.zeros((4, 2)), f2, 0.0)
-    trailer_headings_rk4(np.zeros((3, 4, 2)), np.zeros(4), 0.1, 1.0, np.zeros((2, 4)))
-    _warm = True
+    if "planner" not in _warm:
+        candidate_gamma_batch(f3, np.zeros((1, 3)), *robot, 0.0, 1.0, np.zeros(3), 0.0, 0.0,
+                              1.0, np.zeros(3), 0.1, 1.0)
+        ee_feasible_batch(f3, np.zeros((1, 3)), *robot, np.zeros(3), 0.0, 1.0, np.zeros(3),
+                          np.zeros((0, 4)), 0.0, 0.0, 1.0, np.zeros(3), 0.0, np.zeros((0, 4, 3)),
+                          0.1, 1.0)
+        best_feasible_alg4(f3, np.zeros((1, 0, 4, 3)), np.zeros((1, 3)), np.array([0, 1]), 1,
+                           *robot, np.zeros(3), 0.0, 1.0, np.zeros(3), np.zeros((0, 4)), 0.0,
+                           0.0, 1.0, np.zeros(3), 0.0, 0.1, 1.0)
+        move_violations_eq2_3(np.zeros((4, 2)), f2, np.zeros(2), np.ones(2), np.zeros((0, 2)),
+                              np.zeros(0), 0.0)
+        turn_violations_eq4(np.zeros((4, 2)), np.zeros((4, 2)), f2, 0.0)
+        trailer_headings_rk4(np.zeros((3, 4, 2)), np.zeros(4), 0.1, 1.0, np.zeros((2, 4)))
+        _warm.add("planner")
+    if margins and "margins" not in _warm:
+        ee_margins_batch(f3, np.zeros((1, 3)), *robot, np.zeros(3), 0.0, 1.0, np.zeros(3),
+                         np.zeros((0, 4)), 0.0, 0.0, 1.0, np.zeros(3), 0.0, np.zeros((0, 4, 3)),
+                         True)
+        _warm.add("margins")
     return time.perf_counter() - t0

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import importlib.util
 import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -468,3 +469,23 @@ def test_caches_of_all_kernel_modules_are_dropped_when_any_source_changes(tmp_pa
     monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "cache"))
     want = tmp_path / "cache" / UserProvidedCacheLocator.get_suitable_cache_subpath(str(a))
     assert K._cache_folder(a, str(tmp_path / "cache")) == want
+
+
+def test_the_planners_import_loads_only_the_drivers_it_plans_with():
+    """``import planners.validity`` loads the drivers of the collaborative planner; the margins
+    driver, the dearest to compile and called while planning only by the iterative baseline,
+    loads when that planner is prepared (before its clock starts), not for a first ``mcdpr
+    plan``."""
+    import subprocess
+    import sys
+
+    code = ("import planners.validity; from mcdpr_gym.model import kernels as K; "
+            "from planners.registry import prepare_planner; "
+            "n = lambda f: len(f.signatures); "
+            "print(n(K.ee_feasible_batch), n(K.best_feasible_alg4), n(K.ee_margins_batch)); "
+            "prepare_planner('adaptive-rrt'); print(n(K.ee_margins_batch)); "
+            "prepare_planner('iterative'); print(n(K.ee_margins_batch))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=600, env={**os.environ, "MCDPR_KERNELS": "numba"})
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.split("\n")[:3] == ["1 1 0", "0", "1"]
