@@ -81,11 +81,16 @@ def best_feasible_many(checker: Checker, bases: np.ndarray, cells: list[np.ndarr
     are feasible (:func:`_best_feasible_compiled`). The NumPy reference is batched over
     waypoints: every round checks, for each waypoint still short of ``k`` cells, its next
     untried cells in γ order (twice as many as in the previous round), all in a few calls.
-    Both give the answer of checking the cells with γ > 0 one by one in γ order (cells
+    Both give the answer, and count in ``checker.ee_checks`` the checks, of checking the cells
+    with γ > 0 one by one in γ order (cells
     with γ ≤ 0 — a degenerate Jacobian, an empty tension polygon, or failing the cheap tests of
-    :func:`_gammas` — are never feasible). None when ``deadline`` (a ``time.perf_counter()``
-    value) passes first. ``slack``: the margins a cell must keep (default: the checker's).
+    :func:`_gammas` — are never feasible, and neither checked nor counted). None when
+    ``deadline`` (a ``time.perf_counter()`` value) passes first; the count then holds what the
+    finished rounds (or calls) checked. ``slack``: the margins a cell must keep (default: the
+    checker's). ``k``: an integer ≥ 1 (``ValueError`` otherwise).
     """
+    if not (isinstance(k, (int, np.integer)) and k >= 1):
+        raise ValueError(f"k = {k!r}: expected an integer >= 1 (cells kept per waypoint)")
     Q = len(cells)
     slack = checker.slack if slack is None else slack
     if time.perf_counter() > deadline:  # before γ of every cell, the search's first big cost
@@ -107,6 +112,7 @@ def best_feasible_many(checker: Checker, bases: np.ndarray, cells: list[np.ndarr
         if not active:
             break
         if time.perf_counter() > deadline:
+            checker.ee_checks = counted
             return None
         rows_q, rows_i = [], []
         for q in active:

@@ -140,7 +140,7 @@ def bench_kernels(n_states: int, repeats: int) -> None:
     from planners import ee_search
     from planners.validity import Checker
 
-    K.warm_up()
+    K.warm_up(margins=True)  # every driver timed below loaded (or compiled) before timing
     preset = get_preset("paper")
     robot = preset.robot
     scn = scenario_from_seed(0)
@@ -196,6 +196,7 @@ def bench_kernels(n_states: int, repeats: int) -> None:
     moves = bases[None, :, :2] + rng.normal(0.0, 0.2, (n_states, 4, 2))
     args = (robot.heights, robot.anchors, robot.contacts, com, robot.base_weight,
             robot.t_min, robot.t_max)
+    K.performance_batch(B[:1], P[:1], *args)  # loaded before timing (benchmarks only use it)
     batches = [
         ("γ_k + γ_s (performance, eq. 1, 8–14)", lambda: performance(B, P, robot),
          lambda: K.performance_batch(B, P, *args)),
@@ -257,15 +258,17 @@ def bench_startup(skip_compile: bool) -> None:
              "print(f'{{time.perf_counter() - t:.3f}}')")
     print("\nstart-up (fresh interpreter each):")
     if not skip_compile:
-        with tempfile.TemporaryDirectory() as cache:
-            code = ("import time; from mcdpr_gym.model import kernels as K; "
-                    "t = time.perf_counter(); K.warm_up(); "
-                    "import planners.rrt_kernels as R; R.warm_up(); "
-                    "print(f'{time.perf_counter() - t:.2f}')")
-            cold = _python(code, {"NUMBA_CACHE_DIR": cache})
-            warm = _python(code, {"NUMBA_CACHE_DIR": cache})
-        print(f"  model kernels + RRT loop, cold compile (empty NUMBA_CACHE_DIR): {cold} s; "
-              f"load from that cache: {warm} s")
+        for margins, what in ((False, "what the planner loads at import"),
+                              (True, "and the margins driver (iterative baseline)")):
+            with tempfile.TemporaryDirectory() as cache:
+                code = ("import time; from mcdpr_gym.model import kernels as K; "
+                        f"t = time.perf_counter(); K.warm_up(margins={margins}); "
+                        "import planners.rrt_kernels as R; R.warm_up(); "
+                        "print(f'{time.perf_counter() - t:.2f}')")
+                cold = _python(code, {"NUMBA_CACHE_DIR": cache})
+                warm = _python(code, {"NUMBA_CACHE_DIR": cache})
+            print(f"  model kernels + RRT loop, {what}: cold compile (empty NUMBA_CACHE_DIR) "
+                  f"{cold} s; load from that cache: {warm} s")
     for mod in ("mcdpr_gym", "mcdpr_gym.model.kernels", "planners.validity", "planners.rrt"):
         times = sorted(float(_python(timed.format(mod=mod))) for _ in range(3))
         print(f"  warm import {mod:<26}: {times[1]:.3f} s (median of 3)")

@@ -34,19 +34,32 @@ def _rows(path: Path, planner: str) -> dict[int, dict[str, Any]]:
 def summary_line(name: str, rows: list[dict[str, Any]]) -> str:
     """One table row: solved share, CPU median / p90 / p99 / mean [s], mean iterations, median
     collision checks."""
-    t = np.array([r["planning_time_s"] for r in rows], dtype=float)
+    t = np.array([np.nan if r["planning_time_s"] is None else r["planning_time_s"]
+                  for r in rows], dtype=float)
     ok = np.array([bool(r["success"]) for r in rows])
-    its = np.array([r["iterations"] for r in rows], dtype=float)
-    checks = np.array([r["collision_checks"] for r in rows], dtype=float)
-    return (f"| {name} | {100 * ok.mean():.1f} % | {np.median(t):.3f} s | "
-            f"{np.percentile(t, 90):.3f} s | {np.percentile(t, 99):.3f} s | {t.mean():.3f} s | "
-            f"{its.mean():.0f} | {np.median(checks):.0f} |")
+    its = np.array([np.nan if r["iterations"] is None else r["iterations"] for r in rows],
+                   dtype=float)
+    checks = np.array([np.nan if r["collision_checks"] is None else r["collision_checks"]
+                       for r in rows], dtype=float)
+    return (f"| {name} | {100 * ok.mean():.1f} % | {np.nanmedian(t):.3f} s | "
+            f"{np.nanpercentile(t, 90):.3f} s | {np.nanpercentile(t, 99):.3f} s | "
+            f"{np.nanmean(t):.3f} s | {np.nanmean(its):.0f} | {np.nanmedian(checks):.0f} |")
 
 
 def same(x: Any, y: Any) -> bool:
     """Equal, NaN equal to NaN (the γ of a failed run)."""
     return bool(x == y or (isinstance(x, float) and isinstance(y, float) and np.isnan(x)
                            and np.isnan(y)))
+
+
+def ratios(a: dict[int, dict[str, Any]], b: dict[int, dict[str, Any]], seeds: list[int],
+           key: str) -> np.ndarray:
+    """``b[s][key] / a[s][key]`` over the seeds where both are positive numbers (a run that
+    failed before planning records no checks)."""
+    def ok(v: Any) -> bool:
+        return isinstance(v, (int, float)) and np.isfinite(v) and v > 0
+
+    return np.array([b[s][key] / a[s][key] for s in seeds if ok(a[s][key]) and ok(b[s][key])])
 
 
 def main() -> None:
@@ -67,11 +80,11 @@ def main() -> None:
     print("|---|---:|---:|---:|---:|---:|---:|---:|")
     print(summary_line(str(args.before), [a[s] for s in seeds]))
     print(summary_line(str(args.after), [b[s] for s in seeds]))
-    ratio = np.array([b[s]["planning_time_s"] / a[s]["planning_time_s"] for s in seeds])
-    checks = np.array([b[s]["collision_checks"] / a[s]["collision_checks"] for s in seeds])
+    ratio, checks = ratios(a, b, seeds, "planning_time_s"), ratios(a, b, seeds, "collision_checks")
     print(f"\nper seed, CPU after / before: median {np.median(ratio):.3f} "
-          f"(p10 {np.percentile(ratio, 10):.3f}, p90 {np.percentile(ratio, 90):.3f}); "
-          f"checks after / before: median {np.median(checks):.3f}")
+          f"(p10 {np.percentile(ratio, 10):.3f}, p90 {np.percentile(ratio, 90):.3f}; "
+          f"{len(ratio)} seeds); collision checks after / before: median "
+          f"{np.median(checks) if len(checks) else float('nan'):.3f}")
     keys = ("success", "iterations", "gamma_avg")
     alike = [s for s in seeds if all(same(a[s][k], b[s][k]) for k in keys)]
     differ = [s for s in seeds if s not in set(alike)]

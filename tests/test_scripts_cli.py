@@ -176,14 +176,17 @@ def test_compare_runs_pairs_the_seeds_and_counts_those_that_ended_alike(tmp_path
 
     before = [row(0, 1.0, 10), row(1, 2.0, 20), row(2, 4.0, 30, success=False)]
     after = [row(0, 0.5, 10), row(1, 1.0, 21), row(2, 4.0, 30, success=False), row(3, 1.0, 5)]
+    for rows in (before, after):  # a run that failed before planning: no checks, no time
+        rows.append({**row(4, 1.0, 0, success=False), "collision_checks": None,
+                     "planning_time_s": None, "iterations": None})
     (tmp_path / "a.csv").write_text(rows_to_csv(before))
     (tmp_path / "b.csv").write_text(rows_to_csv(after))
     r = _script("compare_runs.py", str(tmp_path / "a.csv"), str(tmp_path / "b.csv"))
     assert r.returncode == 0, r.stderr
-    assert "3 seeds in both" in r.stdout  # seed 3 is in one batch only
-    assert "CPU after / before: median 0.500" in r.stdout
-    assert "ended alike (success, iterations, γ): 2 of 3; not: 1" in r.stdout  # NaN γ alike
-    assert "failed before: 2" in r.stdout and "failed after: 2" in r.stdout
+    assert "4 seeds in both" in r.stdout  # seed 3 is in one batch only
+    assert "CPU after / before: median 0.500" in r.stdout and "3 seeds)" in r.stdout
+    assert "ended alike (success, iterations, γ): 3 of 4; not: 1" in r.stdout  # NaN γ alike
+    assert "failed before: 2, 4" in r.stdout and "failed after: 2, 4" in r.stdout
     bad = _script("compare_runs.py", str(tmp_path / "a.csv"), str(tmp_path / "b.csv"),
                   "--planner", "nope")
     assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1

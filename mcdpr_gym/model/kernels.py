@@ -891,13 +891,15 @@ _warm: set[str] = set()  # the parts of warm_up() done in this process
 
 def warm_up(margins: bool = False) -> float:
     """Load the drivers that the collaborative planner calls from the on-disk cache (compiling
-    them on a cold cache) with tiny inputs of the types the checker passes; with ``margins``,
-    also :func:`ee_margins_batch` (:meth:`planners.validity.Checker.ee_margins`, which only the
-    iterative baseline calls while planning: the dearest driver to compile, about 16 s on a cold
-    cache, so a first ``mcdpr plan`` does not pay for it). Returns the seconds it took.
-    :mod:`planners.validity` calls it once at import and :func:`planners.registry.prepare_planner`
-    with ``margins`` for the iterative baseline, so that no plan's time limit pays for them. A
-    driver not loaded here compiles or loads at its first call."""
+    them on a cold cache) with tiny inputs of the types the checker passes; returns the seconds
+    it took. With ``margins``, also :func:`ee_margins_batch`
+    (:meth:`planners.validity.Checker.ee_margins`), the dearest driver to compile, which only
+    the iterative baseline calls while planning: left out by default, so that a first ``mcdpr
+    plan`` does not compile it (results/compiled-core/cold-compile-2026-12-25.txt).
+    :mod:`planners.validity` calls this once at import, and
+    :func:`planners.registry.prepare_planner` with ``margins`` for the iterative baseline, so
+    that no plan's time limit pays for them. A driver not loaded here compiles or loads at its
+    first call."""
     import time
 
     t0 = time.perf_counter()

@@ -332,18 +332,25 @@ def test_eq5_verdict_skipping_far_obstacles_is_the_margins_sign(states):
     assert seen == {True, False}
 
 
-def test_levers_and_moments_are_the_tipping_coefficients(states):
-    """The pose's part of eq. 12–13 (:func:`~mcdpr_gym.model.kernels.pose_levers_eq12_13`)
-    times the cable directions gives the tipping coefficients, bit for bit."""
+def test_one_poses_levers_give_the_tipping_coefficients_of_every_cell(states):
+    """The pose's part of eq. 12–13 (:func:`~mcdpr_gym.model.kernels.pose_levers_eq12_13`),
+    computed once, times each cell's cable directions gives the NumPy reference's coefficients
+    (:func:`mcdpr_gym.model.tipping.tipping_coefficients`) for every cell at that pose: what the
+    end-effector search's reuse of the levers relies on."""
     B, P, _ = states
-    for n in range(500):
-        a, _, _, u, c0, C = _kernel_state(B[n], P[n])
-        a2, c0b, Kv, C2 = np.empty((8, 3)), np.empty((4, 3)), np.empty((4, 3, 2, 3)), np.empty(
+    rng = np.random.default_rng(13)
+    for n in range(50):
+        a, c0, Kv, C = np.empty((8, 3)), np.empty((4, 3)), np.empty((4, 3, 2, 3)), np.empty(
             (4, 3, 2))
-        K.pose_levers_eq12_13(B[n], ROBOT.heights, ROBOT.contacts, COM, ROBOT.base_weight, a2,
-                              c0b, Kv)
-        K.tipping_contract_eq12_13(Kv, u, C2)
-        assert np.array_equal(a2, a) and np.array_equal(c0b, c0) and np.array_equal(C2, C)
+        K.pose_levers_eq12_13(B[n], ROBOT.heights, ROBOT.contacts, COM, ROBOT.base_weight, a,
+                              c0, Kv)
+        cells = P[n] + rng.normal(0.0, 0.3, (20, 3))
+        ref = cable_state(np.broadcast_to(B[n], (20, 4, 3)), cells, ROBOT)
+        for i in range(20):
+            K.tipping_contract_eq12_13(Kv, ref.u[i], C)
+            np.testing.assert_allclose(C, ref.C[i], rtol=0, atol=TOL)
+            np.testing.assert_allclose(c0, ref.c0[i], rtol=0, atol=TOL)
+        np.testing.assert_array_equal(a, ref.a[0])
 
 
 @settings(max_examples=60, deadline=None)

@@ -74,13 +74,14 @@ def _one_by_one(checker: Checker, bases, cells, k, around, slack):
 @pytest.mark.parametrize("k, with_around", [(1, False), (6, True)])
 def test_the_lazy_search_gives_the_cells_of_checking_one_by_one(search_inputs, k, with_around):
     checker, bases, around = search_inputs
-    Q = 12  # a dozen waypoints of the plan, spread along it
+    Q = 20  # waypoints spread along the plan: more than one compiled call (16 per call)
     pick = np.linspace(1, len(bases) - 2, Q).astype(int)
     B, near = bases[pick], around[pick] if with_around else None
     z = ee_search.z_range(checker)
     cells = [ee_search.grid(b, 2 * checker.preset.planner.grid_step, *z) for b in B]
     ref = dataclasses.replace(checker, use_kernels=False, ee_checks=0, collision_checks=0)
     want, want_checks = _one_by_one(ref, B, cells, k, near, checker.slack)
+    assert Q > ee_search.WAYPOINT_CHUNK
     assert sum(len(w) for w in want) >= Q  # cells found: the comparison is not empty
     assert want_checks > 3 * sum(len(w) for w in want)  # and many were rejected first
     for use_kernels in (True, False):
@@ -91,3 +92,13 @@ def test_the_lazy_search_gives_the_cells_of_checking_one_by_one(search_inputs, k
         for q in range(Q):
             np.testing.assert_array_equal(got[q].P, want[q], err_msg=f"waypoint {q}")
         assert chk.ee_checks == want_checks, use_kernels
+
+
+@pytest.mark.parametrize("k", [0, -1, 1.5])
+def test_a_search_for_no_cells_is_refused(search_inputs, k):
+    checker, bases, _ = search_inputs
+    cells = [ee_search.grid(bases[1], 0.2, *ee_search.z_range(checker))]
+    for use_kernels in (True, False):
+        chk = dataclasses.replace(checker, use_kernels=use_kernels)
+        with pytest.raises(ValueError, match="k = "):
+            ee_search.best_feasible_many(chk, bases[1:2], cells, k=k)
