@@ -82,9 +82,9 @@ def best_feasible_many(checker: Checker, bases: np.ndarray, cells: list[np.ndarr
     waypoints: every round checks, for each waypoint still short of ``k`` cells, its next
     untried cells in γ order (twice as many as in the previous round), all in a few calls.
     Both give the answer, and count in ``checker.ee_checks`` the checks, of checking the cells
-    with γ > 0 one by one in γ order (cells
-    with γ ≤ 0 — a degenerate Jacobian, an empty tension polygon, or failing the cheap tests of
-    :func:`_gammas` — are never feasible, and neither checked nor counted). None when
+    with γ > 0 one by one in γ order (cells with γ ≤ 0 — a degenerate Jacobian, an empty
+    tension polygon, or failing the cheap tests of :func:`_gammas` — are never feasible, and
+    neither checked nor counted). None when
     ``deadline`` (a ``time.perf_counter()`` value) passes first; the count then holds what the
     finished rounds (or calls) checked. ``slack``: the margins a cell must keep (default: the
     checker's). ``k``: an integer ≥ 1 (``ValueError`` otherwise).
