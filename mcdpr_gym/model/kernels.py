@@ -186,6 +186,36 @@ def gamma_k_eq10_11(u):
 
 
 @_jit
+def _world_contacts_eq12(bases, j, contacts, com, cw):
+    """Base ``j``'s contact points in the world, written into ``cw (3, 2)`` [m], and its centre
+    of mass ``(g_x, g_y)`` [m] (``contacts (3, 2)``, ``com (3,)`` in the base frame)."""
+    cs, sn = math.cos(bases[j, 2]), math.sin(bases[j, 2])
+    for n in range(3):
+        cw[n, 0] = bases[j, 0] + (cs * contacts[n, 0] + -sn * contacts[n, 1])
+        cw[n, 1] = bases[j, 1] + (sn * contacts[n, 0] + cs * contacts[n, 1])
+    return bases[j, 0] + (cs * com[0] + -sn * com[1]), bases[j, 1] + (sn * com[0] + cs * com[1])
+
+
+@_jit
+def _support_edge_eq12(cw, n, gx, gy, base_weight):
+    """Support edge ``n`` (contact ``n`` → ``n + 1``): its unit direction ``(u_x, u_y)`` and the
+    base's gravity moment about it [N·m] (eq. 12)."""
+    m = (n + 1) % 3
+    ex, ey = cw[m, 0] - cw[n, 0], cw[m, 1] - cw[n, 1]
+    norm = math.sqrt(ex * ex + ey * ey)
+    ux, uy = ex / norm, ey / norm
+    return ux, uy, -base_weight * (ux * (gy - cw[n, 1]) - uy * (gx - cw[n, 0]))
+
+
+@_jit
+def _lever_eq13(cw, n, a, c, ux, uy):
+    """``u_edge × (contact_n − a_c)`` [m] (``u_edge,z = 0``): cable ``c``'s tension along its
+    direction ``u_c`` gives the moment ``lever · u_c`` per newton about edge ``n`` (eq. 13)."""
+    dx, dy, dz = cw[n, 0] - a[c, 0], cw[n, 1] - a[c, 1], 0.0 - a[c, 2]
+    return uy * dz, -(ux * dz), ux * dy - uy * dx
+
+
+@_jit
 def tipping_levers_eq12_13(bases, a, contacts, com, base_weight, c0, K):
     """The part of eq. 12–13 that depends on the base poses only: the gravity moments ``c0 (4,
     3)`` [N·m] about the support edges and the levers ``K (4, 3, 2, 3)`` [m] with
@@ -194,24 +224,13 @@ def tipping_levers_eq12_13(bases, a, contacts, com, base_weight, c0, K):
     ``bases (4, 3)`` [m, rad], exit points ``a (8, 3)`` [m]."""
     cw = np.empty((3, 2))
     for j in range(4):
-        cs, sn = math.cos(bases[j, 2]), math.sin(bases[j, 2])
+        gx, gy = _world_contacts_eq12(bases, j, contacts, com, cw)
         for n in range(3):
-            cw[n, 0] = bases[j, 0] + (cs * contacts[n, 0] + -sn * contacts[n, 1])
-            cw[n, 1] = bases[j, 1] + (sn * contacts[n, 0] + cs * contacts[n, 1])
-        gx = bases[j, 0] + (cs * com[0] + -sn * com[1])
-        gy = bases[j, 1] + (sn * com[0] + cs * com[1])
-        for n in range(3):
-            m = (n + 1) % 3
-            ex, ey = cw[m, 0] - cw[n, 0], cw[m, 1] - cw[n, 1]
-            norm = math.sqrt(ex * ex + ey * ey)
-            ux, uy = ex / norm, ey / norm
-            c0[j, n] = -base_weight * (ux * (gy - cw[n, 1]) - uy * (gx - cw[n, 0]))
+            ux, uy, moment = _support_edge_eq12(cw, n, gx, gy, base_weight)
+            c0[j, n] = moment
             for i in range(2):
-                c = 2 * j + i
-                dx, dy, dz = cw[n, 0] - a[c, 0], cw[n, 1] - a[c, 1], 0.0 - a[c, 2]
-                K[j, n, i, 0] = uy * dz  # u_c × (c − a), u_c,z = 0
-                K[j, n, i, 1] = -(ux * dz)
-                K[j, n, i, 2] = ux * dy - uy * dx
+                K[j, n, i, 0], K[j, n, i, 1], K[j, n, i, 2] = _lever_eq13(cw, n, a, 2 * j + i,
+                                                                          ux, uy)
 
 
 @_jit
@@ -233,11 +252,20 @@ def tipping_coefficients_eq12_13(bases, a, u, contacts, com, base_weight, c0, C)
 
     ``bases (4, 3)`` [m, rad], ``a, u (8, 3)``, ``contacts (3, 2)`` and ``com (3,)`` [m] in the
     base frame, ``base_weight`` [N]; writes ``c0 (4, 3)`` and ``C (4, 3, 2)``
-    (:func:`mcdpr_gym.model.tipping.tipping_coefficients`).
+    (:func:`mcdpr_gym.model.tipping.tipping_coefficients`): the levers of
+    :func:`tipping_levers_eq12_13` contracted on the fly, without storing them (the env's step
+    calls this once per env).
     """
-    K = np.empty((4, 3, 2, 3))
-    tipping_levers_eq12_13(bases, a, contacts, com, base_weight, c0, K)
-    tipping_contract_eq12_13(K, u, C)
+    cw = np.empty((3, 2))
+    for j in range(4):
+        gx, gy = _world_contacts_eq12(bases, j, contacts, com, cw)
+        for n in range(3):
+            ux, uy, moment = _support_edge_eq12(cw, n, gx, gy, base_weight)
+            c0[j, n] = moment
+            for i in range(2):
+                c = 2 * j + i
+                kx, ky, kz = _lever_eq13(cw, n, a, c, ux, uy)
+                C[j, n, i] = kx * u[c, 0] + ky * u[c, 1] + kz * u[c, 2]
 
 
 @_jit
