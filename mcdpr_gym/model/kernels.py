@@ -627,19 +627,18 @@ def cable_obstacle_holds_eq5(P, a, anchors, half, obstacles, L_c, slack):
         lo_y, hi_y = min(lo_y, a[c, 1], P[1] + anchors[c, 1]), max(hi_y, a[c, 1],
                                                                   P[1] + anchors[c, 1])
     reach = L_c + slack + 1e-9
-    B = np.empty(3)
     for q in range(obstacles.shape[0]):
-        cx, cy = obstacles[q, 0], obstacles[q, 1]
+        cx, cy, r, h = obstacles[q, 0], obstacles[q, 1], obstacles[q, 2], obstacles[q, 3]
         dx, dy = max(lo_x - cx, cx - hi_x, 0.0), max(lo_y - cy, cy - hi_y, 0.0)
-        if math.sqrt(dx * dx + dy * dy) - obstacles[q, 2] > reach:
+        if math.sqrt(dx * dx + dy * dy) - r > reach:
             continue
         if not box_cylinder_distance_eq5(P, half, obstacles[q]) - L_c > slack:
             return False
         for c in range(8):
-            for x in range(3):
-                B[x] = P[x] + anchors[c, x]
-            if not (segment_cylinder_distance_eq5(B, a[c], obstacles[q], 1e-10, L_c + slack)
-                    - L_c > slack):
+            d = segment_cylinder_distance_xyz_eq5(
+                P[0] + anchors[c, 0], P[1] + anchors[c, 1], P[2] + anchors[c, 2], a[c, 0],
+                a[c, 1], a[c, 2], cx, cy, r, h, 1e-10, L_c + slack)
+            if not d - L_c > slack:
                 return False
     return True
 
