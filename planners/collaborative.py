@@ -31,12 +31,17 @@ from planners.rrt import BaseRRT
 from planners.samplers import Sampler
 from planners.shortcut import shortcut_path
 from planners.smoothing import Trajectory, insert_midpoints
-from planners.timing import TimedTrajectory, TimingError, path_poses, timed_trajectory
+from planners.timing import MotionPath, TimedTrajectory, TimingError, path_poses, time_path
 from planners.validity import ROBUST_SLACK, Checker
 
 DENSE_DT = 0.1  # sample interval of the timed trajectory and its dense re-check [s] (the env's
 # control period; at the bases' 0.4 m/s a sample every 4 cm at most)
 REPAIR_ROUNDS = 4
+PATH_REPAIR_ROUNDS = 8  # repairs of the untimed path (each costs no toppra run)
+# the path repairs stop when they break more than this many times the fewest points so far [-]:
+# a repair that makes the path worse goes on doing so, round after round (docs/planner.md)
+PATH_DIVERGES = 3.0
+PATH_SUBSTEPS = 10  # points per waypoint interval at which the untimed path is checked [-]
 # Share of the eq. 5 and eq. 6 waypoint slack kept where no cell keeps all of it
 # (docs/planner.md, "Slack"): the RRT's witnesses keep the slack at the RRT's own headings, the
 # smoothed trajectory turns the bases slightly otherwise, and a waypoint without a cell would
@@ -267,8 +272,36 @@ def ee_path(checker: Checker, bases: np.ndarray, options: PlanOptions,
 
 def dense_violations(checker: Checker, traj: Trajectory) -> tuple[np.ndarray, str]:
     """Samples of the trajectory that break a constraint, and a message naming the first one."""
+    load = inertial_tipping_moments(traj.bases, traj.base_acc, checker.preset.robot)  # ZMP
+    bad, name = _state_violations(checker, traj.bases, traj.ee, load)
+    if not bad.any():
+        return bad, ""
+    first = int(np.flatnonzero(bad)[0])
+    return bad, f"dense trajectory breaks {name} at t = {traj.t[first]:.2f} s"
+
+
+def path_violations(checker: Checker, path: MotionPath, u: np.ndarray
+                    ) -> tuple[np.ndarray, str]:
+    """Points ``u (N,)`` [s of the waypoint clock] of the geometric path (before it is timed)
+    that break a constraint which depends on the path alone, and a message naming the first
+    one: the bases' (eq. 2, 3, the arena) and eq. 5–6. The timed trajectory breaks these at the
+    same point. Eq. 7 is left to :func:`dense_violations`: the inertial load of the timing adds
+    to the gravity moments, and may lower them."""
+    st = path.state(u)
+    bad, name = _state_violations(checker, np.concatenate([st["p"], st["th"][..., None]], -1),
+                                  st["P"], None)
+    if not bad.any():
+        return bad, ""
+    return bad, f"smoothed path breaks {name} at u = {u[np.flatnonzero(bad)[0]]:.2f} s"
+
+
+def _state_violations(checker: Checker, B: np.ndarray, P: np.ndarray,
+                      load: np.ndarray | None) -> tuple[np.ndarray, str]:
+    """States (bases ``B (N, 4, 3)``, end-effector ``P (N, 3)`` [m]) that break a constraint, and
+    the name and equations of the first one's constraint ('' when none does). ``load (N, 4, 3)``
+    [N·m]: the inertial tipping moments, added to the gravity moments for eq. 7; None: eq. 7 is
+    not tested (eq. 5–6 are)."""
     preset, scn = checker.preset, checker.scenario
-    B, P = traj.bases, traj.ee
     bad = np.zeros(len(B), dtype=bool)
     names = np.full(len(B), "", dtype=object)
     xy = B[..., :2]
@@ -279,61 +312,101 @@ def dense_violations(checker: Checker, traj: Trajectory) -> tuple[np.ndarray, st
         "arena": arena_margin(xy, scn.arena, preset.robot.base_radius).min(-1) < 0,
     }
     ee = np.ones(len(B), dtype=bool)
-    load = inertial_tipping_moments(B, traj.base_acc, preset.robot)  # ZMP: the bases' own
     for k in range(0, len(B), 512):  # eq. 5–7, bases batched with their end-effector
-        ee[k: k + 512] = checker.ee_feasible(B[k: k + 512], P[k: k + 512],
-                                             tip_load=load[k: k + 512])
-    checks["cable_obstacle / cable_length / wrench"] = ~ee
+        if load is None:
+            ee[k: k + 512] = checker.ee_margins(B[k: k + 512], P[k: k + 512], wrench=False) > 0
+        else:
+            ee[k: k + 512] = checker.ee_feasible(B[k: k + 512], P[k: k + 512],
+                                                 tip_load=load[k: k + 512])
+    checks["cable_obstacle / cable_length" + ("" if load is None else " / wrench")] = ~ee
     for name, flags in checks.items():
         names[flags & ~bad] = name
         bad |= flags
     if not bad.any():
         return bad, ""
-    first = int(np.flatnonzero(bad)[0])
-    eqs = ", ".join(f"eq. {CONSTRAINTS[n].eq}" for n in str(names[first]).split(" / "))
-    return bad, f"dense trajectory breaks {names[first]} ({eqs}) at t = {traj.t[first]:.2f} s"
+    first = str(names[int(np.flatnonzero(bad)[0])])
+    return bad, f"{first} ({', '.join(f'eq. {CONSTRAINTS[n].eq}' for n in first.split(' / '))})"
 
 
 def smooth_and_check(checker: Checker, t: np.ndarray, bases_xy: np.ndarray, ee: np.ndarray,
                      theta0: np.ndarray, deadline: Deadline | None = None
-                     ) -> tuple[TimedTrajectory, np.ndarray, np.ndarray, int, str]:
+                     ) -> tuple[TimedTrajectory, np.ndarray, np.ndarray, int, int, str]:
     """Splines, time parameterisation within the robot's motion limits
     (:func:`planners.timing.timed_trajectory`), dense re-check (with the inertial load of the
     timed accelerations) and repair by extra knots; returns the trajectory, the (possibly
-    refined) waypoints, the repair rounds used and a message ('' when the trajectory passes).
-    No new repair round starts after ``deadline`` (None: no limit). A path
-    that cannot be timed within the limits raises :class:`planners.timing.TimingError`."""
-    dt = checker.preset.planner.dt
-    msg = ""
-    for round_ in range(REPAIR_ROUNDS + 1):
-        traj = timed_trajectory(t, bases_xy, ee, theta0, checker.preset.robot, DENSE_DT)
+    refined) waypoints, the repair rounds used before and after timing, and a message ('' when
+    the trajectory passes).
+
+    The untimed path is checked first, every ``ΔT / PATH_SUBSTEPS`` of the waypoint clock
+    (:func:`path_violations`), and repaired without a timing while it breaks a constraint, up to
+    ``PATH_REPAIR_ROUNDS`` times, and not once the repairs make it worse (more than
+    ``PATH_DIVERGES`` times the fewest points broken since the last timing): the splines stray
+    from the straight edges near corners, and most rounds were spent on that, each costing a
+    toppra run to find. Only then is the path timed and re-checked densely, which alone
+    decides; up to ``REPAIR_ROUNDS`` repairs follow from that check (none when the untimed path
+    still breaks a constraint: timing cannot mend it). No new repair round starts after
+    ``deadline`` (None: no limit). A path that cannot be timed within the limits raises
+    :class:`planners.timing.TimingError`."""
+    robot = checker.preset.robot
+    path = MotionPath(t, bases_xy, ee, theta0, robot)
+    path_rounds = rounds = 0
+    fewest = np.inf  # the fewest points of the untimed path broken since the last timing
+    while True:
+        last = rounds == REPAIR_ROUNDS or (deadline is not None and deadline.passed())
+        if not last:  # the untimed path first: repaired without a timing while it breaks one
+            u = np.linspace(t[0], t[-1], PATH_SUBSTEPS * (len(t) - 1) + 1)
+            bad = path_violations(checker, path, u)[0]
+            fewest = min(fewest, int(bad.sum()))
+            if (bad.any() and path_rounds < PATH_REPAIR_ROUNDS
+                    and bad.sum() <= PATH_DIVERGES * fewest):
+                path_rounds += 1
+                t, bases_xy, ee = _repair(checker, t, bases_xy, ee, theta0, u[bad])
+                path = MotionPath(t, bases_xy, ee, theta0, robot)
+                continue
+            last = bool(bad.any())  # left after every path round: no timing can mend it
+        traj = time_path(path, t, DENSE_DT)  # the dense re-check of the timed path decides
         bad, msg = dense_violations(checker, traj)
         if not bad.any():
-            return traj, bases_xy, ee, round_, ""
-        if round_ == REPAIR_ROUNDS or (deadline is not None and deadline.passed()):
-            break
-        seg = np.unique(np.clip(np.floor(traj.s[bad] / dt).astype(int), 0, len(t) - 2))
-        seg = np.unique(np.concatenate([seg, np.clip(seg - 1, 0, None),
-                                        np.clip(seg + 1, None, len(t) - 2)]))
-        _, bases_xy = insert_midpoints(t, bases_xy, seg)
-        t, ee = insert_midpoints(t, ee, seg)
-        ee = _replace_inserted_ee(checker, t, bases_xy, ee, seg, theta0)
-    return traj, bases_xy, ee, REPAIR_ROUNDS, msg
+            return traj, bases_xy, ee, path_rounds, rounds, ""
+        if last:
+            return traj, bases_xy, ee, path_rounds, rounds, msg
+        rounds += 1
+        t, bases_xy, ee = _repair(checker, t, bases_xy, ee, theta0, traj.s[bad])
+        path = MotionPath(t, bases_xy, ee, theta0, robot)
+        fewest = np.inf  # the path repairs start afresh from this timed repair
+
+
+def _repair(checker: Checker, t: np.ndarray, bases_xy: np.ndarray, ee: np.ndarray,
+            theta0: np.ndarray, u_bad: np.ndarray
+            ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The waypoints (``t`` [s], ``bases_xy``, ``ee``) with a knot inserted in the middle of every
+    segment that holds a path parameter of ``u_bad`` [s] and in its neighbours, the end-effector
+    at the new knots re-placed (:func:`_replace_inserted_ee`)."""
+    dt = checker.preset.planner.dt
+    seg = np.unique(np.clip(np.floor(u_bad / dt).astype(int), 0, len(t) - 2))
+    seg = np.unique(np.concatenate([seg, np.clip(seg - 1, 0, None),
+                                    np.clip(seg + 1, None, len(t) - 2)]))
+    _, bases_xy = insert_midpoints(t, bases_xy, seg)
+    t, ee = insert_midpoints(t, ee, seg)
+    return t, bases_xy, _replace_inserted_ee(checker, t, bases_xy, ee, seg, theta0)
 
 
 def _replace_inserted_ee(checker: Checker, t: np.ndarray, bases_xy: np.ndarray,
                          ee: np.ndarray, seg: np.ndarray, theta0: np.ndarray) -> np.ndarray:
     """Local re-planning of the end-effector at knots just inserted after segments ``seg`` (of
     the path before the insertion), at the poses the new path (``t`` [s], ``bases_xy``, ``ee``:
-    after it) will pass there (:func:`planners.timing.path_poses`, headings from ``theta0``
-    [rad])."""
+    after it) will pass there and half a segment to either side, as the end-effector search's
+    cells (:func:`planners.timing.path_poses`, headings from ``theta0`` [rad];
+    :func:`planners.ee_search.near_point`): the repair is for what happens between knots."""
     ee = ee.copy()
     seg = np.unique(seg)
     knots = seg + 1 + np.arange(len(seg))  # the inserted knots
-    poses = path_poses(t, bases_xy, theta0, checker.preset.robot, t[knots])
-    for q, bases in zip(knots, poses, strict=True):
-        ee[q] = near_point(checker, np.column_stack([bases_xy[q], bases[:, 2]]), ee[q],
-                           checker.preset.planner.grid_step)
+    u = t[knots][:, None] + np.array([-0.5, 0.0, 0.5]) * checker.preset.planner.dt
+    poses = path_poses(t, bases_xy, theta0, checker.preset.robot, u.ravel()).reshape(
+        len(knots), 3, 4, 3)
+    for q, around in zip(knots, poses, strict=True):
+        ee[q] = near_point(checker, around[1], ee[q], checker.preset.planner.grid_step,
+                           around=around)
     return ee
 
 
@@ -469,8 +542,8 @@ def _attempt(checker: Checker, rrt_planner: BaseRRT, rng: np.random.Generator,
     t2 = time.perf_counter()
     done.stage = "smoothing"
     try:
-        traj, bases_xy, ee, rounds, msg = smooth_and_check(checker, t_way, pos, ee, theta0,
-                                                           deadline=deadline)
+        traj, bases_xy, ee, path_rounds, rounds, msg = smooth_and_check(
+            checker, t_way, pos, ee, theta0, deadline=deadline)
     except TimingError as exc:
         done.timing["smoothing_s"] = time.perf_counter() - t2
         done.message = str(exc)
@@ -478,7 +551,8 @@ def _attempt(checker: Checker, rrt_planner: BaseRRT, rng: np.random.Generator,
     done.timing["smoothing_s"] = time.perf_counter() - t2
     done.trajectory = traj
     done.waypoints = _waypoints(checker, traj, bases_xy, ee)
-    done.stats = {"waypoints": len(ee), "repair_rounds": rounds, "dense_samples": len(traj.t)}
+    done.stats = {"waypoints": len(ee), "path_repair_rounds": path_rounds,
+                  "repair_rounds": rounds, "dense_samples": len(traj.t)}
     if deadline.passed():
         done.stage, done.final = "rrt", True  # recorded as before: no time for another attempt
         done.message = f"plan took longer than the time limit of {deadline.limit:g} s"

@@ -266,12 +266,29 @@ def search(checker: Checker, bases: np.ndarray, step: float, k: int = 1,
     return out[0]
 
 
-def near_point(checker: Checker, bases: np.ndarray, p: np.ndarray, step: float) -> np.ndarray:
-    """The feasible cell of highest γ within ``step`` [m] of ``p`` (a 5×5×5 local grid), or ``p``
-    itself when none is: the end-effector for a knot inserted by the repair."""
+NEAR_REACH = 3  # the wider window of near_point, in grid steps each way [-]
+
+
+def near_point(checker: Checker, bases: np.ndarray, p: np.ndarray, step: float,
+               around: np.ndarray | None = None) -> np.ndarray:
+    """The end-effector for a knot inserted by the repair: the feasible cell of highest γ within
+    ``step`` [m] of ``p`` (a 5×5×5 local grid). With ``around (S, 4, 3)`` the cell must be
+    feasible at those poses too, and where none is: the feasible cell nearest to ``p`` within
+    ``NEAR_REACH`` steps (a grid ``step`` apart), else the best at ``bases`` alone within
+    ``step``. ``p`` itself when none is."""
+    z = z_range(checker)
     offsets = np.stack(np.meshgrid(*[np.linspace(-step, step, 5)] * 3, indexing="ij"),
                        -1).reshape(-1, 3)
-    cells = best_feasible(checker, bases, _in_z(p + offsets, *z_range(checker)), k=1)
+    P = _in_z(p + offsets, *z)
+    cells = best_feasible(checker, bases, P, k=1, around=around)
+    if not len(cells.P) and around is not None:
+        reach = step * np.arange(-NEAR_REACH, NEAR_REACH + 1)
+        wide = _in_z(p + np.stack(np.meshgrid(reach, reach, reach, indexing="ij"),
+                                  -1).reshape(-1, 3), *z)
+        cells = best_feasible(checker, bases, wide, k=len(wide), around=around)
+        if len(cells.P):
+            return cells.P[int(np.argmin(np.linalg.norm(cells.P - p, axis=1)))]
+        cells = best_feasible(checker, bases, P, k=1)
     return cells.P[0] if len(cells.P) else p
 
 

@@ -461,6 +461,13 @@ def timed_trajectory(t_way: np.ndarray, bases_xy: np.ndarray, ee: np.ndarray,
     """
     path = MotionPath(np.asarray(t_way, float), np.asarray(bases_xy, float),
                       np.asarray(ee, float), np.asarray(theta0, float), robot)
+    return time_path(path, t_way, dt_sample)
+
+
+def time_path(path: MotionPath, t_way: np.ndarray, dt_sample: float) -> TimedTrajectory:
+    """:func:`timed_trajectory` of a built ``path`` through the knots ``t_way (Q,)`` [s] (the
+    path's own), within its robot's limits."""
+    robot = path.robot
     grid = _refine(path, _grid(path, np.asarray(t_way, float)))
     worst: dict[str, float] = {}
     for share in SAFETY:

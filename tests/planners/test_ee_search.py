@@ -102,3 +102,39 @@ def test_a_search_for_no_cells_is_refused(search_inputs, k):
         chk = dataclasses.replace(checker, use_kernels=use_kernels)
         with pytest.raises(ValueError, match="k = "):
             ee_search.best_feasible_many(chk, bases[1:2], cells, k=k)
+
+
+def _start_checker():
+    """The planning checker of scenario seed 1 and its start poses ``(4, 3)``."""
+    from mcdpr_gym.scenario import scenario_from_seed
+
+    scn = scenario_from_seed(1)
+    options = collaborative.PlanOptions()
+    checker = collaborative.planning_checker(
+        scn, collaborative.with_margins(scn.resolve(), options), options)
+    return checker, np.asarray(scn.bases_start, dtype=float)
+
+
+def test_near_point_looks_wider_for_a_cell_feasible_around_the_knot():
+    checker, B = _start_checker()
+    step = checker.preset.planner.grid_step
+    around = np.stack([B, B, B])
+    p = np.array([B[1, 0], B[1, 1], 0.9])  # on base 1's column: nothing near is feasible
+    grid = np.stack(np.meshgrid(*[np.linspace(-step, step, 5)] * 3, indexing="ij"), -1)
+    small = p + grid.reshape(-1, 3)
+    assert not checker.ee_feasible(np.broadcast_to(B, (len(small), 4, 3)), small,
+                                   slack=checker.slack).any()
+    q = ee_search.near_point(checker, B, p, step, around=around)
+    assert checker.ee_feasible(B, q[None], slack=checker.slack)[0]
+    reach = step * np.arange(-ee_search.NEAR_REACH, ee_search.NEAR_REACH + 1)
+    wide = p + np.stack(np.meshgrid(reach, reach, reach, indexing="ij"), -1).reshape(-1, 3)
+    wide = ee_search._in_z(wide, *ee_search.z_range(checker))
+    ok = checker.ee_feasible(np.broadcast_to(B, (len(wide), 4, 3)), wide, slack=checker.slack)
+    assert ok.any()
+    assert np.linalg.norm(q - p) == pytest.approx(np.linalg.norm(wide[ok] - p, axis=1).min())
+    # without the poses around, only the small window is searched (as before the wider one)
+    np.testing.assert_array_equal(ee_search.near_point(checker, B, p, step), p)
+    # nothing feasible within reach (base 0's corner of the formation): p itself
+    corner = np.array([B[0, 0], B[0, 1], 0.9])
+    np.testing.assert_array_equal(ee_search.near_point(checker, B, corner, step,
+                                                       around=around), corner)

@@ -66,13 +66,19 @@ def test_the_knots_the_repair_inserts_get_cells_at_the_new_paths_poses(monkeypat
     new_t, new_ee = collaborative.insert_midpoints(t, ee, seg)
     asked = []
 
-    def spy(checker, bases, p, step):
-        asked.append(bases.copy())
+    def spy(checker, bases, p, step, around=None):
+        asked.append((bases.copy(), around.copy()))
         return p
 
     monkeypatch.setattr(collaborative, "near_point", spy)
     collaborative._replace_inserted_ee(checker, new_t, new_xy, new_ee, seg, theta0)
     knots = np.array([3, 9, 11])  # the midpoints of segments 2, 7 and 8 in the new path
     np.testing.assert_allclose(new_xy[knots], 0.5 * (xy[seg] + xy[seg + 1]), atol=1e-12)
-    poses = path_poses(new_t, new_xy, theta0, get_preset("paper").robot, new_t[knots])
-    np.testing.assert_allclose(np.array(asked), poses, atol=1e-9)  # the knots, in order
+    robot, dt = get_preset("paper").robot, new_t[1] - new_t[0]
+    poses = path_poses(new_t, new_xy, theta0, robot, new_t[knots])
+    np.testing.assert_allclose(np.array([b for b, _ in asked]), poses, atol=1e-9)  # in order
+    # and half a segment to either side: the repair is for what happens between the knots
+    half = path_poses(new_t, new_xy, theta0, robot,
+                      (new_t[knots][:, None] + np.array([-0.5, 0.0, 0.5]) * dt).ravel())
+    np.testing.assert_allclose(np.array([a for _, a in asked]), half.reshape(3, 3, 4, 3),
+                               atol=1e-9)

@@ -1,0 +1,97 @@
+"""The untimed path is checked and repaired before toppra times it.
+
+The bases' splines stray from the straight RRT edges near corners, and most repair rounds of the
+dense re-check were spent on that (a base clipping an obstacle, docs/planner.md "Repair before
+timing"). Those constraints depend on the path alone, so :func:`planners.collaborative.
+path_violations` finds them without a timing, and each round it repairs saves a toppra run.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import planners.collaborative as collaborative
+from mcdpr_gym.scenario import scenario_from_seed
+from planners.timing import MotionPath
+
+SEED = 7  # a paper scenario whose first smoothed path clips an obstacle (one attempt)
+
+
+@pytest.fixture(scope="module")
+def first_path():
+    """The checker and the arguments of the first ``smooth_and_check`` of seed ``SEED``'s plan,
+    and the plan."""
+    seen = []
+    original = collaborative.smooth_and_check
+
+    def spy(checker, t, bases_xy, ee, theta0, deadline=None):
+        seen.append((checker, t.copy(), bases_xy.copy(), ee.copy(), theta0.copy()))
+        return original(checker, t, bases_xy, ee, theta0, deadline=deadline)
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(collaborative, "smooth_and_check", spy)
+        plan = collaborative.plan_scenario(scenario_from_seed(SEED), seed=SEED, time_limit=60,
+                                           max_iterations=100_000)
+    return seen[0], plan
+
+
+def test_the_path_check_flags_what_the_dense_check_flags_at_the_same_states(first_path):
+    (checker, t, bases_xy, ee, theta0), _ = first_path
+    path = MotionPath(t, bases_xy, ee, theta0, checker.preset.robot)
+    traj = collaborative.time_path(path, t, collaborative.DENSE_DT)
+    dense, _ = collaborative.dense_violations(checker, traj)
+    on_path, msg = collaborative.path_violations(checker, path, traj.s)
+    assert on_path.any(), "this path breaks a constraint at its dense samples"
+    assert msg.startswith("smoothed path breaks ")
+    assert not np.any(on_path & ~dense)  # the same states: nothing the dense check passes
+    only_dense = dense & ~on_path  # eq. 7, the one constraint left to the timed check
+    load = collaborative.inertial_tipping_moments(traj.bases, traj.base_acc,
+                                                  checker.preset.robot)
+    assert not np.any(checker.ee_feasible(traj.bases[only_dense], traj.ee[only_dense],
+                                          tip_load=load[only_dense]))
+
+
+def test_a_path_repaired_before_timing_is_timed_once(first_path, monkeypatch):
+    (checker, t, bases_xy, ee, theta0), plan = first_path
+    timed = []
+    original = collaborative.time_path
+
+    def spy(path, t_way, dt_sample):
+        timed.append(len(t_way))
+        return original(path, t_way, dt_sample)
+
+    monkeypatch.setattr(collaborative, "time_path", spy)
+    _, _, new_ee, path_rounds, rounds, msg = collaborative.smooth_and_check(
+        checker, t, bases_xy, ee, theta0)
+    assert msg == ""
+    assert path_rounds >= 1 and rounds == 0
+    assert timed == [len(new_ee)]  # one toppra run, of the repaired path
+    assert len(new_ee) > len(ee)  # the repair's knots
+    assert plan.success and plan.stats["attempts"] == 1
+    assert plan.stats["path_repair_rounds"] == path_rounds
+    assert plan.stats["repair_rounds"] == 0
+
+
+def test_the_last_round_is_timed_whatever_the_path_shows(first_path, monkeypatch):
+    (checker, t, bases_xy, ee, theta0), _ = first_path
+
+    def always_bad(checker, path, u):
+        bad = np.zeros(len(u), dtype=bool)
+        bad[len(u) // 2] = True
+        return bad, "smoothed path breaks something"
+
+    timed = []
+    original = collaborative.time_path
+
+    def spy(path, t_way, dt_sample):
+        timed.append(len(t_way))
+        return original(path, t_way, dt_sample)
+
+    monkeypatch.setattr(collaborative, "path_violations", always_bad)
+    monkeypatch.setattr(collaborative, "time_path", spy)
+    *_, path_rounds, rounds, msg = collaborative.smooth_and_check(checker, t, bases_xy, ee,
+                                                                  theta0)
+    assert path_rounds == collaborative.PATH_REPAIR_ROUNDS and rounds == 0
+    assert len(timed) == 1  # the dense re-check decides, as before the path check
+    assert not msg.startswith("smoothed path")
