@@ -12,6 +12,7 @@ four bases have arrived. See docs/planner.md for the step-by-step reconstruction
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 
@@ -21,10 +22,10 @@ from mcdpr_gym.config import ATTEMPT_ITERATIONS, Preset
 from mcdpr_gym.model import kernels
 from planners import rrt_kernels
 from planners.samplers import Sampler, SamplingContext
-from planners.smoothing import move_headings
 from planners.validity import Checker
 
 SNAP = rrt_kernels.SNAP  # a base within SNAP·η of its goal moves onto it [-]
+_NO_LOAD = np.zeros((0, 4, 3))  # no inertial tipping load at a vertex [N·m]
 
 if kernels.enabled():  # load the compiled loop now, not inside the first plan's time limit
     rrt_kernels.warm_up()
@@ -38,6 +39,15 @@ def _witness_grid(bases: np.ndarray) -> np.ndarray:
     zs = np.array([0.7, 1.0, 0.5, 1.3])
     mesh = np.meshgrid(zs, xs, ys, indexing="ij")
     return np.stack([mesh[1], mesh[2], mesh[0]], axis=-1).reshape(-1, 3)
+
+
+def vertex_headings(d: np.ndarray, prev: np.ndarray) -> np.ndarray:
+    """:func:`planners.smoothing.move_headings` of the moves ``d (4, 2)`` [m] to a new vertex
+    (``prev (4,)`` [rad] for a base that stays), base by base with libm's ``atan2``, as the
+    compiled loop computes them: NumPy's vectorised ``arctan2`` differs from it in the last bit
+    for about 7 % of the inputs."""
+    return np.array([math.atan2(y, x) if math.sqrt(x * x + y * y) > 1e-12 else float(p)
+                     for (x, y), p in zip(d.tolist(), prev, strict=True)])
 
 
 def restarted(restarts: int, after: int) -> str:
@@ -102,6 +112,11 @@ class Tree:
         self.parent[k], self.cost[k], self.arrived[k], self.ee[k] = parent, cost, arrived, ee
         self.n += 1
         return k
+
+    def arrays(self) -> tuple[np.ndarray, ...]:
+        """The vertex arrays, in the order :func:`planners.rrt_kernels.grow` takes them."""
+        return (self.pos, self.direction, self.heading, self.parent, self.cost, self.arrived,
+                self.goal_extended, self.tries, self.fails, self.ee)
 
     def path(self, leaf: int) -> list[int]:
         """Vertex indices from the root to ``leaf``."""
@@ -177,7 +192,7 @@ class BaseRRT:
         moving = n > 1e-12
         direction = np.where(moving[:, None], d / np.where(moving, n, 1.0)[:, None],
                              tree.direction[parent])
-        return direction, move_headings(d, tree.heading[parent])
+        return direction, vertex_headings(d, tree.heading[parent])
 
     @staticmethod
     def _partial_step(tree: Tree, near: int, M1: np.ndarray, arrived: np.ndarray,
@@ -335,26 +350,35 @@ class BaseRRT:
     def _solve_compiled(self, rng: np.random.Generator, time_limit: float, kind: int
                         ) -> RRTResult:
         """:meth:`solve` on the compiled loop: :func:`planners.rrt_kernels.grow` runs the
-        iterations, this method the witnesses (and the clock, every ``CHUNK`` iterations)."""
+        iterations and the witnesses and appends the vertices; this method grows the tree's
+        arrays, restarts trees and looks at the clock (every ``CHUNK`` iterations)."""
         K = rrt_kernels
         t0 = time.perf_counter()
         tree, goal = self._root()
         chk, pl = self.checker, self.preset.planner
         st = np.zeros(K.STATE_SIZE, dtype=np.int64)
         st[K.N] = tree.n
-        M1, arrived = np.empty((4, 2)), np.empty(4, dtype=bool)
+        lim, robot = self.preset.constraints, self.preset.robot
+        heights, anchors, contacts, com, weight, f, t_min, t_max, half = chk._robot_args
+        ee_args = (heights, anchors, f, t_min, t_max, half, chk._obs, float(lim.L_c),
+                   float(lim.l_min), float(lim.l_max), float(chk.tip_margin), _NO_LOAD,
+                   float(robot.column_radius), float(robot.exit_heights[1]), contacts, com,
+                   weight)
+        ee_goal = (np.zeros((0, 3)) if chk.scenario.ee_goal is None
+                   else np.asarray(chk.scenario.ee_goal, dtype=float).reshape(1, 3))
         fixed = (np.array(goal), chk.lower, chk.upper, float(pl.r_gc), float(pl.eta), float(pl.r_c),
                  chk._obs_xy, chk._clear, float(self.preset.constraints.L_m),
-                 float(np.cos(self.preset.constraints.beta_max)), M1, arrived)
+                 float(np.cos(self.preset.constraints.beta_max)), ee_goal,
+                 np.asarray(chk.slack, dtype=float), ee_args)
         partial = bool(pl.partial_steps)
         restart = int(pl.restart_after)
-        grown = 0  # the iteration that added the latest vertex
         built, restarts = 0, 0  # vertices of the trees given up, and their number
         p_goal = float(getattr(self.sampler, "p", 0.0))
         pool, lam = K.sampler_pool(self.sampler)
 
         def result(success: bool, message: str, path: list[int]) -> RRTResult:
             chk.collision_checks += 2 * int(st[K.CHECKS])
+            chk.ee_checks += int(st[K.EE_CHECKS])
             if not success:
                 message += restarted(restarts, restart)
             return RRTResult(success, message, tree, path, int(st[K.IT]),
@@ -364,27 +388,17 @@ class BaseRRT:
             if time.perf_counter() - t0 > time_limit:
                 return result(False, f"base search stopped by the time limit after "
                                      f"{st[K.IT]} iterations, {tree.n} vertices", [])
-            cap = (self.max_iterations if not restart
-                   else min(self.max_iterations, grown + restart))
-            out = K.grow(rng, kind, p_goal, pool, lam, tree.pos, tree.direction, tree.cost,
-                         tree.arrived, tree.goal_extended, tree.tries, tree.fails, st,
-                         cap, K.CHUNK, partial, *fixed)
+            if tree.n == tree.capacity:
+                tree._grow()
+            out = K.grow(rng, kind, p_goal, pool, lam, tree.arrays(), st, self.max_iterations,
+                         restart, K.CHUNK, partial, *fixed)
+            tree.n = int(st[K.N])
             if out == K.ITERATIONS_DONE and st[K.IT] >= self.max_iterations:
                 return result(False, f"no plan within {self.max_iterations} iterations", [])
             if out == K.ITERATIONS_DONE:  # restart_after iterations without a vertex: a new tree
                 built, restarts = built + tree.n, restarts + 1
                 tree, _ = self._root()
-                st[K.FRONTIER], st[K.LO], st[K.N], grown = 0, 0, tree.n, int(st[K.IT])
+                st[K.FRONTIER], st[K.LO], st[K.N], st[K.GROWN] = 0, 0, tree.n, st[K.IT]
                 continue
-            if out == K.CHUNK_DONE:
-                continue
-            parent = int(st[K.PARENT])
-            k = self._add_candidate(tree, int(st[K.NEAR]), parent, M1, arrived)
-            if k is None:
-                continue
-            st[K.FRONTIER], st[K.N] = k, tree.n
-            grown = int(st[K.IT])
-            if np.any(arrived & ~tree.arrived[parent]):
-                st[K.LO] = k  # Nearest now searches the descendants of this vertex only
-            if arrived.all():
-                return result(True, "", tree.path(k))
+            if out == K.ARRIVED:
+                return result(True, "", tree.path(int(st[K.FRONTIER])))

@@ -1,15 +1,16 @@
-"""The RRT's inner loop compiled: sample, nearest, steer, move and turn checks, choose parent.
+"""The RRT's inner loop compiled: sample, nearest, steer, move and turn checks, choose parent,
+witness.
 
 :meth:`planners.rrt.BaseRRT.solve` runs these when the sampler is one of the built-in ones
 (uniform, goal-bias, adaptive) and the kernels are enabled (``MCDPR_KERNELS`` unset); the Python
 loop of that module stays the reference and gives the same plans, byte for byte (the random
 draws come from the same ``numpy.random.Generator``, whose state numba shares).
 
-:func:`grow` runs iterations until one yields a candidate vertex, which then needs an
-end-effector witness (eq. 5–7, found in Python by the checker, which counts it), or until a
-chunk of iterations ends (so that the caller can look at the clock) or the iteration cap is
-reached. Units: metres; the arithmetic mirrors :mod:`planners.rrt` and :mod:`planners.samplers`
-operation for operation, so that both paths round alike.
+:func:`grow` runs iterations, with their end-effector witnesses (eq. 5–7,
+:func:`witness_alg1`), and appends the vertices to the tree's arrays, until all bases arrive, a
+chunk of iterations ends (so that the caller can look at the clock), the arrays are full or the
+iteration cap is reached. Units: metres; the arithmetic mirrors :mod:`planners.rrt` and
+:mod:`planners.samplers` operation for operation, so that both paths round alike.
 """
 
 from __future__ import annotations
@@ -18,16 +19,25 @@ import math
 
 import numpy as np
 
-from mcdpr_gym.model.kernels import _jit, move_violations_eq2_3, turn_violations_eq4
+from mcdpr_gym.model.kernels import (
+    _jit,
+    ee_feasible_eq5_7,
+    ee_scratch,
+    move_violations_eq2_3,
+    pose_levers_eq12_13,
+    turn_violations_eq4,
+)
 from planners.samplers import AdaptiveSampler, GoalBiasSampler, MixtureSampler, UniformSampler
 
 UNIFORM, GOAL_BIAS, ADAPTIVE = 0, 1, 2  # sampler kinds
 # grow()'s outcomes
-CHUNK_DONE, CANDIDATE, ITERATIONS_DONE = 0, 1, 2
+CHUNK_DONE, ARRIVED, ITERATIONS_DONE, FULL = 0, 1, 2, 3
 # slots of grow()'s integer state vector
-IT, FRONTIER, LO, N, CHECKS, NEAR, PARENT = range(7)
+IT, FRONTIER, LO, N, CHECKS, EE_CHECKS, GROWN = range(7)
 STATE_SIZE = 7
 SNAP = 0.5  # as planners.rrt.SNAP
+WITNESS_HEIGHTS = (0.6, 0.8, 1.0, 0.45, 1.2)  # [m] above the formation's centre, tried in turn
+GRID_HEIGHTS = (0.7, 1.0, 0.5, 1.3)  # [m] of the 3 × 3 × 4 grid tried when those fail
 
 
 @_jit
@@ -224,27 +234,38 @@ def nearest(pos, lo, n, M_rand):
 
 
 @_jit
-def grow(rng, kind, p_goal, pool, lam, pos, direction, cost, arrived, goal_ext, tries, fails,
-         st, max_it, chunk, partial, goal, lower, upper, r_gc, eta, r_c, obs_xy, clear, L_m,
-         cos_beta, M1, arrived_new):
-    """Run RRT iterations (Algorithm 1 up to the witness) until one yields a candidate vertex
-    (``CANDIDATE``: ``M1``, ``arrived_new``, ``st[NEAR]`` and ``st[PARENT]`` hold it), ``chunk``
-    iterations pass (``CHUNK_DONE``) or ``st[IT]`` reaches ``max_it`` (``ITERATIONS_DONE``).
+def grow(rng, kind, p_goal, pool, lam, tree, st, max_it, restart, chunk, partial, goal, lower,
+         upper, r_gc, eta, r_c, obs_xy, clear, L_m, cos_beta, ee_goal, slack, ee_args):
+    """Run RRT iterations (Algorithm 1) and append the vertices they add to ``tree``, until all
+    four bases arrive (``ARRIVED``: ``st[FRONTIER]`` is the last vertex), ``chunk`` iterations
+    pass (``CHUNK_DONE``), the tree's arrays are full (``FULL``: grow them and call again), or
+    ``st[IT]`` reaches ``max_it`` or, with ``restart > 0``, ``st[GROWN] + restart``
+    (``ITERATIONS_DONE``).
 
-    ``st`` holds the iteration count, the frontier, the first vertex in Nearest's range, the
-    vertex count and the edge tests made (each is two collision checks); the tree's arrays are
-    updated in place (``goal_ext``, ``tries``, ``fails``). ``kind`` selects the sampler
-    (``UNIFORM``, ``GOAL_BIAS`` with probability ``p_goal``, ``ADAPTIVE``; with ``lam > 0``
-    and a non-empty ``pool (P, 4, 2)`` [m], the adaptive sampler mixed with draws from the pool,
-    :class:`planners.samplers.MixtureSampler`). With ``partial`` (``PlannerConfig.partial_steps``)
-    a step the move check flags is retried once with the flagged bases kept at ``near``
-    (:func:`partial_step`; the fail counts are those of the full step).
+    ``tree``: the arrays of :class:`planners.rrt.Tree` (``pos, direction, heading, parent, cost,
+    arrived, goal_extended, tries, fails, ee``), updated in place. ``st`` holds the iteration
+    count, the frontier, the first vertex in Nearest's range, the vertex count, the edge tests
+    made (each is two collision checks), the end-effector checks of the witnesses and the
+    iteration that added the latest vertex. ``kind`` selects the sampler (``UNIFORM``,
+    ``GOAL_BIAS`` with probability ``p_goal``, ``ADAPTIVE``; with ``lam > 0`` and a non-empty
+    ``pool (P, 4, 2)`` [m], the adaptive sampler mixed with draws from the pool,
+    :class:`planners.samplers.MixtureSampler`). With ``partial``
+    (``PlannerConfig.partial_steps``) a step the move check flags is retried once with the
+    flagged bases kept at ``near`` (:func:`partial_step`; the fail counts are those of the full
+    step). The witnesses: :func:`witness_alg1` (``ee_goal (0 or 1, 3)``, ``slack (3,)``,
+    ``ee_args``).
     """
-    M_rand = np.empty((4, 2))
+    pos, direction, _, _, cost, arrived, goal_ext, tries, fails, _ = tree  # the rest: appended
+    M_rand, M1 = np.empty((4, 2)), np.empty((4, 2))
+    arrived_new = np.empty(4, dtype=np.bool_)
+    work = (np.empty((4, 3)), np.empty(3),
+            (np.empty((8, 3)), np.empty((4, 3)), np.empty((4, 3, 2, 3))), ee_scratch())
     done = 0
-    while st[IT] < max_it:
+    while st[IT] < (max_it if restart == 0 else min(max_it, st[GROWN] + restart)):
         if done == chunk:
             return CHUNK_DONE
+        if st[N] == pos.shape[0]:
+            return FULL
         done += 1
         st[IT] += 1
         frontier, lo, n = st[FRONTIER], st[LO], st[N]
@@ -261,27 +282,139 @@ def grow(rng, kind, p_goal, pool, lam, pos, direction, cost, arrived, goal_ext, 
                 tries[near, j] += 1
         if all_close(M1, pos[near]):
             continue
-        st[CHECKS] += 1
-        bad = edge_violations(pos[near], direction[near], M1, lower, upper, obs_xy, clear, L_m,
-                              cos_beta)
-        if bad.any():
-            for j in range(4):
-                if bad[j] and not arrived[near, j]:
-                    fails[near, j] += 1
-            if not partial:
-                continue
-            partial_step(pos[near], arrived[near], bad, M1, arrived_new)
-            if all_close(M1, pos[near]):
-                continue
-            st[CHECKS] += 1
-            if edge_violations(pos[near], direction[near], M1, lower, upper, obs_xy, clear, L_m,
-                               cos_beta).any():
-                continue
-        st[NEAR] = near
-        st[PARENT] = choose_parent(pos, direction, cost, arrived, lo, n, near, M1, arrived_new,
-                                   eta, r_c, lower, upper, obs_xy, clear, L_m, cos_beta, st)
-        return CANDIDATE
+        if not step_passes(pos, direction, arrived, fails, near, M1, arrived_new, partial,
+                           lower, upper, obs_xy, clear, L_m, cos_beta, st):
+            continue
+        parent = choose_parent(pos, direction, cost, arrived, lo, n, near, M1, arrived_new, eta,
+                               r_c, lower, upper, obs_xy, clear, L_m, cos_beta, st)
+        if not add_vertex_alg1(tree, st, near, parent, M1, arrived_new, ee_goal, slack,
+                               ee_args, work):
+            continue
+        if arrived_new.all():
+            return ARRIVED
     return ITERATIONS_DONE
+
+
+@_jit
+def step_passes(pos, direction, arrived, fails, near, M1, arrived_new, partial, lower, upper,
+                obs_xy, clear, L_m, cos_beta, st):
+    """Whether the step ``near → M1 (4, 2)`` [m] passes the move and turn checks (eq. 2–4, the
+    arena; :func:`edge_violations`, counted in ``st[CHECKS]``); the flagged bases that have not
+    arrived count a failure at ``near``. With ``partial``, a flagged step is retried once with
+    the flagged bases kept at ``near`` (:func:`partial_step`, which rewrites ``M1`` and
+    ``arrived_new``)."""
+    st[CHECKS] += 1
+    bad = edge_violations(pos[near], direction[near], M1, lower, upper, obs_xy, clear, L_m,
+                          cos_beta)
+    if not bad.any():
+        return True
+    for j in range(4):
+        if bad[j] and not arrived[near, j]:
+            fails[near, j] += 1
+    if not partial:
+        return False
+    partial_step(pos[near], arrived[near], bad, M1, arrived_new)
+    if all_close(M1, pos[near]):
+        return False
+    st[CHECKS] += 1
+    return not edge_violations(pos[near], direction[near], M1, lower, upper, obs_xy, clear, L_m,
+                               cos_beta).any()
+
+
+@_jit
+def add_vertex_alg1(tree, st, near, parent, M1, arrived_new, ee_goal, slack, ee_args, work):
+    """Algorithm 1, lines 9–11 and 21: the candidate ``M1 (4, 2)`` [m] (child of ``parent``,
+    extended from ``near``) gets its headings and a witness (:func:`witness_alg1`) and is
+    appended to ``tree`` (:meth:`planners.rrt.BaseRRT._add_candidate`); without a witness,
+    ``near``'s moving bases count a failure. Whether it was appended. ``work``: scratch
+    ``(b (4, 3), e (3,), levers, ee_scratch())``."""
+    pos, direction, heading, parent_of, cost, arrived, _, _, fails, ee = tree
+    b, e, levers, scratch = work
+    for j in range(4):  # headings: the direction of travel, the parent's for a base that stays
+        dx, dy = M1[j, 0] - pos[parent, j, 0], M1[j, 1] - pos[parent, j, 1]
+        b[j, 0], b[j, 1] = M1[j, 0], M1[j, 1]
+        b[j, 2] = (math.atan2(dy, dx) if math.sqrt(dx * dx + dy * dy) > 1e-12
+                   else heading[parent, j])
+    found, checks = witness_alg1(b, ee[parent], arrived_new.all(), ee_goal, slack, levers,
+                                 ee_args, scratch, e)
+    st[EE_CHECKS] += checks
+    if not found:
+        for j in range(4):
+            if not arrived[near, j]:
+                fails[near, j] += 1
+        return False
+    k = st[N]
+    for j in range(4):
+        dx, dy = M1[j, 0] - pos[parent, j, 0], M1[j, 1] - pos[parent, j, 1]
+        norm = math.sqrt(dx * dx + dy * dy)
+        pos[k, j, 0], pos[k, j, 1] = M1[j, 0], M1[j, 1]
+        if norm > 1e-12:
+            direction[k, j, 0], direction[k, j, 1] = dx / norm, dy / norm
+        else:
+            direction[k, j, 0], direction[k, j, 1] = direction[parent, j, 0], \
+                direction[parent, j, 1]
+        heading[k, j] = b[j, 2]
+        arrived[k, j] = arrived_new[j]
+    parent_of[k], cost[k] = parent, cost[parent] + edge_cost_eq15(pos[parent], M1)
+    ee[k] = e
+    st[N], st[FRONTIER], st[GROWN] = k + 1, k, st[IT]
+    for j in range(4):
+        if arrived_new[j] and not arrived[parent, j]:
+            st[LO] = k  # Nearest now searches the descendants of this vertex only
+    return True
+
+
+@_jit
+def _feasible_at(b, P, c0b, K, ee_args, slack, scratch):
+    """Whether the end-effector at ``P (3,)`` [m] keeps ``slack`` of eq. 5–7 at base poses ``b
+    (4, 3)`` whose levers are ``c0b, K`` (:func:`mcdpr_gym.model.kernels.ee_feasible_eq5_7`)."""
+    (heights, anchors, f, t_min, t_max, half, obstacles, L_c, l_min, l_max, tip_margin, no_load,
+     column_radius, column_height) = ee_args
+    return ee_feasible_eq5_7(b, P, c0b, K, heights, anchors, f, t_min, t_max, half, obstacles,
+                             L_c, l_min, l_max, slack, tip_margin, no_load, 0, column_radius,
+                             column_height, scratch)
+
+
+@_jit
+def witness_alg1(b, guess, final, ee_goal, slack, levers, ee_args, scratch, out):
+    """Algorithm 1's end-effector witness for base poses ``b (4, 3)`` (lines 9–10;
+    :meth:`planners.rrt.BaseRRT._witness`): the first feasible of the parent's witness ``guess``
+    [m] and the points ``WITNESS_HEIGHTS`` above the formation's centre, else of a 3 × 3 grid over
+    the formation at ``GRID_HEIGHTS``; for the ``final`` vertex ``ee_goal`` alone when it has
+    rows, all with zero slack. Writes it into ``out (3,)``; returns whether one was found and the
+    checks that testing the candidates in batches (as the Python method does) counts.
+    ``levers``: the pose levers' scratch ``(a, c0b, K)`` (:func:`pose_levers_eq12_13`),
+    ``ee_args``: the robot and scene (:func:`_feasible_at`), ``slack (3,)`` the checker's."""
+    a, c0b, K = levers
+    heights = ee_args[0]
+    contacts, com, weight = ee_args[-3], ee_args[-2], ee_args[-1]
+    pose_levers_eq12_13(b, heights, contacts, com, weight, a, c0b, K)
+    args = ee_args[:-3]
+    use = np.zeros(3) if final else slack
+    if final and ee_goal.shape[0] > 0:
+        out[:] = ee_goal[0]
+        return _feasible_at(b, out, c0b, K, args, use, scratch), 1
+    out[:] = guess
+    if _feasible_at(b, out, c0b, K, args, use, scratch):
+        return True, 1 + len(WITNESS_HEIGHTS)
+    cx = (((b[0, 0] + b[1, 0]) + b[2, 0]) + b[3, 0]) / 4.0
+    cy = (((b[0, 1] + b[1, 1]) + b[2, 1]) + b[3, 1]) / 4.0
+    for z in WITNESS_HEIGHTS:
+        out[0], out[1], out[2] = cx, cy, z
+        if _feasible_at(b, out, c0b, K, args, use, scratch):
+            return True, 1 + len(WITNESS_HEIGHTS)
+    lo_x, hi_x = min(b[0, 0], b[1, 0], b[2, 0], b[3, 0]), max(b[0, 0], b[1, 0], b[2, 0], b[3, 0])
+    lo_y, hi_y = min(b[0, 1], b[1, 1], b[2, 1], b[3, 1]), max(b[0, 1], b[1, 1], b[2, 1], b[3, 1])
+    checks = 1 + len(WITNESS_HEIGHTS) + 9 * len(GRID_HEIGHTS)
+    for z in GRID_HEIGHTS:
+        for ix in range(1, 4):  # np.linspace(lo, hi, 5)[1:-1]: i · ((hi − lo) / 4) + lo
+            for iy in range(1, 4):
+                out[0] = ix * ((hi_x - lo_x) / 4.0) + lo_x
+                out[1] = iy * ((hi_y - lo_y) / 4.0) + lo_y
+                out[2] = z
+                if _feasible_at(b, out, c0b, K, args, use, scratch):
+                    return True, checks
+    return False, checks
 
 
 @_jit
@@ -331,12 +464,15 @@ def warm_up() -> float:
     cap = 2
     st = np.zeros(STATE_SIZE, dtype=np.int64)
     st[N] = 1
-    z2 = np.zeros(2)
-    grow(np.random.default_rng(0), ADAPTIVE, 0.0, np.zeros((1, 4, 2)), 0.5,
-         np.zeros((cap, 4, 2)), np.zeros((cap, 4, 2)), np.zeros(cap),
-         np.zeros((cap, 4), dtype=bool), np.zeros((cap, 4), dtype=bool),
-         np.zeros((cap, 4), dtype=np.int64), np.zeros((cap, 4), dtype=np.int64), st, 1, 1, False,
-         np.zeros((4, 2)), z2, np.ones(2), 0.1, 0.1, 0.1, np.zeros((0, 2)), np.zeros(0), 0.0,
-         0.0, np.empty((4, 2)), np.empty(4, dtype=bool))
+    z2, v3 = np.zeros(2), np.zeros(3)
+    tree = (np.zeros((cap, 4, 2)), np.zeros((cap, 4, 2)), np.zeros((cap, 4)),
+            np.full(cap, -1), np.zeros(cap), np.zeros((cap, 4), dtype=bool),
+            np.zeros((cap, 4), dtype=bool), np.zeros((cap, 4), dtype=np.int64),
+            np.zeros((cap, 4), dtype=np.int64), np.zeros((cap, 3)))
+    ee_args = (np.zeros(8), np.zeros((8, 3)), v3, 0.0, 1.0, v3, np.zeros((0, 4)), 0.0, 0.0, 1.0,
+               0.0, np.zeros((0, 4, 3)), 0.0, 1.0, np.zeros((3, 2)), v3, 0.0)
+    grow(np.random.default_rng(0), ADAPTIVE, 0.0, np.zeros((1, 4, 2)), 0.5, tree, st, 1, 0, 1,
+         False, np.zeros((4, 2)), z2, np.ones(2), 0.1, 0.1, 0.1, np.zeros((0, 2)), np.zeros(0),
+         0.0, 0.0, np.zeros((0, 3)), v3, ee_args)
     _warm = True
     return time.perf_counter() - t0
