@@ -314,7 +314,7 @@ def _state_violations(checker: Checker, B: np.ndarray, P: np.ndarray,
     ee = np.ones(len(B), dtype=bool)
     for k in range(0, len(B), 512):  # eq. 5–7, bases batched with their end-effector
         if load is None:
-            ee[k: k + 512] = checker.ee_margins(B[k: k + 512], P[k: k + 512], wrench=False) > 0
+            ee[k: k + 512] = checker.ee_geometry_holds(B[k: k + 512], P[k: k + 512])
         else:
             ee[k: k + 512] = checker.ee_feasible(B[k: k + 512], P[k: k + 512],
                                                  tip_load=load[k: k + 512])

@@ -149,6 +149,28 @@ class BaseRRT:
     sampler: Sampler
     max_iterations: int = ATTEMPT_ITERATIONS
 
+    def move_args(self) -> tuple:
+        """The compiled move and turn checks' arguments (:func:`planners.rrt_kernels.
+        edge_violations` after ``M0, d_prev, M1``): the workspace bounds, the obstacles' centres
+        and clearances, ``L_m`` [m] and ``cos β_max``."""
+        chk = self.checker
+        return (chk.lower, chk.upper, chk._obs_xy, chk._clear,
+                float(self.preset.constraints.L_m),
+                float(np.cos(self.preset.constraints.beta_max)))
+
+    def witness_args(self) -> tuple:
+        """``(ee_goal, slack, ee_args)`` of the compiled witness
+        (:func:`planners.rrt_kernels.witness_alg1`), for this checker's robot and scene."""
+        chk, lim, robot = self.checker, self.preset.constraints, self.preset.robot
+        heights, anchors, contacts, com, weight, f, t_min, t_max, half = chk._robot_args
+        ee_args = (heights, anchors, f, t_min, t_max, half, chk._obs, float(lim.L_c),
+                   float(lim.l_min), float(lim.l_max), float(chk.tip_margin), _NO_LOAD,
+                   float(robot.column_radius), float(robot.exit_heights[1]), contacts, com,
+                   weight)
+        ee_goal = kernels.arg(np.zeros((0, 3)) if chk.scenario.ee_goal is None
+                              else np.reshape(chk.scenario.ee_goal, (1, 3)))
+        return ee_goal, np.asarray(chk.slack, dtype=float), ee_args
+
     def _witness(self, bases: np.ndarray, guess: np.ndarray, final: bool) -> np.ndarray | None:
         """An end-effector position satisfying eq. 5–7 for base poses ``(4, 3)``, or None.
 
@@ -358,18 +380,9 @@ class BaseRRT:
         chk, pl = self.checker, self.preset.planner
         st = np.zeros(K.STATE_SIZE, dtype=np.int64)
         st[K.N] = tree.n
-        lim, robot = self.preset.constraints, self.preset.robot
-        heights, anchors, contacts, com, weight, f, t_min, t_max, half = chk._robot_args
-        ee_args = (heights, anchors, f, t_min, t_max, half, chk._obs, float(lim.L_c),
-                   float(lim.l_min), float(lim.l_max), float(chk.tip_margin), _NO_LOAD,
-                   float(robot.column_radius), float(robot.exit_heights[1]), contacts, com,
-                   weight)
-        ee_goal = (np.zeros((0, 3)) if chk.scenario.ee_goal is None
-                   else np.asarray(chk.scenario.ee_goal, dtype=float).reshape(1, 3))
-        fixed = (np.array(goal), chk.lower, chk.upper, float(pl.r_gc), float(pl.eta), float(pl.r_c),
-                 chk._obs_xy, chk._clear, float(self.preset.constraints.L_m),
-                 float(np.cos(self.preset.constraints.beta_max)), ee_goal,
-                 np.asarray(chk.slack, dtype=float), ee_args)
+        lower, upper, obs_xy, clear, L_m, cos_beta = self.move_args()
+        fixed = (np.array(goal), lower, upper, float(pl.r_gc), float(pl.eta), float(pl.r_c),
+                 obs_xy, clear, L_m, cos_beta, *self.witness_args())
         partial = bool(pl.partial_steps)
         restart = int(pl.restart_after)
         built, restarts = 0, 0  # vertices of the trees given up, and their number

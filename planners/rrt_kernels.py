@@ -344,15 +344,9 @@ def add_vertex_alg1(tree, st, near, parent, M1, arrived_new, ee_goal, slack, ee_
                 fails[near, j] += 1
         return False
     k = st[N]
+    _directions(pos[parent], M1, direction[parent], direction[k])
     for j in range(4):
-        dx, dy = M1[j, 0] - pos[parent, j, 0], M1[j, 1] - pos[parent, j, 1]
-        norm = math.sqrt(dx * dx + dy * dy)
         pos[k, j, 0], pos[k, j, 1] = M1[j, 0], M1[j, 1]
-        if norm > 1e-12:
-            direction[k, j, 0], direction[k, j, 1] = dx / norm, dy / norm
-        else:
-            direction[k, j, 0], direction[k, j, 1] = direction[parent, j, 0], \
-                direction[parent, j, 1]
         heading[k, j] = b[j, 2]
         arrived[k, j] = arrived_new[j]
     parent_of[k], cost[k] = parent, cost[parent] + edge_cost_eq15(pos[parent], M1)
@@ -418,6 +412,66 @@ def witness_alg1(b, guess, final, ee_goal, slack, levers, ee_args, scratch, out)
 
 
 @_jit
+def jump_shortcut(M0, d_prev, th_prev, ee_prev, M1, final, eta, lower, upper, obs_xy, clear,
+                  L_m, cos_beta, ee_goal, slack, ee_args, counts):
+    """The shortcut's jump ``M0 → M1 (4, 2)`` [m] (:func:`planners.shortcut._try_jump`): the
+    states every base at most ``eta`` [m] apart, each checked for eq. 2–4 and the arena from the
+    one before (the last direction of travel ``d_prev (4, 2)``), then each given a witness
+    (:func:`witness_alg1`, from ``ee_prev`` on, the last one ``final``) at the headings of the
+    jump (``th_prev (4,)`` [rad] for a base that stays). Returns the states ``(n, 4, 2)`` and
+    witnesses ``(n, 3)`` (no rows when the jump fails), the jump's direction and headings; adds
+    the move checks and the end-effector checks made to ``counts (2,)``."""
+    n = 1
+    for j in range(4):
+        dx, dy = M1[j, 0] - M0[j, 0], M1[j, 1] - M0[j, 1]
+        n = max(n, math.ceil(math.sqrt(dx * dx + dy * dy) / eta - 1e-9))
+    states, wit = np.empty((n, 4, 2)), np.empty((n, 3))
+    direction, heading = np.empty((4, 2)), np.empty(4)
+    d_last = d_prev.copy()
+    for k in range(n):  # the moves first: cheaper than the witnesses
+        s = (k + 1) / n
+        for j in range(4):
+            for x in range(2):
+                states[k, j, x] = M0[j, x] + s * (M1[j, x] - M0[j, x])
+        prev = M0 if k == 0 else states[k - 1]
+        counts[0] += 2
+        if edge_violations(prev, d_last, states[k], lower, upper, obs_xy, clear, L_m,
+                           cos_beta).any():
+            return states[:0], wit[:0], direction, heading
+        _directions(prev, states[k], d_last, d_last)
+    _directions(M0, M1, d_prev, direction)
+    b = np.empty((4, 3))
+    for j in range(4):
+        dx, dy = M1[j, 0] - M0[j, 0], M1[j, 1] - M0[j, 1]
+        heading[j] = math.atan2(dy, dx) if math.sqrt(dx * dx + dy * dy) > 1e-12 else th_prev[j]
+        b[j, 2] = heading[j]
+    levers = (np.empty((8, 3)), np.empty((4, 3)), np.empty((4, 3, 2, 3)))
+    scratch, guess = ee_scratch(), ee_prev.copy()
+    for k in range(n):
+        b[:, :2] = states[k]
+        found, checks = witness_alg1(b, guess, final and k == n - 1, ee_goal, slack, levers,
+                                     ee_args, scratch, wit[k])
+        counts[1] += checks
+        if not found:
+            return states[:0], wit[:0], direction, heading
+        guess[:] = wit[k]
+    return states, wit, direction, heading
+
+
+@_jit
+def _directions(M0, M1, keep, out):
+    """Unit directions ``(4, 2)`` of the moves ``M0 → M1`` into ``out``, ``keep``'s for a base
+    that moves no more than 1e-12 m (``out`` may be ``keep``)."""
+    for j in range(4):
+        dx, dy = M1[j, 0] - M0[j, 0], M1[j, 1] - M0[j, 1]
+        norm = math.sqrt(dx * dx + dy * dy)
+        if norm > 1e-12:
+            out[j, 0], out[j, 1] = dx / norm, dy / norm
+        else:
+            out[j, 0], out[j, 1] = keep[j, 0], keep[j, 1]
+
+
+@_jit
 def invalid_states(M, lower, upper, obs_xy, clear, L_m):
     """Flags ``(N,)``: configuration ``M[r] (4, 2)`` [m] breaks eq. 2, eq. 3 or the arena (the
     move check of a move that stays put)."""
@@ -452,8 +506,9 @@ _warm = False
 
 
 def warm_up() -> float:
-    """Load :func:`grow` from numba's on-disk cache (compiling it on a cold cache) with a tiny
-    tree of the types :meth:`planners.rrt.BaseRRT.solve` passes; the seconds it took (0 when
+    """Load :func:`grow` and :func:`jump_shortcut` from numba's on-disk cache (compiling them on
+    a cold cache) with a tiny tree of the types :meth:`planners.rrt.BaseRRT.solve` and
+    :func:`planners.shortcut.shortcut_path` pass; the seconds it took (0 when
     already done in this process). :mod:`planners.rrt` calls it once at import."""
     global _warm
     if _warm:
@@ -474,5 +529,8 @@ def warm_up() -> float:
     grow(np.random.default_rng(0), ADAPTIVE, 0.0, np.zeros((1, 4, 2)), 0.5, tree, st, 1, 0, 1,
          False, np.zeros((4, 2)), z2, np.ones(2), 0.1, 0.1, 0.1, np.zeros((0, 2)), np.zeros(0),
          0.0, 0.0, np.zeros((0, 3)), v3, ee_args)
+    jump_shortcut(np.zeros((4, 2)), np.zeros((4, 2)), np.zeros(4), v3, np.ones((4, 2)), False,
+                  0.5, z2, np.ones(2), np.zeros((0, 2)), np.zeros(0), 0.0, 0.0,
+                  np.zeros((0, 3)), v3, ee_args, np.zeros(2, dtype=np.int64))
     _warm = True
     return time.perf_counter() - t0

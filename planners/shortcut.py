@@ -13,8 +13,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from planners.rrt import BaseRRT
-from planners.smoothing import move_headings
+from mcdpr_gym.model import kernels
+from planners import rrt_kernels
+from planners.rrt import BaseRRT, vertex_headings
 
 LOOKAHEAD = 24  # vertices ahead tried per jump
 
@@ -29,8 +30,18 @@ def resample(M0: np.ndarray, M1: np.ndarray, eta: float) -> np.ndarray:
 
 def _try_jump(rrt: BaseRRT, M0: np.ndarray, d_prev: np.ndarray, th_prev: np.ndarray,
               ee_prev: np.ndarray, M1: np.ndarray, final: bool):
-    """The resampled states, directions, headings and witnesses of ``M0 → M1``, or None."""
+    """The resampled states, directions, headings and witnesses of ``M0 → M1``, or None;
+    compiled (:func:`planners.rrt_kernels.jump_shortcut`) unless ``MCDPR_KERNELS=numpy``."""
     chk = rrt.checker
+    if chk.use_kernels:
+        counts = np.zeros(2, dtype=np.int64)
+        args = (kernels.arg(M0), kernels.arg(d_prev), kernels.arg(th_prev),
+                kernels.arg(ee_prev), kernels.arg(M1), bool(final),
+                float(rrt.preset.planner.eta), *rrt.move_args(), *rrt.witness_args(), counts)
+        states, wit, direction, heading = rrt_kernels.jump_shortcut(*args)
+        chk.collision_checks += int(counts[0])
+        chk.ee_checks += int(counts[1])
+        return (states, direction, heading, wit) if len(states) else None
     states = resample(M0, M1, rrt.preset.planner.eta)
     prev, d_last = M0, d_prev
     for M in states:  # cheap checks first
@@ -43,7 +54,7 @@ def _try_jump(rrt: BaseRRT, M0: np.ndarray, d_prev: np.ndarray, th_prev: np.ndar
     d = M1 - M0
     n = np.linalg.norm(d, axis=-1, keepdims=True)
     direction = np.where(n > 1e-12, d / np.where(n > 1e-12, n, 1.0), d_prev)
-    heading = move_headings(d, th_prev)
+    heading = vertex_headings(d, th_prev)
     witnesses = []
     guess = ee_prev
     for k, M in enumerate(states):

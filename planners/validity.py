@@ -209,6 +209,22 @@ class Checker:
                                  lim.l_max).min(axis=-1) - slack[1] + 1e-12
         return ~((col > 0.0) & (m6 > 0.0))
 
+    def ee_geometry_holds(self, bases: np.ndarray, P: np.ndarray) -> np.ndarray:
+        """Flags ``(N,)``: ``ee_margins(bases, P, wrench=False) > 0``, the columns, eq. 5 and eq. 6
+        without slack, the end-effector's constraints that do not depend on the tensions
+        (:func:`mcdpr_gym.model.kernels.ee_geometry_batch`). Counts ``ee_checks`` as
+        :meth:`ee_margins` does."""
+        if not self.use_kernels:
+            return self.ee_margins(bases, P, wrench=False) > 0.0
+        P = np.atleast_2d(P)
+        self.ee_checks += len(P)
+        lim, robot = self.preset.constraints, self.preset.robot
+        heights, anchors, *_, half = self._robot_args
+        return kernels.ee_geometry_batch(
+            kernels.arg(np.reshape(bases, (-1, 4, 3))), kernels.arg(P), heights, anchors, half,
+            self._obs, float(lim.L_c), float(lim.l_min), float(lim.l_max), np.zeros(3),
+            float(robot.column_radius), float(robot.exit_heights[1]))
+
     def ee_feasible(self, bases: np.ndarray, P: np.ndarray,
                     slack: tuple[float, float, float] = (0.0, 0.0, 0.0),
                     tip_load: np.ndarray | None = None) -> np.ndarray:

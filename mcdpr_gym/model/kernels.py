@@ -797,6 +797,26 @@ def ee_feasible_batch(bases, P, heights, anchors, contacts, com, base_weight, f,
 
 
 @_jit
+def ee_geometry_batch(bases, P, heights, anchors, half, obstacles, L_c, l_min, l_max, slack,
+                      column_radius, column_height):
+    """Flags ``(N,)``: the cell ``P[r]`` [m] at base poses ``bases (B, 4, 3)`` (B = 1 or N) keeps
+    ``slack[0]`` of eq. 5 (the columns, the cube and the cables) and ``slack[1]`` of eq. 6, the
+    constraints that depend on the geometry alone: ``ee_margins_batch(..., wrench=False) > 0``
+    with the columns (:meth:`planners.validity.Checker.ee_margins`), decided with the early
+    exits of :func:`ee_feasible_eq5_7`."""
+    n = P.shape[0]
+    out = np.zeros(n, dtype=np.bool_)
+    a, l, u, length = np.empty((8, 3)), np.empty((8, 3)), np.empty((8, 3)), np.empty(8)
+    for r in range(n):
+        b = bases[0] if bases.shape[0] == 1 else bases[r]
+        out[r] = (columns_and_eq6_hold(b, P[r], heights, anchors, half, column_radius,
+                                       column_height, L_c, l_min, l_max, slack, a, l, length, u)
+                  and cable_obstacle_holds_eq5(P[r], a, anchors, half, obstacles, L_c,
+                                               slack[0]))
+    return out
+
+
+@_jit
 def best_feasible_alg4(bases, around, P, start, k, heights, anchors, contacts, com, base_weight,
                        f, t_min, t_max, half, obstacles, L_c, l_min, l_max, slack, tip_margin,
                        column_radius, column_height):
@@ -945,6 +965,8 @@ def warm_up(margins: bool = False) -> float:
                               np.zeros(0), 0.0)
         turn_violations_eq4(np.zeros((4, 2)), np.zeros((4, 2)), f2, 0.0)
         trailer_headings_rk4(np.zeros((3, 4, 2)), np.zeros(4), 0.1, 1.0, np.zeros((2, 4)))
+        ee_geometry_batch(f3, np.zeros((1, 3)), np.zeros(8), np.zeros((8, 3)), np.zeros(3),
+                          np.zeros((0, 4)), 0.0, 0.0, 1.0, np.zeros(3), 0.1, 1.0)
         _warm.add("planner")
     if margins and "margins" not in _warm:
         ee_margins_batch(f3, np.zeros((1, 3)), *robot, np.zeros(3), 0.0, 1.0, np.zeros(3),

@@ -251,6 +251,24 @@ def test_ee_feasible_is_the_sign_of_ee_margins(checkers):
     assert fast.ee_checks == ref.ee_checks
 
 
+def test_ee_geometry_is_the_sign_of_the_geometric_margins(checkers):
+    """The untimed path's end-effector check (:meth:`planners.validity.Checker.
+    ee_geometry_holds`: the columns, eq. 5 and eq. 6) equals ``ee_margins(wrench=False) > 0`` on
+    both paths, near an obstacle and hugging a column."""
+    fast, ref = checkers
+    B, P = _near_obstacle_states(fast, 7, 3000)
+    one, hug = _hugging_a_column(fast, 8)
+    seen = set()
+    for bases, pos in ((B, P), (one, P[:500]), (one, hug)):
+        want = ref.ee_margins(bases, pos, wrench=False) > 0.0
+        counted = fast.ee_checks, ref.ee_checks
+        np.testing.assert_array_equal(fast.ee_geometry_holds(bases, pos), want)
+        np.testing.assert_array_equal(ref.ee_geometry_holds(bases, pos), want)
+        assert (fast.ee_checks - counted[0], ref.ee_checks - counted[1]) == (len(pos),) * 2
+        seen.update(want.tolist())
+    assert seen == {True, False}
+
+
 def test_candidate_gamma_is_gamma_where_the_cheap_tests_pass(checkers):
     """The end-effector search's γ: the reference's γ where a cell passes the columns' clearance
     and eq. 6, ``-inf`` where it fails them (the NumPy path's
@@ -496,3 +514,26 @@ def test_the_planners_import_loads_only_the_drivers_it_plans_with():
                          timeout=600, env={**os.environ, "MCDPR_KERNELS": "numba"})
     assert out.returncode == 0, out.stderr[-2000:]
     assert out.stdout.split("\n")[:3] == ["1 1 0", "0", "1"]
+
+
+def test_a_first_plan_compiles_no_kernel():
+    """After ``import planners.rrt`` (which loads the planner's drivers), planning and
+    shortcutting a scenario adds no specialisation to any kernel: none compiles or loads inside
+    a plan's time."""
+    import subprocess
+    import sys
+
+    code = ("import numba, planners.rrt, planners.validity; "
+            "from mcdpr_gym.model import kernels as K; from planners import rrt_kernels as R; "
+            "from planners.collaborative import plan_scenario; "
+            "from mcdpr_gym.scenario import scenario_from_seed; "
+            "d = lambda: {m.__name__ + '.' + k: len(v.signatures) for m in (K, R) "
+            "for k, v in vars(m).items() if isinstance(v, numba.core.registry.CPUDispatcher)}; "
+            "before = d(); p = plan_scenario(scenario_from_seed(7), seed=7, time_limit=60, "
+            "max_iterations=100000); after = d(); "
+            "print(p.success, p.stats['path_repair_rounds'] > 0, "
+            "sorted(k for k in after if after[k] != before[k]))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=900, env={**os.environ, "MCDPR_KERNELS": "numba"})
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.strip() == "True True []"

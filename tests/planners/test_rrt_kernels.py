@@ -210,3 +210,36 @@ def test_mixture_sampler_refuses_bad_input() -> None:
         MixtureSampler(np.zeros((3, 2)), 0.5)
     with pytest.raises(ValueError, match="pool"):
         MixtureSampler(np.full((1, 4, 2), np.nan), 0.5)
+
+
+@pytest.mark.parametrize("seed", [0, 2, 5])
+def test_compiled_shortcut_equals_the_python_one_byte_for_byte(seed: int) -> None:
+    """:func:`planners.shortcut.shortcut_path` on an RRT path, jump by jump compiled
+    (:func:`planners.rrt_kernels.jump_shortcut`) and in Python: the same states, witnesses,
+    directions, headings and checks counted, for jumps that pass and jumps that fail."""
+    from planners import shortcut
+
+    scn = scenario_from_seed(seed)
+    res = BaseRRT(Checker(scn, PRESET), PRESET, SAMPLERS["adaptive"]()).solve(
+        np.random.default_rng(seed), 600.0)
+    assert res.success
+    pos, ee = res.tree.pos[res.path], res.tree.ee[res.path]
+    theta0 = np.asarray(scn.bases_start, dtype=float)[:, 2]
+    out, passed = [], 0
+    for use in (True, False):
+        chk = Checker(scn, PRESET, use_kernels=use)
+        rrt = BaseRRT(chk, PRESET, SAMPLERS["adaptive"]())
+        jumps = []
+        for i in range(0, len(pos) - 1, 3):
+            for j in (i + 1, min(i + 6, len(pos) - 1), len(pos) - 1):
+                got = shortcut._try_jump(rrt, pos[i], res.tree.direction[res.path[i]],
+                                         res.tree.heading[res.path[i]], ee[i], pos[j],
+                                         j == len(pos) - 1)
+                jumps.append(None if got is None else tuple(np.asarray(a).tobytes()
+                                                            for a in got))
+        path = shortcut.shortcut_path(rrt, pos, ee, theta0)
+        out.append((jumps, path[0].tobytes(), path[1].tobytes(), chk.collision_checks,
+                    chk.ee_checks))
+        passed = sum(j is not None for j in jumps)
+    assert out[0] == out[1]
+    assert 0 < passed < len(out[0][0])  # jumps of both kinds were compared
