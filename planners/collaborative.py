@@ -328,6 +328,10 @@ def _state_violations(checker: Checker, B: np.ndarray, P: np.ndarray,
     return bad, f"{first} ({', '.join(f'eq. {CONSTRAINTS[n].eq}' for n in first.split(' / '))})"
 
 
+class OutOfTime(Exception):
+    """The planning budget ran out in a stage that has nothing to show for it yet."""
+
+
 def smooth_and_check(checker: Checker, t: np.ndarray, bases_xy: np.ndarray, ee: np.ndarray,
                      theta0: np.ndarray, deadline: Deadline | None = None
                      ) -> tuple[TimedTrajectory, np.ndarray, np.ndarray, int, int, str]:
@@ -345,14 +349,18 @@ def smooth_and_check(checker: Checker, t: np.ndarray, bases_xy: np.ndarray, ee: 
     toppra run to find. Only then is the path timed and re-checked densely, which alone
     decides; up to ``REPAIR_ROUNDS`` repairs follow from that check (none when the untimed path
     still breaks a constraint: timing cannot mend it). No new repair round starts after
-    ``deadline`` (None: no limit). A path that cannot be timed within the limits raises
+    ``deadline`` (None: no limit), and no timing when it passes before the first (then
+    :class:`OutOfTime`). A path that cannot be timed within the limits raises
     :class:`planners.timing.TimingError`."""
     robot = checker.preset.robot
     path = MotionPath(t, bases_xy, ee, theta0, robot)
     path_rounds = rounds = 0
     fewest = np.inf  # the fewest points of the untimed path broken since the last timing
     while True:
-        last = rounds == REPAIR_ROUNDS or (deadline is not None and deadline.passed())
+        late = deadline is not None and deadline.passed()
+        if late and rounds == 0:  # not even one timing in the budget: no trajectory at all
+            raise OutOfTime("the time limit passed before the trajectory was timed")
+        last = rounds == REPAIR_ROUNDS or late
         if not last:  # the untimed path first: repaired without a timing while it breaks one
             u = np.linspace(t[0], t[-1], PATH_SUBSTEPS * (len(t) - 1) + 1)
             bad = path_violations(checker, path, u)[0]
@@ -544,9 +552,11 @@ def _attempt(checker: Checker, rrt_planner: BaseRRT, rng: np.random.Generator,
     try:
         traj, bases_xy, ee, path_rounds, rounds, msg = smooth_and_check(
             checker, t_way, pos, ee, theta0, deadline=deadline)
-    except TimingError as exc:
+    except (TimingError, OutOfTime) as exc:
         done.timing["smoothing_s"] = time.perf_counter() - t2
         done.message = str(exc)
+        if isinstance(exc, OutOfTime):
+            done.final, done.message = True, deadline.ran_out(str(exc))
         return done
     done.timing["smoothing_s"] = time.perf_counter() - t2
     done.trajectory = traj

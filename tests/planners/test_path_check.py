@@ -95,3 +95,13 @@ def test_the_last_round_is_timed_whatever_the_path_shows(first_path, monkeypatch
     assert path_rounds == collaborative.PATH_REPAIR_ROUNDS and rounds == 0
     assert len(timed) == 1  # the dense re-check decides, as before the path check
     assert not msg.startswith("smoothed path")
+
+
+def test_no_timing_starts_after_the_deadline(first_path, monkeypatch):
+    (checker, t, bases_xy, ee, theta0), _ = first_path
+    timed = []
+    monkeypatch.setattr(collaborative, "time_path", lambda *a: timed.append(1))
+    with pytest.raises(collaborative.OutOfTime, match="before the trajectory was timed"):
+        collaborative.smooth_and_check(checker, t, bases_xy, ee, theta0,
+                                       deadline=collaborative.Deadline(0.0))
+    assert timed == []  # toppra never ran
