@@ -501,28 +501,19 @@ def test_the_planners_import_loads_only_the_drivers_it_plans_with():
     driver, the dearest to compile and called while planning only by the iterative baseline,
     loads when that planner is prepared (before its clock starts), not for a first ``mcdpr
     plan``."""
-    import subprocess
-    import sys
-
     code = ("import planners.validity; from mcdpr_gym.model import kernels as K; "
             "from planners.registry import prepare_planner; "
             "n = lambda f: len(f.signatures); "
             "print(n(K.ee_feasible_batch), n(K.best_feasible_alg4), n(K.ee_margins_batch)); "
             "prepare_planner('adaptive-rrt'); print(n(K.ee_margins_batch)); "
             "prepare_planner('iterative'); print(n(K.ee_margins_batch))")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         timeout=600, env={**os.environ, "MCDPR_KERNELS": "numba"})
-    assert out.returncode == 0, out.stderr[-2000:]
-    assert out.stdout.split("\n")[:3] == ["1 1 0", "0", "1"]
+    assert _run_compiled(code).split("\n")[:3] == ["1 1 0", "0", "1"]
 
 
 def test_a_first_plan_compiles_no_kernel():
     """After ``import planners.rrt`` (which loads the planner's drivers), planning and
     shortcutting a scenario adds no specialisation to any kernel: none compiles or loads inside
     a plan's time."""
-    import subprocess
-    import sys
-
     code = ("import numba, planners.rrt, planners.validity; "
             "from mcdpr_gym.model import kernels as K; from planners import rrt_kernels as R; "
             "from planners.collaborative import plan_scenario; "
@@ -533,7 +524,15 @@ def test_a_first_plan_compiles_no_kernel():
             "max_iterations=100000); after = d(); "
             "print(p.success, p.stats['path_repair_rounds'] > 0, "
             "sorted(k for k in after if after[k] != before[k]))")
+    assert _run_compiled(code).strip() == "True True []"
+
+
+def _run_compiled(code: str) -> str:
+    """The standard output of ``python -c code`` in a fresh interpreter on the kernels."""
+    import subprocess
+    import sys
+
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          timeout=900, env={**os.environ, "MCDPR_KERNELS": "numba"})
     assert out.returncode == 0, out.stderr[-2000:]
-    assert out.stdout.strip() == "True True []"
+    return out.stdout

@@ -52,16 +52,22 @@ def test_the_path_check_flags_what_the_dense_check_flags_at_the_same_states(firs
                                           tip_load=load[only_dense]))
 
 
-def test_a_path_repaired_before_timing_is_timed_once(first_path, monkeypatch):
-    (checker, t, bases_xy, ee, theta0), plan = first_path
-    timed = []
+@pytest.fixture
+def timed(monkeypatch):
+    """The knot counts of the paths that toppra times (``collaborative.time_path``), in order."""
+    seen = []
     original = collaborative.time_path
 
     def spy(path, t_way, dt_sample):
-        timed.append(len(t_way))
+        seen.append(len(t_way))
         return original(path, t_way, dt_sample)
 
     monkeypatch.setattr(collaborative, "time_path", spy)
+    return seen
+
+
+def test_a_path_repaired_before_timing_is_timed_once(first_path, timed):
+    (checker, t, bases_xy, ee, theta0), plan = first_path
     _, _, new_ee, path_rounds, rounds, msg = collaborative.smooth_and_check(
         checker, t, bases_xy, ee, theta0)
     assert msg == ""
@@ -73,7 +79,7 @@ def test_a_path_repaired_before_timing_is_timed_once(first_path, monkeypatch):
     assert plan.stats["repair_rounds"] == 0
 
 
-def test_the_last_round_is_timed_whatever_the_path_shows(first_path, monkeypatch):
+def test_the_last_round_is_timed_whatever_the_path_shows(first_path, timed, monkeypatch):
     (checker, t, bases_xy, ee, theta0), _ = first_path
 
     def always_bad(checker, path, u):
@@ -81,15 +87,7 @@ def test_the_last_round_is_timed_whatever_the_path_shows(first_path, monkeypatch
         bad[len(u) // 2] = True
         return bad, "smoothed path breaks something"
 
-    timed = []
-    original = collaborative.time_path
-
-    def spy(path, t_way, dt_sample):
-        timed.append(len(t_way))
-        return original(path, t_way, dt_sample)
-
     monkeypatch.setattr(collaborative, "path_violations", always_bad)
-    monkeypatch.setattr(collaborative, "time_path", spy)
     *_, path_rounds, rounds, msg = collaborative.smooth_and_check(checker, t, bases_xy, ee,
                                                                   theta0)
     assert path_rounds == collaborative.PATH_REPAIR_ROUNDS and rounds == 0
@@ -97,10 +95,8 @@ def test_the_last_round_is_timed_whatever_the_path_shows(first_path, monkeypatch
     assert not msg.startswith("smoothed path")
 
 
-def test_no_timing_starts_after_the_deadline(first_path, monkeypatch):
+def test_no_timing_starts_after_the_deadline(first_path, timed):
     (checker, t, bases_xy, ee, theta0), _ = first_path
-    timed = []
-    monkeypatch.setattr(collaborative, "time_path", lambda *a: timed.append(1))
     with pytest.raises(collaborative.OutOfTime, match="before the trajectory was timed"):
         collaborative.smooth_and_check(checker, t, bases_xy, ee, theta0,
                                        deadline=collaborative.Deadline(0.0))
