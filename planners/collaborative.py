@@ -38,9 +38,12 @@ DENSE_DT = 0.1  # sample interval of the timed trajectory and its dense re-check
 # control period; at the bases' 0.4 m/s a sample every 4 cm at most)
 REPAIR_ROUNDS = 4
 PATH_REPAIR_ROUNDS = 8  # repairs of the untimed path (each costs no toppra run)
-# the path repairs stop when they break more than this many times the fewest points so far [-]:
-# a repair that makes the path worse goes on doing so, round after round (docs/planner.md)
+# the path repairs stop when the broken part of the path grows beyond this many times its least
+# so far, or shrinks by less than PATH_PROGRESS in PATH_STALE rounds running [-]
+# (docs/planner.md, "Repair before timing")
 PATH_DIVERGES = 3.0
+PATH_PROGRESS = 0.9
+PATH_STALE = 2
 PATH_SUBSTEPS = 10  # points per waypoint interval at which the untimed path is checked [-]
 # Share of the eq. 5 and eq. 6 waypoint slack kept where no cell keeps all of it
 # (docs/planner.md, "Slack"): the RRT's witnesses keep the slack at the RRT's own headings, the
@@ -342,46 +345,77 @@ def smooth_and_check(checker: Checker, t: np.ndarray, bases_xy: np.ndarray, ee: 
     the trajectory passes).
 
     The untimed path is checked first, every ``ΔT / PATH_SUBSTEPS`` of the waypoint clock
-    (:func:`path_violations`), and repaired without a timing while it breaks a constraint, up to
-    ``PATH_REPAIR_ROUNDS`` times, and not once the repairs make it worse (more than
-    ``PATH_DIVERGES`` times the fewest points broken since the last timing): the splines stray
-    from the straight edges near corners, and most rounds were spent on that, each costing a
-    toppra run to find. Only then is the path timed and re-checked densely, which alone
-    decides; up to ``REPAIR_ROUNDS`` repairs follow from that check (none when the untimed path
-    still breaks a constraint: timing cannot mend it). No new repair round starts after
-    ``deadline`` (None: no limit), and no timing when it passes before the first (then
-    :class:`OutOfTime`). A path that cannot be timed within the limits raises
+    (:func:`path_violations`), and repaired without a timing while it breaks a constraint
+    (:func:`_repair_untimed`): the splines stray from the straight edges near corners, and most
+    rounds were spent on that, each costing a toppra run to find. Only then is the path timed
+    and re-checked densely, which alone decides; up to ``REPAIR_ROUNDS`` repairs follow from
+    that check (none when the untimed path still breaks a constraint: timing cannot mend it).
+    No repair starts after ``deadline`` (None: no limit), and no timing when it passes before
+    the first (then :class:`OutOfTime`). A path that cannot be timed within the limits raises
     :class:`planners.timing.TimingError`."""
-    robot = checker.preset.robot
-    path = MotionPath(t, bases_xy, ee, theta0, robot)
     path_rounds = rounds = 0
-    fewest = np.inf  # the fewest points of the untimed path broken since the last timing
     while True:
-        late = deadline is not None and deadline.passed()
-        if late and rounds == 0:  # not even one timing in the budget: no trajectory at all
+        t, bases_xy, ee, path, n, clean = _repair_untimed(checker, t, bases_xy, ee, theta0,
+                                                          deadline)
+        path_rounds += n
+        if rounds == 0 and deadline is not None and deadline.passed():
             raise OutOfTime("the time limit passed before the trajectory was timed")
-        last = rounds == REPAIR_ROUNDS or late
-        if not last:  # the untimed path first: repaired without a timing while it breaks one
-            u = np.linspace(t[0], t[-1], PATH_SUBSTEPS * (len(t) - 1) + 1)
-            bad = path_violations(checker, path, u)[0]
-            fewest = min(fewest, int(bad.sum()))
-            if (bad.any() and path_rounds < PATH_REPAIR_ROUNDS
-                    and bad.sum() <= PATH_DIVERGES * fewest):
-                path_rounds += 1
-                t, bases_xy, ee = _repair(checker, t, bases_xy, ee, theta0, u[bad])
-                path = MotionPath(t, bases_xy, ee, theta0, robot)
-                continue
-            last = bool(bad.any())  # left after every path round: no timing can mend it
         traj = time_path(path, t, DENSE_DT)  # the dense re-check of the timed path decides
         bad, msg = dense_violations(checker, traj)
         if not bad.any():
             return traj, bases_xy, ee, path_rounds, rounds, ""
-        if last:
+        if (not clean or rounds == REPAIR_ROUNDS
+                or (deadline is not None and deadline.passed())):
             return traj, bases_xy, ee, path_rounds, rounds, msg
         rounds += 1
         t, bases_xy, ee = _repair(checker, t, bases_xy, ee, theta0, traj.s[bad])
-        path = MotionPath(t, bases_xy, ee, theta0, robot)
-        fewest = np.inf  # the path repairs start afresh from this timed repair
+
+
+def _repair_untimed(checker: Checker, t: np.ndarray, bases_xy: np.ndarray, ee: np.ndarray,
+                    theta0: np.ndarray, deadline: Deadline | None
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, MotionPath, int, bool]:
+    """:func:`_repair` of the untimed path while :func:`path_violations` finds a point that
+    breaks a constraint, up to ``PATH_REPAIR_ROUNDS`` times, none once ``deadline`` has passed.
+    The repairs stop early when they do not pay: when the broken part of the path
+    (:func:`_broken_extent`, in metres of travel, which inserting knots does not change) grows
+    beyond ``PATH_DIVERGES`` times its least so far, or shrinks by less than ``PATH_PROGRESS``
+    in ``PATH_STALE`` rounds running; the waypoints with the least broken part are kept then.
+    Returns the waypoints (``t`` [s], ``bases_xy`` [m], ``ee`` [m]), their path, the repairs
+    made and whether the path passes."""
+    path = MotionPath(t, bases_xy, ee, theta0, checker.preset.robot)
+    best: tuple[float, np.ndarray, np.ndarray, np.ndarray, MotionPath] | None = None
+    rounds = stale = 0
+    while True:
+        u = np.linspace(t[0], t[-1], PATH_SUBSTEPS * (len(t) - 1) + 1)
+        bad = path_violations(checker, path, u)[0]
+        if not bad.any():
+            return t, bases_xy, ee, path, rounds, True
+        extent = _broken_extent(path, u, bad)
+        if best is None or extent < PATH_PROGRESS * best[0]:
+            stale = 0
+        else:
+            stale += 1
+        if best is None or extent < best[0]:
+            best = (extent, t, bases_xy, ee, path)
+        if (rounds == PATH_REPAIR_ROUNDS or stale == PATH_STALE
+                or extent > PATH_DIVERGES * best[0]
+                or (deadline is not None and deadline.passed())):
+            _, t, bases_xy, ee, path = best
+            return t, bases_xy, ee, path, rounds, False
+        rounds += 1
+        t, bases_xy, ee = _repair(checker, t, bases_xy, ee, theta0, u[bad])
+        path = MotionPath(t, bases_xy, ee, theta0, checker.preset.robot)
+
+
+def _broken_extent(path: MotionPath, u: np.ndarray, bad: np.ndarray) -> float:
+    """How much of the path breaks a constraint [m]: the bases' and the end-effector's travel
+    over the steps of the samples ``u (N,)`` (N ≥ 2) that start at a flagged point (the last
+    point: the step before it). A length of the path, not a count of samples, which double
+    where the repair inserts knots (every segment keeps ``ΔT`` of the waypoint clock)."""
+    st = path.state(u)
+    step = (np.linalg.norm(np.diff(st["p"], axis=0), axis=-1).sum(axis=-1)
+            + np.linalg.norm(np.diff(st["P"], axis=0), axis=-1))  # (N − 1,)
+    return float(step[np.minimum(np.flatnonzero(bad), len(step) - 1)].sum())
 
 
 def _repair(checker: Checker, t: np.ndarray, bases_xy: np.ndarray, ee: np.ndarray,
@@ -412,9 +446,9 @@ def _replace_inserted_ee(checker: Checker, t: np.ndarray, bases_xy: np.ndarray,
     u = t[knots][:, None] + np.array([-0.5, 0.0, 0.5]) * checker.preset.planner.dt
     poses = path_poses(t, bases_xy, theta0, checker.preset.robot, u.ravel()).reshape(
         len(knots), 3, 4, 3)
-    for q, around in zip(knots, poses, strict=True):
+    for q, around in zip(knots, poses, strict=True):  # the knot's pose, and those beside it
         ee[q] = near_point(checker, around[1], ee[q], checker.preset.planner.grid_step,
-                           around=around)
+                           around=around[[0, 2]])
     return ee
 
 

@@ -28,16 +28,23 @@ def resample(M0: np.ndarray, M1: np.ndarray, eta: float) -> np.ndarray:
     return M0 + s * (M1 - M0)
 
 
+def jump_args(rrt: BaseRRT) -> tuple:
+    """What every compiled jump of ``rrt``'s shortcut shares: ``η`` [m], the move checks' and
+    the witness's arguments (:func:`planners.rrt_kernels.jump_shortcut`)."""
+    return (float(rrt.preset.planner.eta), *rrt.move_args(), *rrt.witness_args())
+
+
 def _try_jump(rrt: BaseRRT, M0: np.ndarray, d_prev: np.ndarray, th_prev: np.ndarray,
-              ee_prev: np.ndarray, M1: np.ndarray, final: bool):
+              ee_prev: np.ndarray, M1: np.ndarray, final: bool, shared: tuple | None = None):
     """The resampled states, directions, headings and witnesses of ``M0 → M1``, or None;
-    compiled (:func:`planners.rrt_kernels.jump_shortcut`) unless ``MCDPR_KERNELS=numpy``."""
+    compiled (:func:`planners.rrt_kernels.jump_shortcut`, with ``shared``: :func:`jump_args`,
+    made here when None) unless ``MCDPR_KERNELS=numpy``."""
     chk = rrt.checker
     if chk.use_kernels:
         counts = np.zeros(2, dtype=np.int64)
         args = (kernels.arg(M0), kernels.arg(d_prev), kernels.arg(th_prev),
                 kernels.arg(ee_prev), kernels.arg(M1), bool(final),
-                float(rrt.preset.planner.eta), *rrt.move_args(), *rrt.witness_args(), counts)
+                *(jump_args(rrt) if shared is None else shared), counts)
         states, wit, direction, heading = rrt_kernels.jump_shortcut(*args)
         chk.collision_checks += int(counts[0])
         chk.ee_checks += int(counts[1])
@@ -75,12 +82,14 @@ def shortcut_path(rrt: BaseRRT, pos: np.ndarray, ee: np.ndarray, theta0: np.ndar
     edges are always tried last, so the result is never worse than the input).
     """
     Q = len(pos)
+    shared = jump_args(rrt) if rrt.checker.use_kernels else None
     out_pos, out_ee = [pos[0]], [ee[0]]
     d_prev, th_prev = np.zeros((4, 2)), np.asarray(theta0, dtype=float)
     i = 0
     while i < Q - 1:
         for j in range(min(Q - 1, i + LOOKAHEAD), i, -1):
-            jump = _try_jump(rrt, out_pos[-1], d_prev, th_prev, out_ee[-1], pos[j], j == Q - 1)
+            jump = _try_jump(rrt, out_pos[-1], d_prev, th_prev, out_ee[-1], pos[j], j == Q - 1,
+                             shared)
             if jump is not None:
                 states, d_prev, th_prev, wit = jump
                 out_pos.extend(states)

@@ -214,9 +214,12 @@ class Checker:
         without slack, the end-effector's constraints that do not depend on the tensions
         (:func:`mcdpr_gym.model.kernels.ee_geometry_batch`). Counts ``ee_checks`` as
         :meth:`ee_margins` does."""
+        P = np.atleast_2d(P)
+        if np.shape(bases)[:-2] not in ((), (len(P),)):
+            raise ValueError(f"bases: expected shape (4, 3) or ({len(P)}, 4, 3), got "
+                             f"{np.shape(bases)}")
         if not self.use_kernels:
             return self.ee_margins(bases, P, wrench=False) > 0.0
-        P = np.atleast_2d(P)
         self.ee_checks += len(P)
         lim, robot = self.preset.constraints, self.preset.robot
         heights, anchors, *_, half = self._robot_args

@@ -188,6 +188,7 @@ def bench_kernels(n_states: int, repeats: int) -> None:
         ("Checker.turn_violations, 1 move",
          lambda: ref.turn_violations(P[4:8, :2] - 5.0, bases[:, :2], P[:4, :2]),
          lambda: fast.turn_violations(P[4:8, :2] - 5.0, bases[:, :2], P[:4, :2])),
+        *_rrt_rows(scn, preset, bases, p[0]),
     ]
     for name, f_ref, f_ker in rows:
         _row(name, _per_call(f_ref), _per_call(f_ker))
@@ -208,6 +209,8 @@ def bench_kernels(n_states: int, repeats: int) -> None:
          lambda: fast.ee_feasible(bases, P)),
         ("Checker.move_violations (eq. 2–3)", lambda: ref.move_violations(bases[:, :2], moves),
          lambda: fast.move_violations(bases[:, :2], moves)),
+        ("Checker.ee_geometry_holds (columns, eq. 5–6)",
+         lambda: ref.ee_geometry_holds(bases, P), lambda: fast.ee_geometry_holds(bases, P)),
         ("end-effector search's γ (cheap tests first)",
          lambda: ee_search._gammas(ref, bases[None], [P], ref.slack),
          lambda: ee_search._gammas(fast, bases[None], [P], fast.slack)),
@@ -219,6 +222,36 @@ def bench_kernels(n_states: int, repeats: int) -> None:
         t_ref = _median_time(f_ref, repeats) / n_states
         t_ker = _median_time(f_ker, repeats) / n_states
         _row(name, t_ref, t_ker, "µs per state")
+
+
+def _rrt_rows(scn, preset, bases: np.ndarray, guess: np.ndarray) -> list[tuple]:
+    """The RRT's compiled witness (``rrt_kernels.witness_alg1``, the candidates of one vertex)
+    and the shortcut's jump (``rrt_kernels.jump_shortcut``, 1.2 m for every base) against the
+    Python methods, as ``bench_kernels`` rows."""
+    from planners import rrt_kernels as R
+    from planners import shortcut
+    from planners.rrt import BaseRRT
+    from planners.samplers import AdaptiveSampler
+    from planners.validity import Checker
+
+    rrts = [BaseRRT(Checker(scn, preset, use_kernels=k), preset, AdaptiveSampler())
+            for k in (False, True)]
+    ee_goal, slack, ee_args = rrts[1].witness_args()
+    work = ((np.empty((8, 3)), np.empty((4, 3)), np.empty((4, 3, 2, 3))),
+            R.ee_scratch(), np.empty(3))
+    B, g = np.ascontiguousarray(bases), np.ascontiguousarray(guess)
+    M0 = np.ascontiguousarray(bases[:, :2])
+    M1 = M0 + np.array([1.0, 0.66]) * np.sign(5.0 - M0)  # towards the arena's middle
+    d0, th0 = np.zeros((4, 2)), np.ascontiguousarray(bases[:, 2])
+    shared = shortcut.jump_args(rrts[1])
+    return [
+        ("RRT witness, 1 vertex (Algorithm 1)", lambda: rrts[0]._witness(B, g, False),
+         lambda: R.witness_alg1(B, g, False, ee_goal, slack, work[0], ee_args, work[1],
+                                work[2])),
+        ("shortcut jump, 1.2 m per base",
+         lambda: shortcut._try_jump(rrts[0], M0, d0, th0, g, M1, False),
+         lambda: shortcut._try_jump(rrts[1], M0, d0, th0, g, M1, False, shared)),
+    ]
 
 
 def bench_rrt(seeds: range, max_iterations: int) -> None:

@@ -118,23 +118,29 @@ def _start_checker():
 def test_near_point_looks_wider_for_a_cell_feasible_around_the_knot():
     checker, B = _start_checker()
     step = checker.preset.planner.grid_step
-    around = np.stack([B, B, B])
+    beside = B.copy()
+    beside[2, 0] -= 0.2  # a pose beside the knot's: base 2 0.2 m back
     p = np.array([B[1, 0], B[1, 1], 0.9])  # on base 1's column: nothing near is feasible
+
+    def feasible(bases, P):
+        return checker.ee_feasible(np.broadcast_to(bases, (len(P), 4, 3)), P,
+                                   slack=checker.slack)
+
     grid = np.stack(np.meshgrid(*[np.linspace(-step, step, 5)] * 3, indexing="ij"), -1)
-    small = p + grid.reshape(-1, 3)
-    assert not checker.ee_feasible(np.broadcast_to(B, (len(small), 4, 3)), small,
-                                   slack=checker.slack).any()
-    q = ee_search.near_point(checker, B, p, step, around=around)
-    assert checker.ee_feasible(B, q[None], slack=checker.slack)[0]
+    assert not feasible(B, p + grid.reshape(-1, 3)).any()
+    q = ee_search.near_point(checker, B, p, step, around=beside[None])
+    assert feasible(B, q[None])[0] and feasible(beside, q[None])[0]
     reach = step * np.arange(-ee_search.NEAR_REACH, ee_search.NEAR_REACH + 1)
     wide = p + np.stack(np.meshgrid(reach, reach, reach, indexing="ij"), -1).reshape(-1, 3)
     wide = ee_search._in_z(wide, *ee_search.z_range(checker))
-    ok = checker.ee_feasible(np.broadcast_to(B, (len(wide), 4, 3)), wide, slack=checker.slack)
-    assert ok.any()
-    assert np.linalg.norm(q - p) == pytest.approx(np.linalg.norm(wide[ok] - p, axis=1).min())
-    # without the poses around, only the small window is searched (as before the wider one)
+    at_knot = feasible(B, wide)
+    both = at_knot & feasible(beside, wide)
+    dist = np.linalg.norm(wide - p, axis=1)
+    assert np.linalg.norm(q - p) == pytest.approx(dist[both].min())  # the nearest of the wide grid
+    assert dist[both].min() > dist[at_knot].min() + 0.05  # the pose beside decided it
+    # without poses around, only the small window is searched (as before the wider one)
     np.testing.assert_array_equal(ee_search.near_point(checker, B, p, step), p)
     # nothing feasible within reach (base 0's corner of the formation): p itself
     corner = np.array([B[0, 0], B[0, 1], 0.9])
     np.testing.assert_array_equal(ee_search.near_point(checker, B, corner, step,
-                                                       around=around), corner)
+                                                       around=beside[None]), corner)

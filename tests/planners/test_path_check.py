@@ -101,3 +101,57 @@ def test_no_timing_starts_after_the_deadline(first_path, timed):
         collaborative.smooth_and_check(checker, t, bases_xy, ee, theta0,
                                        deadline=collaborative.Deadline(0.0))
     assert timed == []  # toppra never ran
+
+
+def test_path_repairs_that_do_not_pay_stop_and_keep_the_best_waypoints(first_path, timed,
+                                                                        monkeypatch):
+    """Repairs whose broken part of the path grows (here the flagged points quadruple every
+    round) stop after the first, and the waypoints with the least broken part, the first ones,
+    are timed."""
+    (checker, t, bases_xy, ee, theta0), _ = first_path
+    calls = []
+
+    def growing(checker, path, u):
+        bad = np.zeros(len(u), dtype=bool)
+        bad[: 5 * 4 ** len(calls)] = True
+        calls.append(int(bad.sum()))
+        return bad, "smoothed path breaks something"
+
+    monkeypatch.setattr(collaborative, "path_violations", growing)
+    _, new_xy, new_ee, path_rounds, rounds, _ = collaborative.smooth_and_check(
+        checker, t, bases_xy, ee, theta0)
+    assert calls == [5, 20] and path_rounds == 1 and rounds == 0
+    np.testing.assert_array_equal(new_ee, ee)  # the first waypoints, not the repaired ones
+    np.testing.assert_array_equal(new_xy, bases_xy)
+    assert timed == [len(ee)]
+
+
+def test_the_broken_extent_is_a_length_of_the_path():
+    """:func:`planners.collaborative._broken_extent` on a straight path: the travel over the
+    flagged steps [m], the same (within 2 %) for the same stretch of the path before and after
+    knots are inserted into it, which changes the clock and the samples that cover it."""
+    from mcdpr_gym.config import get_preset
+
+    robot = get_preset("paper").robot
+    t = np.arange(5) * 0.2
+    xy = np.stack([np.array([[0.0, 0.0], [2.0, 0.0], [2.0, 2.0], [0.0, 2.0]])
+                   + [0.1 * k, 0.0] for k in range(5)])
+    ee = np.tile([1.0, 1.0, 0.8], (5, 1)) + np.arange(5)[:, None] * [0.1, 0.0, 0.0]
+    path = MotionPath(t, xy, ee, np.zeros(4), robot)
+    u = np.linspace(0.0, 0.8, 801)
+    bad = (u >= 0.3) & (u < 0.5)
+    st = path.state(u)
+    want = sum(np.linalg.norm(st["p"][i + 1] - st["p"][i], axis=-1).sum()
+               + np.linalg.norm(st["P"][i + 1] - st["P"][i]) for i in np.flatnonzero(bad))
+    got = collaborative._broken_extent(path, u, bad)
+    assert got == pytest.approx(want, rel=1e-12) and got > 0.0
+    t2, xy2 = collaborative.insert_midpoints(t, xy, np.array([1, 2]))
+    _, ee2 = collaborative.insert_midpoints(t, ee, np.array([1, 2]))
+    path2 = MotionPath(t2, xy2, ee2, np.zeros(4), robot)
+    u2 = np.linspace(0.0, t2[-1], 1201)
+    s2 = path2.state(u2)
+    s1 = path.state(u)
+    # the same stretch of the path (the same points of it), twice as long on the clock
+    lo, hi = s1["P"][bad][0, 0], s1["P"][bad][-1, 0]
+    bad2 = (s2["P"][:, 0] >= lo - 1e-12) & (s2["P"][:, 0] <= hi + 1e-12)
+    assert collaborative._broken_extent(path2, u2, bad2) == pytest.approx(got, rel=0.02)

@@ -243,3 +243,32 @@ def test_compiled_shortcut_equals_the_python_one_byte_for_byte(seed: int) -> Non
         passed = sum(j is not None for j in jumps)
     assert out[0] == out[1]
     assert 0 < passed < len(out[0][0])  # jumps of both kinds were compared
+
+
+def test_compiled_search_grows_a_full_tree_like_the_python_loop(monkeypatch) -> None:
+    """Trees of 4 vertices' capacity: the compiled loop returns ``FULL`` when the arrays are
+    full, the caller grows them and calls again; the trees stay those of the Python loop."""
+    import planners.rrt as rrt_module
+
+    monkeypatch.setattr(rrt_module, "Tree", lambda: Tree(capacity=4))
+    full = []
+    grow = K.grow
+
+    def spy(*args):
+        out = grow(*args)
+        full.append(out == K.FULL)
+        return out
+
+    monkeypatch.setattr(K, "grow", spy)
+    scn = scenario_from_seed(0)
+    out = []
+    for use in (True, False):
+        chk = Checker(scn, PRESET, use_kernels=use)
+        res = BaseRRT(chk, PRESET, SAMPLERS["adaptive"](), max_iterations=2500).solve(
+            np.random.default_rng(0), 600.0)
+        t = res.tree
+        out.append((res.success, res.iterations, tuple(res.path), t.n,
+                    *(getattr(t, f)[: t.n].tobytes() for f in ("pos", "heading", "cost", "ee")),
+                    chk.collision_checks, chk.ee_checks))
+    assert out[0] == out[1]
+    assert sum(full) >= 3 and out[0][3] > 16  # grown from 4 to at least 32 vertices

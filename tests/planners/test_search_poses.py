@@ -80,5 +80,5 @@ def test_the_knots_the_repair_inserts_get_cells_at_the_new_paths_poses(monkeypat
     # and half a segment to either side: the repair is for what happens between the knots
     half = path_poses(new_t, new_xy, theta0, robot,
                       (new_t[knots][:, None] + np.array([-0.5, 0.0, 0.5]) * dt).ravel())
-    np.testing.assert_allclose(np.array([a for _, a in asked]), half.reshape(3, 3, 4, 3),
-                               atol=1e-9)
+    np.testing.assert_allclose(np.array([a for _, a in asked]),
+                               half.reshape(3, 3, 4, 3)[:, [0, 2]], atol=1e-9)
