@@ -155,3 +155,25 @@ def test_the_broken_extent_is_a_length_of_the_path():
     lo, hi = s1["P"][bad][0, 0], s1["P"][bad][-1, 0]
     bad2 = (s2["P"][:, 0] >= lo - 1e-12) & (s2["P"][:, 0] <= hi + 1e-12)
     assert collaborative._broken_extent(path2, u2, bad2) == pytest.approx(got, rel=0.02)
+
+
+def test_no_timed_repair_starts_after_the_deadline(first_path, timed, monkeypatch):
+    """The deadline passes during the first timing and its dense check fails: the trajectory is
+    returned with the dense check's message, with no repair and no second timing."""
+    (checker, t, bases_xy, ee, theta0), _ = first_path
+
+    class PassesWhenTimed(collaborative.Deadline):
+        def passed(self) -> bool:
+            return bool(timed)  # not before the first timing, always after it
+
+    def always_bad(checker, traj):
+        return np.ones(len(traj.t), dtype=bool), "dense trajectory breaks something"
+
+    monkeypatch.setattr(collaborative, "dense_violations", always_bad)
+    monkeypatch.setattr(collaborative, "path_violations",
+                        lambda checker, path, u: (np.zeros(len(u), dtype=bool), ""))
+    traj, _, new_ee, path_rounds, rounds, msg = collaborative.smooth_and_check(
+        checker, t, bases_xy, ee, theta0, deadline=PassesWhenTimed(60.0))
+    assert msg == "dense trajectory breaks something" and traj is not None
+    assert (path_rounds, rounds) == (0, 0) and timed == [len(ee)]
+    np.testing.assert_array_equal(new_ee, ee)
