@@ -354,12 +354,15 @@ def smooth_and_check(checker: Checker, t: np.ndarray, bases_xy: np.ndarray, ee: 
     the first (then :class:`OutOfTime`). A path that cannot be timed within the limits raises
     :class:`planners.timing.TimingError`."""
     path_rounds = rounds = 0
+    timed: tuple[TimedTrajectory, np.ndarray, np.ndarray, str] | None = None  # the latest
     while True:
         t, bases_xy, ee, path, n, clean = _repair_untimed(checker, t, bases_xy, ee, theta0,
                                                           deadline)
         path_rounds += n
-        if rounds == 0 and deadline is not None and deadline.passed():
-            raise OutOfTime("the time limit passed before the trajectory was timed")
+        if deadline is not None and deadline.passed():  # no timing starts after the deadline
+            if timed is None:
+                raise OutOfTime("the time limit passed before the trajectory was timed")
+            return timed[0], timed[1], timed[2], path_rounds, rounds - 1, timed[3]
         traj = time_path(path, t, DENSE_DT)  # the dense re-check of the timed path decides
         bad, msg = dense_violations(checker, traj)
         if not bad.any():
@@ -367,6 +370,7 @@ def smooth_and_check(checker: Checker, t: np.ndarray, bases_xy: np.ndarray, ee: 
         if (not clean or rounds == REPAIR_ROUNDS
                 or (deadline is not None and deadline.passed())):
             return traj, bases_xy, ee, path_rounds, rounds, msg
+        timed = (traj, bases_xy, ee, msg)
         rounds += 1
         t, bases_xy, ee = _repair(checker, t, bases_xy, ee, theta0, traj.s[bad])
 
@@ -410,8 +414,9 @@ def _repair_untimed(checker: Checker, t: np.ndarray, bases_xy: np.ndarray, ee: n
 def _broken_extent(path: MotionPath, u: np.ndarray, bad: np.ndarray) -> float:
     """How much of the path breaks a constraint [m]: the bases' and the end-effector's travel
     over the steps of the samples ``u (N,)`` (N ≥ 2) that start at a flagged point (the last
-    point: the step before it). A length of the path, not a count of samples, which double
-    where the repair inserts knots (every segment keeps ``ΔT`` of the waypoint clock)."""
+    point: the step before it). A length of the path, not a count of samples: each knot the
+    repair inserts adds ``ΔT`` to the waypoint clock (every segment keeps ``ΔT``), so the
+    samples that cover one stretch change with every repair."""
     st = path.state(u)
     step = (np.linalg.norm(np.diff(st["p"], axis=0), axis=-1).sum(axis=-1)
             + np.linalg.norm(np.diff(st["P"], axis=0), axis=-1))  # (N − 1,)

@@ -177,3 +177,34 @@ def test_no_timed_repair_starts_after_the_deadline(first_path, timed, monkeypatc
     assert msg == "dense trajectory breaks something" and traj is not None
     assert (path_rounds, rounds) == (0, 0) and timed == [len(ee)]
     np.testing.assert_array_equal(new_ee, ee)
+
+
+def test_a_deadline_passed_inside_a_repair_returns_the_last_timed_trajectory(first_path, timed,
+                                                                             monkeypatch):
+    """The dense check fails, a timed repair runs, and the deadline passes inside it: no second
+    timing; the first trajectory comes back with its waypoints and message."""
+    (checker, t, bases_xy, ee, theta0), _ = first_path
+    repaired = []
+
+    class PassesInRepair(collaborative.Deadline):
+        def passed(self) -> bool:
+            return bool(repaired)
+
+    original = collaborative._repair
+
+    def repair(*args):
+        repaired.append(1)
+        return original(*args)
+
+    monkeypatch.setattr(collaborative, "_repair", repair)
+    monkeypatch.setattr(collaborative, "dense_violations",
+                        lambda checker, traj: (np.arange(len(traj.t)) == 5, "breaks it"))
+    monkeypatch.setattr(collaborative, "path_violations",
+                        lambda checker, path, u: (np.zeros(len(u), dtype=bool), ""))
+    traj, new_xy, new_ee, path_rounds, rounds, msg = collaborative.smooth_and_check(
+        checker, t, bases_xy, ee, theta0, deadline=PassesInRepair(60.0))
+    assert timed == [len(ee)] and repaired == [1]
+    assert msg == "breaks it" and (path_rounds, rounds) == (0, 0)
+    np.testing.assert_array_equal(new_ee, ee)
+    np.testing.assert_array_equal(new_xy, bases_xy)
+    assert len(traj.t) > 5
