@@ -330,11 +330,8 @@ def add_vertex_alg1(tree, st, near, parent, M1, arrived_new, ee_goal, slack, ee_
     ``(b (4, 3), e (3,), levers, ee_scratch())``."""
     pos, direction, heading, parent_of, cost, arrived, _, _, fails, ee = tree
     b, e, levers, scratch = work
-    for j in range(4):  # headings: the direction of travel, the parent's for a base that stays
-        dx, dy = M1[j, 0] - pos[parent, j, 0], M1[j, 1] - pos[parent, j, 1]
-        b[j, 0], b[j, 1] = M1[j, 0], M1[j, 1]
-        b[j, 2] = (math.atan2(dy, dx) if math.sqrt(dx * dx + dy * dy) > 1e-12
-                   else heading[parent, j])
+    b[:, :2] = M1
+    _move_headings(pos[parent], M1, heading[parent], b[:, 2])
     found, checks = witness_alg1(b, ee[parent], arrived_new.all(), ee_goal, slack, levers,
                                  ee_args, scratch, e)
     st[EE_CHECKS] += checks
@@ -440,11 +437,9 @@ def jump_shortcut(M0, d_prev, th_prev, ee_prev, M1, final, eta, lower, upper, ob
             return states[:0], wit[:0], direction, heading
         _directions(prev, states[k], d_last, d_last)
     _directions(M0, M1, d_prev, direction)
+    _move_headings(M0, M1, th_prev, heading)
     b = np.empty((4, 3))
-    for j in range(4):
-        dx, dy = M1[j, 0] - M0[j, 0], M1[j, 1] - M0[j, 1]
-        heading[j] = math.atan2(dy, dx) if math.sqrt(dx * dx + dy * dy) > 1e-12 else th_prev[j]
-        b[j, 2] = heading[j]
+    b[:, 2] = heading
     levers = (np.empty((8, 3)), np.empty((4, 3)), np.empty((4, 3, 2, 3)))
     scratch, guess = ee_scratch(), ee_prev.copy()
     for k in range(n):
@@ -456,6 +451,16 @@ def jump_shortcut(M0, d_prev, th_prev, ee_prev, M1, final, eta, lower, upper, ob
             return states[:0], wit[:0], direction, heading
         guess[:] = wit[k]
     return states, wit, direction, heading
+
+
+@_jit
+def _move_headings(M0, M1, prev, out):
+    """Headings ``(4,)`` [rad] of the moves ``M0 → M1 (4, 2)`` into ``out``: the direction of
+    travel (libm's ``atan2``), ``prev``'s for a base that moves no more than 1e-12 m
+    (:func:`planners.rrt.vertex_headings`)."""
+    for j in range(4):
+        dx, dy = M1[j, 0] - M0[j, 0], M1[j, 1] - M0[j, 1]
+        out[j] = math.atan2(dy, dx) if math.sqrt(dx * dx + dy * dy) > 1e-12 else prev[j]
 
 
 @_jit
