@@ -386,6 +386,36 @@ def learned_pool(model: Any, checker: Any, n: int = POOL, seed: int = 0
                   "inference_s": time.process_time() - t0}
 
 
+WALK_ROUTES = 4  # routes a RouteFlow draws for a route walk [-]
+
+
+def learned_routes(model: Any, checker: Any, routes: int = WALK_ROUTES, seed: int = 0
+                   ) -> tuple[list[np.ndarray], dict[str, float]]:
+    """``routes`` whole routes of a :class:`RouteFlow` for ``checker``'s scenario, to be walked
+    into the tree (:meth:`planners.rrt.BaseRRT.walk`): one batched draw of
+    ``routes × ROUTE_POINTS`` configurations, mapped to metres and clipped to the base
+    workspace; the points that break eq. 2, eq. 3 or the arena are dropped by the compiled
+    checker (each point counted as a collision check), the rest keep their order. Returns the
+    routes ``[(N_r, 4, 2)]`` [m] and ``{"drawn", "kept", "inference_s"}``. ``ValueError`` for a
+    model that draws no routes."""
+    from planners.visibility import invalid_flags
+
+    if getattr(model, "kind", None) != "route":
+        raise ValueError(f"learned_routes: a route model is needed (kind 'route'), got "
+                         f"{getattr(model, 'kind', type(model).__name__)!r}")
+    scn = checker.scenario
+    t0 = time.process_time()
+    obs, ends = scenario_arrays(scn)
+    n = int(routes) * ROUTE_POINTS
+    raw = draw(model, obs, ends, n, seed)
+    lo, size = _scale(scn.arena)
+    M = np.clip(lo + raw.reshape(n, 4, 2) * size, checker.lower, checker.upper)
+    keep = ~invalid_flags(checker, M).reshape(routes, ROUTE_POINTS)
+    out = [r[k] for r, k in zip(M.reshape(routes, ROUTE_POINTS, 4, 2), keep, strict=True)]
+    return out, {"drawn": float(n), "kept": float(keep.sum()),
+                 "inference_s": time.process_time() - t0}
+
+
 def learned_sampler(model: Any, checker: Any, lam: float, n: int = POOL, seed: int = 0) -> Any:
     """A :class:`planners.samplers.MixtureSampler` of the model's pool at ``lam`` (with
     ``lam = 0`` the model is not run: the adaptive planner, byte for byte)."""

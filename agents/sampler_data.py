@@ -77,14 +77,17 @@ def _adaptive_rrt(checker: Any, sampler: Any, max_iterations: int) -> Any:
 
 
 def base_search(seed: int, preset: str, sampler: Any = None, max_iterations: int = MAX_ITERATIONS,
-                time_limit: float = TIME_LIMIT, checker: Any = None) -> tuple[Any, Any, float]:
+                time_limit: float = TIME_LIMIT, checker: Any = None,
+                routes: list[np.ndarray] | None = None) -> tuple[Any, Any, float]:
     """The collaborative planner's base search (``adaptive-rrt``, or its sampler replaced by
     ``sampler``) on the scenario of ``seed`` with ``checker`` (default
-    :func:`search_checker`'s): its :class:`planners.rrt.RRTResult`, the checker (its counters)
-    and the search's CPU time [s]."""
+    :func:`search_checker`'s), ``routes`` walked into its tree first
+    (:attr:`planners.rrt.BaseRRT.routes`): its :class:`planners.rrt.RRTResult`, the checker
+    (its counters) and the search's CPU time [s]."""
     checker = checker if checker is not None else search_checker(seed, preset)
     cpu0 = time.process_time()
     rrt = _adaptive_rrt(checker, sampler, max_iterations)
+    rrt.routes = routes
     res = rrt.solve(np.random.default_rng(seed), time_limit)
     return res, checker, time.process_time() - cpu0
 
@@ -207,10 +210,11 @@ class EvalTask:
     max_iterations: int = MAX_ITERATIONS
     time_limit: float = TIME_LIMIT
     params: tuple[tuple[str, Any], ...] = ()  # planner parameter overrides (name, value)
+    walk: bool = False  # walk the proposal's routes into the tree first (held_out_search)
 
     @property
     def spec(self) -> dict[str, Any]:
-        """The task's identity in the journal (``params`` only when there are any, as in the
+        """The task's identity in the journal (``params`` and ``walk`` only when set, as in the
         journals written before them)."""
         out = {"seed": self.seed, "preset": self.preset, "sampler": self.sampler,
                "lam": self.lam, "model": self.model_digest if self.sampler == "learned" else "",
@@ -218,6 +222,8 @@ class EvalTask:
                "time_limit": self.time_limit}
         if self.params:
             out["params"] = dict(self.params)
+        if self.walk:
+            out["walk"] = True
         return out
 
 
@@ -232,29 +238,45 @@ def _model(path: str, digest: str) -> Any:
 
 def held_out_search(seed: int, preset: str, sampler: str, lam: float, model: Any = None,
                     pool: int = 512, max_iterations: int = MAX_ITERATIONS,
-                    time_limit: float = TIME_LIMIT, params: dict[str, Any] | None = None
-                    ) -> dict[str, Any]:
+                    time_limit: float = TIME_LIMIT, params: dict[str, Any] | None = None,
+                    walk: bool = False) -> dict[str, Any]:
     """One base search on the scenario of ``seed`` with a pool of ``pool`` proposals (the
     ``model``'s for ``sampler = "learned"``, the visibility graph's for ``"visibility"``, a
     solved path's for the upper-bound reference ``"oracle"``, :func:`oracle_pool`) mixed in at
     ``lam``; its row. The CPU time [s] includes making the pool (inference or graph search,
     and the rejection of invalid proposals, whose checks count as collision checks), except the
     oracle's, which is free by definition. ``params``: planner parameter overrides by plan-file
-    name (:func:`search_checker`)."""
-    from agents.learned_sampler import learned_pool
+    name (:func:`search_checker`).
+
+    With ``walk``, the proposal's routes are walked into the tree before the search
+    (:meth:`planners.rrt.BaseRRT.walk`): the model's :func:`agents.learned_sampler.
+    learned_routes` (a route model), the visibility route
+    (:func:`planners.visibility.visibility_route`) or the oracle's path; with ``lam > 0`` their
+    points are also the pool."""
+    from agents.learned_sampler import WALK_ROUTES, learned_pool, learned_routes
     from planners.samplers import MixtureSampler
-    from planners.visibility import visibility_pool
+    from planners.visibility import visibility_pool, visibility_route
 
     if sampler not in SAMPLER_KINDS:
         raise ValueError(f"sampler {sampler!r}: expected one of {', '.join(SAMPLER_KINDS)}")
     free = oracle_pool(seed, preset, max_iterations, time_limit, params) \
-        if sampler == "oracle" and lam > 0 else None
+        if sampler == "oracle" and (lam > 0 or walk) else None
     checker = search_checker(seed, preset, params)
     cpu0 = time.process_time()
     kept = 0
-    mixture = None
-    if lam > 0:
+    mixture, routes = None, None
+    if walk:
         if free is not None:
+            routes = [free] if len(free) else []
+        elif sampler == "learned":
+            routes, _ = learned_routes(model, checker, WALK_ROUTES, seed)
+        else:
+            routes = [visibility_route(checker)]
+        kept = sum(len(r) for r in routes)
+    if lam > 0:
+        if routes is not None:
+            proposals = np.concatenate(routes) if routes else np.zeros((0, 4, 2))
+        elif free is not None:
             proposals = free
         elif sampler == "learned":
             proposals, _ = learned_pool(model, checker, pool, seed)
@@ -263,8 +285,9 @@ def held_out_search(seed: int, preset: str, sampler: str, lam: float, model: Any
         kept = len(proposals)
         mixture = MixtureSampler(proposals, lam, name=f"{sampler}(λ={lam:g})")
     pool_s = time.process_time() - cpu0
-    res, chk, cpu = base_search(seed, preset, mixture, max_iterations, time_limit, checker)
-    return {"seed": seed, "preset": preset, "sampler": sampler, "lam": lam,
+    res, chk, cpu = base_search(seed, preset, mixture, max_iterations, time_limit, checker,
+                                routes)
+    return {"seed": seed, "preset": preset, "sampler": sampler, "lam": lam, "walk": walk,
             "success": bool(res.success), "iterations": int(res.iterations),
             "checks": int(chk.collision_checks), "cpu_s": cpu + pool_s, "pool_s": pool_s,
             "pool_kept": kept, "nodes": int(res.tree.n), "error": ""}
@@ -273,6 +296,6 @@ def held_out_search(seed: int, preset: str, sampler: str, lam: float, model: Any
 def run_eval_task(task: EvalTask) -> dict[str, Any]:
     """A worker's task: :func:`held_out_search` of ``task`` (model loading excluded)."""
     model = _model(task.model_path, task.model_digest) if task.sampler == "learned" \
-        and task.lam > 0 else None
+        and (task.lam > 0 or task.walk) else None
     return held_out_search(task.seed, task.preset, task.sampler, task.lam, model, task.pool,
-                           task.max_iterations, task.time_limit, dict(task.params))
+                           task.max_iterations, task.time_limit, dict(task.params), task.walk)

@@ -25,6 +25,7 @@ from planners.samplers import Sampler, SamplingContext
 from planners.validity import Checker
 
 SNAP = rrt_kernels.SNAP  # a base within SNAP·η of its goal moves onto it [-]
+ROUTE_FAILS = 3  # a route walk gives up after this many failed steps in a row [-]
 _NO_LOAD = np.zeros((0, 4, 3))  # no inertial tipping load at a vertex [N·m]
 
 if kernels.enabled():  # load the compiled loop now, not inside the first plan's time limit
@@ -148,6 +149,7 @@ class BaseRRT:
     preset: Preset
     sampler: Sampler
     max_iterations: int = ATTEMPT_ITERATIONS
+    routes: list[np.ndarray] | None = None  # proposed routes (N, 4, 2) [m], walked first
 
     def move_args(self) -> tuple:
         """The compiled move and turn checks' arguments (:func:`planners.rrt_kernels.
@@ -274,6 +276,88 @@ class BaseRRT:
                 return int(k)
         return near
 
+    def walk(self, tree: Tree, goal: np.ndarray, route: np.ndarray, lo: int, budget: int
+             ) -> tuple[int, int, int]:
+        """Follow the proposed ``route (N, 4, 2)`` [m] with Algorithm 1's own steps
+        (docs/planner.md, "Route walks"): from the active vertex nearest the goal (eq. 15;
+        active: index ≥ ``lo``), steer (Algorithm 3) towards the route point after the one
+        nearest it, step by step, each step move- and turn-checked (eq. 2–4, the arena) and
+        witnessed (eq. 5–7) like an extension, and appended as a chain; a failed step skips to
+        the next route point, and :data:`ROUTE_FAILS` failures in a row end the walk, as do the
+        route's end, the bases' arrival and ``budget`` steps. The tree's extension statistics
+        count every step. Returns ``(tip, lo, steps)``: the chain's last vertex, the Nearest
+        range's new start (where a base arrived) and the steps taken."""
+        tip = lo + int(np.argmin(edge_cost(tree.pos[lo: tree.n], goal)))
+        i = int(np.argmin(edge_cost(route, tree.pos[tip]))) + 1
+        fails = steps = 0
+        while i < len(route) and fails < ROUTE_FAILS and steps < budget:
+            M1, arrived = self._steer(tree, tip, route[i], goal)
+            if np.allclose(M1, tree.pos[tip]):  # at this route point: on to the next
+                i += 1
+                continue
+            steps += 1
+            moving = ~tree.arrived[tip]
+            tree.tries[tip] += moving
+            bad = self._edge_violations(tree, tip, M1)
+            k = None
+            if bad.any():
+                tree.fails[tip] += bad & moving
+            else:
+                k = self._add_candidate(tree, tip, tip, M1, arrived)
+            if k is None:
+                fails, i = fails + 1, i + 1
+                continue
+            if np.any(arrived & ~tree.arrived[tip]):
+                lo = k
+            tip, fails = k, 0
+            if arrived.all():
+                break
+        return tip, lo, steps
+
+    def _walked_root(self) -> tuple[Tree, np.ndarray, int, int, int]:
+        """The first tree: the start vertex and :attr:`routes` walked into it in order
+        (:meth:`walk`). Returns ``(tree, goal, frontier, lo, steps)``; the steps count as
+        iterations."""
+        tree, goal = self._root()
+        frontier = lo = steps = 0
+        for route in self.routes or []:
+            if tree.arrived[frontier].all() or steps >= self.max_iterations:
+                break
+            route = np.array(route, dtype=float)  # writable: the compiled walk's type
+            if route.ndim != 3 or route.shape[1:] != (4, 2) or not np.all(np.isfinite(route)):
+                raise ValueError(f"routes: expected finite arrays of shape (N, 4, 2), got "
+                                 f"shape {route.shape}")
+            if self.checker.use_kernels:
+                frontier, lo, steps = self._walk_compiled(tree, goal, route, lo, steps)
+            else:
+                frontier, lo, n = self.walk(tree, goal, route, lo, self.max_iterations - steps)
+                steps += n
+        return tree, goal, frontier, lo, steps
+
+    def _walk_compiled(self, tree: Tree, goal: np.ndarray, route: np.ndarray, lo: int,
+                       steps: int) -> tuple[int, int, int]:
+        """:meth:`walk` on :func:`planners.rrt_kernels.walk_route`, after ``steps`` iterations;
+        returns ``(tip, lo, steps)`` with the steps counted on."""
+        K = rrt_kernels
+        st = np.zeros(K.STATE_SIZE, dtype=np.int64)
+        st[K.N], st[K.LO], st[K.IT] = tree.n, lo, steps
+        tip = K.nearest(tree.pos, lo, tree.n, goal)
+        ws = np.array([K.nearest(route, 0, len(route), tree.pos[tip]) + 1, 0, tip],
+                      dtype=np.int64)
+        args = (np.array(goal), float(self.preset.planner.eta), *self.move_args(),
+                *self.witness_args())
+        while True:
+            if tree.n == tree.capacity:
+                tree._grow()
+            out = K.walk_route(tree.arrays(), st, ws, route, self.max_iterations, K.CHUNK,
+                               *args)
+            tree.n = int(st[K.N])
+            if out in (K.ARRIVED, K.ITERATIONS_DONE):
+                break
+        self.checker.collision_checks += 2 * int(st[K.CHECKS])
+        self.checker.ee_checks += int(st[K.EE_CHECKS])
+        return int(ws[K.TIP]), int(st[K.LO]), int(st[K.IT])
+
     def _root(self) -> tuple[Tree, np.ndarray]:
         """A tree holding the start vertex, and the base goals ``(4, 2)`` [m]."""
         scn = self.checker.scenario
@@ -312,15 +396,14 @@ class BaseRRT:
         if kind is not None and self.checker.use_kernels:
             return self._solve_compiled(rng, time_limit, kind)
         t0 = time.perf_counter()
-        tree, goal = self._root()
-        frontier, lo = 0, 0
+        tree, goal, frontier, lo, it = self._walked_root()
         ctx = SamplingContext(goal=goal, lower=self.checker.lower, upper=self.checker.upper,
                               r_gc=self.preset.planner.r_gc, parent=0, positions=tree.pos,
                               goal_extended=tree.goal_extended, tries=tree.tries,
                               fails=tree.fails, active_from=0)
         partial = bool(self.preset.planner.partial_steps)
         restart = int(self.preset.planner.restart_after)
-        it = grown = 0  # iterations; the iteration that added the latest vertex
+        grown = it  # the iteration that added the latest vertex (walk steps are iterations)
         built, restarts = 0, 0  # vertices of the trees given up, and their number
 
         def result(success: bool, message: str, path: list[int], iterations: int) -> RRTResult:
@@ -329,6 +412,8 @@ class BaseRRT:
             return RRTResult(success, message, tree, path, iterations,
                              time.perf_counter() - t0, nodes=built + tree.n, restarts=restarts)
 
+        if tree.arrived[frontier].all():  # a walked route reached the goal
+            return result(True, "", tree.path(frontier), it)
         while it < self.max_iterations:
             if restart and it - grown >= restart:  # a new tree
                 built, restarts = built + tree.n, restarts + 1
@@ -376,10 +461,11 @@ class BaseRRT:
         arrays, restarts trees and looks at the clock (every ``CHUNK`` iterations)."""
         K = rrt_kernels
         t0 = time.perf_counter()
-        tree, goal = self._root()
+        tree, goal, frontier, lo, steps = self._walked_root()
         chk, pl = self.checker, self.preset.planner
         st = np.zeros(K.STATE_SIZE, dtype=np.int64)
-        st[K.N] = tree.n
+        st[K.N], st[K.FRONTIER], st[K.LO] = tree.n, frontier, lo
+        st[K.IT] = st[K.GROWN] = steps  # the walks' steps are iterations
         lower, upper, obs_xy, clear, L_m, cos_beta = self.move_args()
         fixed = (np.array(goal), lower, upper, float(pl.r_gc), float(pl.eta), float(pl.r_c),
                  obs_xy, clear, L_m, cos_beta, *self.witness_args())
@@ -397,6 +483,8 @@ class BaseRRT:
             return RRTResult(success, message, tree, path, int(st[K.IT]),
                              time.perf_counter() - t0, nodes=built + tree.n, restarts=restarts)
 
+        if tree.arrived[frontier].all():  # a walked route reached the goal
+            return result(True, "", tree.path(frontier))
         while True:
             if time.perf_counter() - t0 > time_limit:
                 return result(False, f"base search stopped by the time limit after "

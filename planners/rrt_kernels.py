@@ -20,6 +20,7 @@ import math
 import numpy as np
 
 from mcdpr_gym.model.kernels import (
+    _clip01,
     _jit,
     ee_feasible_eq5_7,
     ee_scratch,
@@ -36,6 +37,10 @@ CHUNK_DONE, ARRIVED, ITERATIONS_DONE, FULL = 0, 1, 2, 3
 IT, FRONTIER, LO, N, CHECKS, EE_CHECKS, GROWN = range(7)
 STATE_SIZE = 7
 SNAP = 0.5  # as planners.rrt.SNAP
+ROUTE_FAILS = 3  # as planners.rrt.ROUTE_FAILS
+# slots of walk_route()'s integer state vector: the next route point, the failed steps in a row
+# and the chain's last vertex
+NEXT, FAILED, TIP = range(3)
 WITNESS_HEIGHTS = (0.6, 0.8, 1.0, 0.45, 1.2)  # [m] above the formation's centre, tried in turn
 GRID_HEIGHTS = (0.7, 1.0, 0.5, 1.3)  # [m] of the 3 × 3 × 4 grid tried when those fail
 
@@ -296,6 +301,51 @@ def grow(rng, kind, p_goal, pool, lam, tree, st, max_it, restart, chunk, partial
 
 
 @_jit
+def walk_route(tree, st, ws, route, max_it, chunk, goal, eta, lower, upper, obs_xy, clear, L_m,
+               cos_beta, ee_goal, slack, ee_args):
+    """:meth:`planners.rrt.BaseRRT.walk` compiled: follow ``route (R, 4, 2)`` [m] from the vertex
+    ``ws[TIP]``, towards route point ``ws[NEXT]``, with Algorithm 3's steps, each move- and
+    turn-checked (:func:`step_passes`) and witnessed (:func:`add_vertex_alg1`) and appended as
+    a chain; a failed step skips to the next route point, and ``ROUTE_FAILS`` failures in a row
+    end the walk. Returns ``ARRIVED`` (all four bases: ``ws[TIP]`` is the last vertex),
+    ``ITERATIONS_DONE`` (the walk ended: its route, its failures or ``st[IT] = max_it``),
+    ``CHUNK_DONE`` after ``chunk`` steps or ``FULL`` when the tree's arrays are full (call
+    again: ``ws`` holds where it stopped). Each step counts as an iteration in ``st[IT]``."""
+    pos, direction, _, _, _, arrived, _, tries, fails, _ = tree
+    M1 = np.empty((4, 2))
+    arrived_new = np.empty(4, dtype=np.bool_)
+    work = (np.empty((4, 3)), np.empty(3),
+            (np.empty((8, 3)), np.empty((4, 3)), np.empty((4, 3, 2, 3))), ee_scratch())
+    done = 0
+    while ws[NEXT] < route.shape[0] and ws[FAILED] < ROUTE_FAILS and st[IT] < max_it:
+        if done == chunk:
+            return CHUNK_DONE
+        if st[N] == pos.shape[0]:
+            return FULL
+        tip = ws[TIP]
+        steer_alg3(pos[tip], route[ws[NEXT]], arrived[tip], goal, eta, M1, arrived_new)
+        if all_close(M1, pos[tip]):  # at this route point: on to the next
+            ws[NEXT] += 1
+            continue
+        done += 1
+        st[IT] += 1
+        for j in range(4):
+            if not arrived[tip, j]:
+                tries[tip, j] += 1
+        if not (step_passes(pos, direction, arrived, fails, tip, M1, arrived_new, False, lower,
+                            upper, obs_xy, clear, L_m, cos_beta, st)
+                and add_vertex_alg1(tree, st, tip, tip, M1, arrived_new, ee_goal, slack,
+                                    ee_args, work)):
+            ws[FAILED] += 1
+            ws[NEXT] += 1
+            continue
+        ws[TIP], ws[FAILED] = st[N] - 1, 0
+        if arrived_new.all():
+            return ARRIVED
+    return ITERATIONS_DONE
+
+
+@_jit
 def step_passes(pos, direction, arrived, fails, near, M1, arrived_new, partial, lower, upper,
                 obs_xy, clear, L_m, cos_beta, st):
     """Whether the step ``near → M1 (4, 2)`` [m] passes the move and turn checks (eq. 2–4, the
@@ -474,6 +524,28 @@ def _directions(M0, M1, keep, out):
             out[j, 0], out[j, 1] = dx / norm, dy / norm
         else:
             out[j, 0], out[j, 1] = keep[j, 0], keep[j, 1]
+
+
+@_jit
+def segments_clear(pts, centres, clear):
+    """Flags ``(N, N)``: the segment ``pts[i] → pts[k]`` [m] keeps more than ``clear[q]`` from
+    every centre ``centres[q]`` (eq. 3 for a straight move of a base's centre; symmetric, and
+    true on the diagonal unless the point itself is too close).
+    :func:`planners.visibility.segments_clear_reference` is the NumPy reference."""
+    n = pts.shape[0]
+    out = np.ones((n, n), dtype=np.bool_)
+    for i in range(n):
+        for k in range(i, n):
+            abx, aby = pts[k, 0] - pts[i, 0], pts[k, 1] - pts[i, 1]
+            denom = abx * abx + aby * aby
+            for q in range(centres.shape[0]):
+                apx, apy = centres[q, 0] - pts[i, 0], centres[q, 1] - pts[i, 1]
+                s = _clip01((apx * abx + apy * aby) / denom) if denom > 0 else 0.0
+                dx, dy = apx - s * abx, apy - s * aby
+                if not math.sqrt(dx * dx + dy * dy) > clear[q]:
+                    out[i, k] = out[k, i] = False
+                    break
+    return out
 
 
 @_jit

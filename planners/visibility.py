@@ -17,6 +17,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.sparse.csgraph import dijkstra
 
+from mcdpr_gym.model import kernels
 from planners import rrt_kernels
 
 RING = 12  # nodes around each grown obstacle [-]
@@ -24,26 +25,41 @@ RING_GAP = 0.08  # the ring lies this far outside the grown disk [m]
 NOISE = 0.15  # standard deviation of a proposal around its path point [m]
 
 
-def reject_invalid(checker, M: np.ndarray) -> np.ndarray:
-    """The configurations of ``M (N, 4, 2)`` [m] that satisfy eq. 2, eq. 3 and the arena
+def invalid_flags(checker, M: np.ndarray) -> np.ndarray:
+    """Flags ``(N,)``: the configuration ``M[i] (4, 2)`` [m] breaks eq. 2, eq. 3 or the arena
     (compiled check; each configuration counts as one collision check)."""
     M = np.ascontiguousarray(M, dtype=float)
     checker.collision_checks += len(M)
-    bad = rrt_kernels.invalid_states(M, checker.lower, checker.upper, checker._obs_xy,
-                                     checker._clear, float(checker.preset.constraints.L_m))
-    return M[~bad]
+    return rrt_kernels.invalid_states(M, checker.lower, checker.upper, checker._obs_xy,
+                                      checker._clear, float(checker.preset.constraints.L_m))
 
 
-def _segments_clear(a: np.ndarray, b: np.ndarray, centres: np.ndarray, clear: np.ndarray
-                    ) -> np.ndarray:
+def reject_invalid(checker, M: np.ndarray) -> np.ndarray:
+    """The configurations of ``M (N, 4, 2)`` [m] that satisfy eq. 2, eq. 3 and the arena
+    (:func:`invalid_flags`)."""
+    return np.asarray(M, dtype=float)[~invalid_flags(checker, M)]
+
+
+def segments_clear_reference(a: np.ndarray, b: np.ndarray, centres: np.ndarray,
+                             clear: np.ndarray) -> np.ndarray:
     """Flags ``(A, B)``: the segment ``a[i] → b[k]`` keeps more than ``clear[q]`` from every
-    centre ``q`` [m]."""
+    centre ``q`` [m]. The NumPy reference of :func:`planners.rrt_kernels.segments_clear`."""
     ab = b[None, :, None, :] - a[:, None, None, :]  # (A, B, 1, 2)
     ap = centres[None, None, :, :] - a[:, None, None, :]  # (A, 1, Q, 2)
     denom = np.sum(ab * ab, axis=-1)
     s = np.clip(np.sum(ap * ab, axis=-1) / np.where(denom > 0, denom, 1.0), 0.0, 1.0)
     d = np.linalg.norm(ap - s[..., None] * ab, axis=-1)  # (A, B, Q)
     return np.all(d > clear, axis=-1)
+
+
+def _segments_clear(pts: np.ndarray, centres: np.ndarray, clear: np.ndarray) -> np.ndarray:
+    """:func:`segments_clear_reference` of ``pts`` with itself, compiled unless
+    ``MCDPR_KERNELS=numpy``."""
+    if kernels.enabled():
+        return rrt_kernels.segments_clear(np.ascontiguousarray(pts, dtype=float),
+                                          np.ascontiguousarray(centres, dtype=float),
+                                          np.ascontiguousarray(clear, dtype=float))
+    return segments_clear_reference(pts, pts, centres, clear)
 
 
 def ring_nodes(centres: np.ndarray, clear: np.ndarray, lower: np.ndarray, upper: np.ndarray
@@ -59,11 +75,12 @@ def ring_nodes(centres: np.ndarray, clear: np.ndarray, lower: np.ndarray, upper:
 
 
 def shortest_path(start: np.ndarray, goal: np.ndarray, nodes: np.ndarray, centres: np.ndarray,
-                  clear: np.ndarray) -> np.ndarray:
+                  clear: np.ndarray, ok: np.ndarray | None = None) -> np.ndarray:
     """The shortest polyline ``(K, 2)`` [m] from ``start`` to ``goal`` on the visibility graph
-    (the straight segment when the graph does not connect them)."""
+    (the straight segment when the graph does not connect them). ``ok``: the graph's edge
+    flags over ``[start, goal, *nodes]`` when already known (:func:`_segments_clear`)."""
     pts = np.vstack([start[None], goal[None], nodes])
-    ok = _segments_clear(pts, pts, centres, clear)
+    ok = _segments_clear(pts, centres, clear) if ok is None else ok
     w = np.where(ok, np.linalg.norm(pts[:, None] - pts[None], axis=-1), 0.0)
     np.fill_diagonal(w, 0.0)
     dist, pred = dijkstra(w, directed=False, indices=0, return_predecessors=True)
@@ -85,13 +102,32 @@ def point_at(path: np.ndarray, f: np.ndarray) -> np.ndarray:
 
 
 def base_paths(checker) -> list[np.ndarray]:
-    """Each base's shortest visibility-graph path from its start to its goal [m]."""
+    """Each base's shortest visibility-graph path from its start to its goal [m]: one graph of
+    the ring nodes, whose edges are tested once, joined by each base's own start and goal."""
     scn = checker.scenario
     centres, clear = checker._obs_xy, checker._clear
     nodes = ring_nodes(centres, clear, checker.lower, checker.upper)
     starts = np.asarray(scn.bases_start, dtype=float)[:, :2]
     goals = np.asarray(scn.bases_goal, dtype=float)
-    return [shortest_path(starts[j], goals[j], nodes, centres, clear) for j in range(4)]
+    ok = _segments_clear(np.vstack([starts, goals, nodes]), centres, clear)
+    paths = []
+    for j in range(4):
+        keep = np.r_[j, 4 + j, 8: len(ok)]
+        paths.append(shortest_path(starts[j], goals[j], nodes, centres, clear,
+                                   ok[np.ix_(keep, keep)]))
+    return paths
+
+
+ROUTE_POINTS = 40  # points of a visibility route [-]
+
+
+def visibility_route(checker, points: int = ROUTE_POINTS) -> np.ndarray:
+    """One route ``(points, 4, 2)`` [m] for a route walk (:meth:`planners.rrt.BaseRRT.walk`):
+    every base at the same fraction of its visibility path, at ``points`` fractions evenly
+    spaced from 0 (the start) to 1 (the goal); no noise."""
+    paths = base_paths(checker)
+    f = np.linspace(0.0, 1.0, points)
+    return np.stack([point_at(p, f) for p in paths], axis=1)
 
 
 def visibility_pool(checker, n: int, seed: int) -> np.ndarray:

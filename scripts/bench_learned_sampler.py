@@ -19,6 +19,10 @@ Writes, in ``--work`` (journaled: the same command run again plans nothing again
 * ``oracle.json``: the same for an upper-bound reference that no one can run, the pool of a
   solved path of the same scenario (``agents.sampler_data.oracle_pool``; its making is not
   counted): what the best possible proposal distribution would give under this mixing;
+* ``walk.json`` (with ``--walk``): the same for searches that first walk a proposal's
+  routes into the tree with Algorithm 1's own checked steps (:meth:`planners.rrt.BaseRRT.walk`)
+  and then run Algorithm 2 (λ = 0): one entry per source (``"sampler"``: ``learned``, a route
+  model's draws; ``visibility``, the visibility route; ``oracle``, the solved path);
 * ``runs.csv``: one row per run.
 
     python scripts/bench_learned_sampler.py --model checkpoints/sampler_flow.pt \\
@@ -27,6 +31,7 @@ Writes, in ``--work`` (journaled: the same command run again plans nothing again
 
 from __future__ import annotations
 
+import argparse
 import csv
 import io
 import statistics
@@ -41,13 +46,26 @@ from mcdpr_gym.execution import run_journaled
 from mcdpr_gym.io import check_writable_dir, file_digest, write_json_atomic, write_text_atomic
 from planners.cli import parse_seeds
 
-FIELDS = ("seed", "preset", "sampler", "lam", "success", "iterations", "checks", "cpu_s",
+FIELDS = ("seed", "preset", "sampler", "lam", "walk", "success", "iterations", "checks", "cpu_s",
           "pool_s", "pool_kept", "nodes", "error")
 
 
 def _weights(text: str) -> list[float]:
     """An argparse ``type``: comma-separated mixing weights in [0, 1]; ``''`` for none."""
     return numbers_of(float_in(0.0, 1.0))(text) if text.strip() else []
+
+
+WALK_SOURCES = ("learned", "visibility", "oracle")
+
+
+def _sources(text: str) -> list[str]:
+    """``--walk``: comma-separated proposal sources, each once."""
+    out = [t.strip() for t in text.split(",") if t.strip()]
+    bad = [t for t in out if t not in WALK_SOURCES]
+    if bad or len(set(out)) != len(out):
+        raise argparse.ArgumentTypeError(
+            f"{text!r}: expected distinct names of {', '.join(WALK_SOURCES)}")
+    return out
 
 
 def _params(texts: list[str], preset: str) -> tuple[tuple[str, object], ...]:
@@ -116,6 +134,10 @@ def main() -> None:
     ap.add_argument("--oracle-lambdas", type=_weights, default="0.25,0.5,0.75",
                     help="mixing weights of the oracle reference, a solved path of the same "
                          "scenario as the pool ('' for none)")
+    ap.add_argument("--walk", type=_sources, default="",
+                    help="proposal sources whose routes are walked into the tree before the "
+                         "search, of learned (needs a route model), visibility, oracle "
+                         "(comma-separated; '' for none)")
     ap.add_argument("--pool", type=int_at_least(1), default=512, help="proposals drawn per search")
     ap.add_argument("--max-iterations", type=int_at_least(1), default=MAX_ITERATIONS,
                     help="work budget per search [RRT iterations]")
@@ -146,9 +168,12 @@ def main() -> None:
     except ValueError as exc:
         ap.error(str(exc))
     try:
-        load_model(args.model)  # a file that is not a sampler model: exit 2 before any search
+        model = load_model(args.model)  # not a sampler model: exit 2 before any search
     except ValueError as exc:
         ap.error(f"--model {exc}")
+    if "learned" in args.walk and model.kind != "route":
+        ap.error(f"--walk learned: --model {args.model} is a {model.kind!r} model; walking "
+                 "needs a route model (train_learned_sampler.py --models route)")
     try:
         check_writable_dir(args.work, "--work")
     except ValueError as exc:
@@ -163,6 +188,10 @@ def main() -> None:
               for lam in hlams if lam > 0 for s in seeds]
     tasks += [EvalTask(s, args.preset, "oracle", lam, **common)
               for lam in olams if lam > 0 for s in seeds]
+    tasks += [EvalTask(s, args.preset, src, 0.0, *((str(args.model), digest)
+                                                   if src == "learned" else ()),
+                       **common, walk=True)
+              for src in args.walk for s in seeds]
     rows = run_journaled(run_eval_task, tasks, [t.spec for t in tasks],
                          lambda i, msg: {**tasks[i].spec, "success": False, "error": msg},
                          journal=args.work / "runs.jsonl", desc="held-out searches",
@@ -171,23 +200,35 @@ def main() -> None:
     if failed:
         print(f"{len(failed)} runs raised, e.g. {failed[0]['error']}", file=sys.stderr)
         raise SystemExit(1)
+    walked = [r for r in rows if r.get("walk")]
+    rows = [r for r in rows if not r.get("walk")]
     base = [r for r in rows if r["lam"] == 0]
     learned = summarise([r for r in rows if r["sampler"] == "learned"], lams, base)
     heur = summarise([r for r in rows if r["sampler"] == "visibility"], [0.0, *hlams], base)
+    walks = [{"sampler": src, "walk": True, **e} for src in args.walk
+             for e in summarise([], [0.0], [r for r in walked if r["sampler"] == src])]
+    for e in walks:  # the ratios to the plain search, not to the walk's own λ = 0
+        for key, col in (("checks_ratio_to_lambda0", "median_collision_checks"),
+                         ("cpu_ratio_to_lambda0", "median_cpu_s")):
+            e[key] = e[col] / learned[0][col]
     write_json_atomic(args.work / "summary.json", learned)
     oracle = summarise([r for r in rows if r["sampler"] == "oracle"], [0.0, *olams], base)
     write_json_atomic(args.work / "heuristic.json", heur)
     write_json_atomic(args.work / "oracle.json", oracle)
+    if walks:
+        write_json_atomic(args.work / "walk.json", walks)
     buf = io.StringIO()
     w = csv.DictWriter(buf, fieldnames=FIELDS, extrasaction="ignore")
     w.writeheader()
-    w.writerows(rows)
+    w.writerows(rows + walked)
     write_text_atomic(args.work / "runs.csv", buf.getvalue())
     print(f"{args.preset}, {len(seeds)} held-out scenarios, budget {args.max_iterations} "
           f"iterations, pool {args.pool}")
     print(table("learned", learned))
     print(table("visibility", heur))
     print(table("oracle (a solved path of the same scene; an upper bound)", oracle))
+    for e in walks:
+        print(table(f"{e['sampler']} routes walked first, then λ = 0", [e]))
 
 
 if __name__ == "__main__":

@@ -74,6 +74,10 @@ def _script(name: str, *args: str) -> subprocess.CompletedProcess[str]:
      "--param"),
     ("bench_learned_sampler.py", ("--model", "FILE", "--work", "WORK", "--param", "eta"),
      "--param"),
+    ("bench_learned_sampler.py", ("--model", "FILE", "--work", "WORK", "--walk", "nope"),
+     "--walk"),
+    ("bench_learned_sampler.py", ("--model", "checkpoints/sampler_flow.pt", "--work", "WORK",
+                                  "--walk", "learned"), "--walk"),  # a flow draws no routes
 ])
 def test_a_bad_flag_of_a_script_is_exit_2_with_one_line(tmp_path, name, args, flag):
     blocker = tmp_path / "file"

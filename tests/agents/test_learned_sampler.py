@@ -16,6 +16,7 @@ from agents.learned_sampler import (
     ROUTE_POINTS,
     draw,
     learned_pool,
+    learned_routes,
     learned_sampler,
     load_dataset,
     load_model,
@@ -251,3 +252,40 @@ def test_planner_parameter_overrides_reach_the_search_and_the_journal_key():
     assert "params" not in plain.spec and tuned.spec["params"] == {"eta": 0.1}
     a, b = run_eval_task(plain), run_eval_task(tuned)
     assert (a["iterations"], a["checks"]) != (b["iterations"], b["checks"])
+
+
+def test_learned_routes_keep_order_and_only_valid_points(dataset):
+    """A route model's draws for a walk: ``routes`` routes of at most ROUTE_POINTS points, in
+    the workspace, every kept point valid (eq. 2, eq. 3, the arena), in draw order, each draw
+    counted as a collision check; a model that draws no routes is refused."""
+    data = load_dataset(dataset[1])
+    m, _ = train_model(data, np.arange(len(data.seeds)), "route", epochs=6, batch_size=256,
+                       seed=0)
+    checker = search_checker(100003, "paper")
+    routes, info = learned_routes(m, checker, routes=3, seed=2)
+    assert len(routes) == 3 and checker.collision_checks == 3 * ROUTE_POINTS
+    assert info["kept"] == sum(len(r) for r in routes) > 0
+    full = learned_routes(m, search_checker(100003, "paper"), routes=3, seed=2)[0]
+    for r, again in zip(routes, full, strict=True):
+        assert r.shape[1:] == (4, 2) and len(r) <= ROUTE_POINTS
+        np.testing.assert_array_equal(r, again)  # reproducible per seed
+        assert np.all((r >= checker.lower) & (r <= checker.upper))
+        assert not any(checker.state_violations(M).any() for M in r)
+    flow, _ = train_model(data, np.arange(len(data.seeds)), "flow", epochs=1, batch_size=256,
+                          seed=0)
+    with pytest.raises(ValueError, match="route model"):
+        learned_routes(flow, checker)
+
+
+def test_walk_tasks_walk_their_source_first():
+    """``EvalTask(walk=True)``: the oracle's path walked into the tree reaches the goal in far
+    fewer checks than the plain search, and the journal key says it walked."""
+    plain = EvalTask(100003, "paper", "oracle", 0.0, max_iterations=20000)
+    walked = EvalTask(100003, "paper", "oracle", 0.0, max_iterations=20000, walk=True)
+    assert "walk" not in plain.spec and walked.spec["walk"] is True
+    a, b = run_eval_task(plain), run_eval_task(walked)
+    assert a["success"] and b["success"] and b["walk"] and not a["walk"]
+    assert b["checks"] < a["checks"] / 3 and b["pool_kept"] > 10
+    vis = run_eval_task(EvalTask(100003, "paper", "visibility", 0.0, max_iterations=20000,
+                                 walk=True))
+    assert vis["pool_kept"] > 0 and vis["pool_s"] > 0
