@@ -396,17 +396,21 @@ def learned_routes(model: Any, checker: Any, routes: int = WALK_ROUTES, seed: in
     ``routes × ROUTE_POINTS`` configurations, mapped to metres and clipped to the base
     workspace; the points that break eq. 2, eq. 3 or the arena are dropped by the compiled
     checker (each point counted as a collision check), the rest keep their order. Returns the
-    routes ``[(N_r, 4, 2)]`` [m] and ``{"drawn", "kept", "inference_s"}``. ``ValueError`` for a
-    model that draws no routes."""
+    routes ``[(N_r, 4, 2)]`` [m] (a route with no valid point is empty: the walk skips it) and
+    ``{"drawn", "kept", "inference_s"}``. ``ValueError`` for a model that draws no routes or
+    ``routes < 1``."""
     from planners.visibility import invalid_flags
 
+    if isinstance(routes, bool) or not isinstance(routes, (int, np.integer)) or routes < 1:
+        raise ValueError(f"learned_routes: routes must be an integer >= 1, got {routes!r}")
+    routes = int(routes)
     if getattr(model, "kind", None) != "route":
         raise ValueError(f"learned_routes: a route model is needed (kind 'route'), got "
                          f"{getattr(model, 'kind', type(model).__name__)!r}")
     scn = checker.scenario
     t0 = time.process_time()
     obs, ends = scenario_arrays(scn)
-    n = int(routes) * ROUTE_POINTS
+    n = routes * ROUTE_POINTS
     raw = draw(model, obs, ends, n, seed)
     lo, size = _scale(scn.arena)
     M = np.clip(lo + raw.reshape(n, 4, 2) * size, checker.lower, checker.upper)

@@ -141,6 +141,30 @@ class RRTResult:
     restarts: int = 0  # trees given up by ``PlannerConfig.restart_after`` (``tree`` is the last)
 
 
+def checked_routes(routes: object) -> list[np.ndarray]:
+    """``routes`` (None or a sequence of ``(N, 4, 2)`` formations [m], ``N ≥ 0``) as writable
+    float arrays, the compiled walk's type; ``ValueError`` naming ``routes[k]`` for any other
+    shape or a value that is not finite."""
+    if routes is None:
+        return []
+    if isinstance(routes, (str, bytes)) or not hasattr(routes, "__iter__"):
+        raise ValueError(f"routes: expected a sequence of (N, 4, 2) arrays, got "
+                         f"{type(routes).__name__}")
+    out = []
+    for k, route in enumerate(routes):
+        try:
+            r = np.array(route, dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"routes[{k}]: expected an (N, 4, 2) array of numbers ({exc})"
+                             ) from None
+        if r.ndim != 3 or r.shape[1:] != (4, 2):
+            raise ValueError(f"routes[{k}]: expected shape (N, 4, 2), got {r.shape}")
+        if not np.all(np.isfinite(r)):
+            raise ValueError(f"routes[{k}]: the formations must be finite (NaN or inf found)")
+        out.append(r)
+    return out
+
+
 @dataclass
 class BaseRRT:
     """Algorithm 1 with a pluggable sampler; ``witness`` finds an end-effector for a vertex."""
@@ -149,7 +173,9 @@ class BaseRRT:
     preset: Preset
     sampler: Sampler
     max_iterations: int = ATTEMPT_ITERATIONS
-    routes: list[np.ndarray] | None = None  # proposed routes (N, 4, 2) [m], walked first
+    # Proposed routes (N, 4, 2) [m], walked before the search (docs/planner.md, "Route walks");
+    # read by this class's solve loops only: the baselines that override ``solve`` ignore it.
+    routes: list[np.ndarray] | None = None
 
     def move_args(self) -> tuple:
         """The compiled move and turn checks' arguments (:func:`planners.rrt_kernels.
@@ -318,15 +344,14 @@ class BaseRRT:
         """The first tree: the start vertex and :attr:`routes` walked into it in order
         (:meth:`walk`). Returns ``(tree, goal, frontier, lo, steps)``; the steps count as
         iterations."""
+        routes = checked_routes(self.routes)
         tree, goal = self._root()
         frontier = lo = steps = 0
-        for route in self.routes or []:
+        for route in routes:
             if tree.arrived[frontier].all() or steps >= self.max_iterations:
                 break
-            route = np.array(route, dtype=float)  # writable: the compiled walk's type
-            if route.ndim != 3 or route.shape[1:] != (4, 2) or not np.all(np.isfinite(route)):
-                raise ValueError(f"routes: expected finite arrays of shape (N, 4, 2), got "
-                                 f"shape {route.shape}")
+            if len(route) == 0:  # e.g. a learned route whose every point was rejected
+                continue
             if self.checker.use_kernels:
                 frontier, lo, steps = self._walk_compiled(tree, goal, route, lo, steps)
             else:
@@ -412,7 +437,7 @@ class BaseRRT:
             return RRTResult(success, message, tree, path, iterations,
                              time.perf_counter() - t0, nodes=built + tree.n, restarts=restarts)
 
-        if tree.arrived[frontier].all():  # a walked route reached the goal
+        if it and tree.arrived[frontier].all():  # a walked route reached the goal
             return result(True, "", tree.path(frontier), it)
         while it < self.max_iterations:
             if restart and it - grown >= restart:  # a new tree
@@ -483,7 +508,7 @@ class BaseRRT:
             return RRTResult(success, message, tree, path, int(st[K.IT]),
                              time.perf_counter() - t0, nodes=built + tree.n, restarts=restarts)
 
-        if tree.arrived[frontier].all():  # a walked route reached the goal
+        if steps and tree.arrived[frontier].all():  # a walked route reached the goal
             return result(True, "", tree.path(frontier))
         while True:
             if time.perf_counter() - t0 > time_limit:

@@ -207,10 +207,11 @@ def main() -> None:
     heur = summarise([r for r in rows if r["sampler"] == "visibility"], [0.0, *hlams], base)
     walks = [{"sampler": src, "walk": True, **e} for src in args.walk
              for e in summarise([], [0.0], [r for r in walked if r["sampler"] == src])]
+    plain = summarise([], [0.0], base)[0]  # λ = 0 runs always, whatever --lambdas says
     for e in walks:  # the ratios to the plain search, not to the walk's own λ = 0
         for key, col in (("checks_ratio_to_lambda0", "median_collision_checks"),
                          ("cpu_ratio_to_lambda0", "median_cpu_s")):
-            e[key] = e[col] / learned[0][col]
+            e[key] = e[col] / plain[col]
     write_json_atomic(args.work / "summary.json", learned)
     oracle = summarise([r for r in rows if r["sampler"] == "oracle"], [0.0, *olams], base)
     write_json_atomic(args.work / "heuristic.json", heur)

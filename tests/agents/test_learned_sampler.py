@@ -275,6 +275,9 @@ def test_learned_routes_keep_order_and_only_valid_points(dataset):
                           seed=0)
     with pytest.raises(ValueError, match="route model"):
         learned_routes(flow, checker)
+    for bad in (0, 1.5, True):
+        with pytest.raises(ValueError, match="routes must be an integer"):
+            learned_routes(m, checker, routes=bad)
 
 
 def test_walk_tasks_walk_their_source_first():

@@ -3,6 +3,7 @@ steps before the search (docs/planner.md, "Route walks")."""
 
 from __future__ import annotations
 
+import functools
 import itertools
 
 import numpy as np
@@ -47,11 +48,46 @@ def test_compiled_walk_equals_the_python_walk_byte_for_byte(seed: int) -> None:
     routes = [line, visibility_route(chk)]
     out = [_record(*_search(seed, routes, use)) for use in (True, False)]
     assert out[0] == out[1]
-    assert out[0][4] > 10
+    assert out[0] != _record(*_search(seed, None))  # the routes were walked
+
+
+def test_compiled_walk_resumes_chunks_and_full_trees_as_the_python_walk(monkeypatch) -> None:
+    """``walk_route`` returning after every step (``CHUNK = 1``) into a tree that is full after
+    every second vertex gives the Python walk's tree: the resume paths keep their state."""
+    import planners.rrt as rrt_module
+    import planners.rrt_kernels as rrt_kernels
+
+    seed = 4
+    chk = Checker(scenario_from_seed(seed), PRESET)
+    routes = [visibility_route(chk)]
+    want = _record(*_search(seed, routes, False, max_iterations=60))
+    monkeypatch.setattr(rrt_kernels, "CHUNK", 1)
+    monkeypatch.setattr(rrt_module, "Tree", functools.partial(rrt_module.Tree, capacity=2))
+    got = _record(*_search(seed, routes, True, max_iterations=60))
+    assert got == want and want[4] > 20
 
 
 def test_no_route_is_the_plain_search_byte_for_byte() -> None:
-    assert _record(*_search(2, None)) == _record(*_search(2, []))
+    """``None``, no route and an empty route (a learned route whose every point was
+    rejected) give the same search, on both paths."""
+    empty = [np.zeros((0, 4, 2))]
+    for use in (True, False):
+        want = _record(*_search(2, None, use))
+        assert _record(*_search(2, [], use)) == want == _record(*_search(2, empty, use))
+
+
+def test_bases_at_their_goals_are_no_walked_success() -> None:
+    """Without a walk the search is Algorithm 1's even when the start is the goal (which
+    ``plan_scenario`` refuses before searching): no early success."""
+    d = scenario_from_seed(3).to_dict()
+    d["bases_goal"] = [p[:2] for p in d["bases_start"]]
+    scn = type(scenario_from_seed(3)).from_dict(d)
+    for use in (True, False):
+        chk = Checker(scn, PRESET, use_kernels=use)
+        rrt = BaseRRT(chk, PRESET, AdaptiveSampler(), max_iterations=30)
+        rrt.routes = [np.zeros((0, 4, 2))]
+        res = rrt.solve(np.random.default_rng(3), 600.0)
+        assert not res.success and res.iterations == 30
 
 
 def test_a_walked_solved_path_reaches_the_goal_with_valid_steps() -> None:
@@ -64,8 +100,9 @@ def test_a_walked_solved_path_reaches_the_goal_with_valid_steps() -> None:
     rrt = BaseRRT(chk, chk.preset, AdaptiveSampler(), max_iterations=20_000)
     rrt.routes = [route]
     res = rrt.solve(np.random.default_rng(seed), 600.0)
-    assert res.success and res.iterations < 4 * len(route)  # no search after the walk
+    assert res.success and res.iterations < 4 * len(route)
     tree, path = res.tree, res.path
+    assert tree.n == len(path)  # a chain: no search after the walk
     assert np.allclose(tree.pos[path[-1]], chk.scenario.bases_goal)
     check = search_checker(seed, "paper")
     for a, b in itertools.pairwise(path):
@@ -79,16 +116,28 @@ def test_a_walked_solved_path_reaches_the_goal_with_valid_steps() -> None:
         assert check.ee_feasible(bases, tree.ee[b][None], slack=slack)[0]
 
 
-def test_the_walk_counts_against_the_work_budget() -> None:
+@pytest.mark.parametrize("use_kernels", [True, False])
+def test_the_walk_counts_against_the_work_budget(use_kernels: bool) -> None:
+    """Seven iterations, all of them walk steps: a chain of at most seven new vertices and
+    no search step."""
     chk = Checker(scenario_from_seed(5), PRESET)
-    res, _ = _search(5, [visibility_route(chk)], max_iterations=7)
+    res, _ = _search(5, [visibility_route(chk)], use_kernels, max_iterations=7)
     assert not res.success and res.iterations == 7
+    t = res.tree
+    assert 1 < t.n <= 8 and np.array_equal(t.parent[1: t.n], np.arange(t.n - 1))
 
 
-@pytest.mark.parametrize("bad", [np.zeros((5, 4, 3)), np.full((5, 4, 2), np.nan)])
-def test_a_malformed_route_is_a_value_error(bad: np.ndarray) -> None:
-    with pytest.raises(ValueError, match="routes"):
-        _search(0, [bad])
+@pytest.mark.parametrize(("bad", "match"), [
+    ([np.zeros((5, 4, 3))], r"routes\[0\]: expected shape \(N, 4, 2\)"),
+    ([np.zeros((2, 4, 2)), np.full((5, 4, 2), np.nan)], r"routes\[1\]: .*finite"),
+    ([[[[0.0, 1.0]] * 4, [[0.0]] * 4]], r"routes\[0\]: expected an \(N, 4, 2\) array"),
+    (["abc"], r"routes\[0\]: expected an \(N, 4, 2\) array"),
+    (np.zeros((3, 4, 2)), r"routes\[0\]: expected shape"),
+    (3.0, r"routes: expected a sequence"),
+])
+def test_a_malformed_route_is_a_value_error(bad, match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        _search(0, bad)
 
 
 def test_compiled_visibility_graph_equals_numpy() -> None:
