@@ -78,6 +78,9 @@ def _script(name: str, *args: str) -> subprocess.CompletedProcess[str]:
      "--walk"),
     ("bench_learned_sampler.py", ("--model", "checkpoints/sampler_flow.pt", "--work", "WORK",
                                   "--walk", "learned"), "--walk"),  # a flow draws no routes
+    ("plot_route_walks.py", ("--seeds", "0", "--out", "DIR"), "--out"),  # a folder
+    ("plot_route_walks.py", ("--seeds", "x", "--out", "FILE"), "--seeds"),
+    ("plot_route_walks.py", ("--max-iterations", "0", "--out", "FILE"), "--max-iterations"),
 ])
 def test_a_bad_flag_of_a_script_is_exit_2_with_one_line(tmp_path, name, args, flag):
     blocker = tmp_path / "file"
@@ -194,3 +197,17 @@ def test_compare_runs_pairs_the_seeds_and_counts_those_that_ended_alike(tmp_path
     bad = _script("compare_runs.py", str(tmp_path / "a.csv"), str(tmp_path / "b.csv"),
                   "--planner", "nope")
     assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1
+
+
+def test_plot_route_walks_draws_the_three_searches_and_the_walks_save_iterations(tmp_path):
+    """Scenario 100002 (held out): the plain search, then the visibility route's and the
+    oracle's walks, one line each, and the PNG; the walked searches need fewer iterations."""
+    out = tmp_path / "walks.png"
+    r = _script("plot_route_walks.py", "--seeds", "100002", "--out", str(out))
+    assert r.returncode == 0, r.stderr[-2000:]
+    lines = [x for x in r.stdout.splitlines() if x.startswith("seed 100002")]
+    iters = {x.split()[2].rstrip(":"): int(x.split("iterations ")[1].split(",")[0])
+             for x in lines}
+    assert set(iters) == {"plain", "visibility", "oracle"}
+    assert iters["visibility"] < iters["plain"] and iters["oracle"] < iters["plain"]
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
