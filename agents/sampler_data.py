@@ -267,7 +267,7 @@ def held_out_search(seed: int, preset: str, sampler: str, lam: float, model: Any
     mixture, routes = None, None
     if walk:
         if free is not None:
-            routes = [free] if len(free) else []
+            routes = [free]  # an empty path walks nowhere
         elif sampler == "learned":
             routes, _ = learned_routes(model, checker, WALK_ROUTES, seed)
         else:

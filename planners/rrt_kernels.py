@@ -20,11 +20,11 @@ import math
 import numpy as np
 
 from mcdpr_gym.model.kernels import (
-    _clip01,
     _jit,
     ee_feasible_eq5_7,
     ee_scratch,
     move_violations_eq2_3,
+    point_segment_distance_2d,
     pose_levers_eq12_13,
     turn_violations_eq4,
 )
@@ -536,13 +536,10 @@ def segments_clear(pts, centres, clear):
     out = np.ones((n, n), dtype=np.bool_)
     for i in range(n):
         for k in range(i, n):
-            abx, aby = pts[k, 0] - pts[i, 0], pts[k, 1] - pts[i, 1]
-            denom = abx * abx + aby * aby
             for q in range(centres.shape[0]):
-                apx, apy = centres[q, 0] - pts[i, 0], centres[q, 1] - pts[i, 1]
-                s = _clip01((apx * abx + apy * aby) / denom) if denom > 0 else 0.0
-                dx, dy = apx - s * abx, apy - s * aby
-                if not math.sqrt(dx * dx + dy * dy) > clear[q]:
+                d = point_segment_distance_2d(centres[q, 0], centres[q, 1], pts[i, 0], pts[i, 1],
+                                              pts[k, 0], pts[k, 1])
+                if not d > clear[q]:
                     out[i, k] = out[k, i] = False
                     break
     return out

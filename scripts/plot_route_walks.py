@@ -29,7 +29,8 @@ SOURCES = ("plain", "visibility", "oracle")
 
 def searches(seed: int, preset: str, max_iterations: int) -> list[dict]:
     """The plain search and the two walked ones on scenario ``seed``: per search its source,
-    route ``(N, 4, 2)`` [m] (empty for the plain one), result and checker."""
+    route ``(N, 4, 2)`` [m] (empty for the plain one), result, collision checks, CPU time [s]
+    and scenario."""
     out = []
     for source in SOURCES:
         checker = search_checker(seed, preset)
@@ -40,9 +41,9 @@ def searches(seed: int, preset: str, max_iterations: int) -> list[dict]:
         else:
             route = oracle_pool(seed, preset, max_iterations)
         res, chk, cpu = base_search(seed, preset, None, max_iterations, checker=checker,
-                                    routes=[route] if len(route) else None)
+                                    routes=[route])  # an empty route: the plain search
         out.append({"source": source, "route": route, "res": res, "checks": chk.collision_checks,
-                    "cpu_s": cpu})
+                    "cpu_s": cpu, "scenario": chk.scenario})
     return out
 
 
@@ -115,7 +116,7 @@ def main() -> None:
             print(f"seed {seed} {run['source']:>10}: success {res.success}, iterations "
                   f"{res.iterations}, checks {run['checks']}, vertices {res.tree.n}, search CPU "
                   f"{run['cpu_s']:.3f} s")
-        shown.append((seed, search_checker(seed, args.preset).scenario, runs))
+        shown.append((seed, runs[0]["scenario"], runs))
     _figure(shown, args.out)
     print(f"figure: {args.out}")
 
